@@ -1,0 +1,5 @@
+import sys
+
+from mowerd.cli import main
+
+sys.exit(main())

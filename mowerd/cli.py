@@ -1,0 +1,123 @@
+"""The ``mowerd`` command line.
+
+Each sub-command lives in its own module and is imported only when used.  A
+``MowerdError`` becomes one line on stderr and exit status 2; nothing a user
+can cause ends in a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import logging
+import sys
+from collections.abc import Callable, Sequence
+
+from mowerd import __version__
+from mowerd.errors import MowerdError
+
+log = logging.getLogger("mowerd")
+
+#: sub-command -> "module:function"; each function takes the parsed args and returns an exit code
+COMMANDS: dict[str, str] = {
+    "replay": "mowerd.replay_cmd:main",
+    "run": "mowerd.daemon:main",
+    "mock-controller": "firmware_bridge.mock_controller:main",
+    "record": "mowerd.record_cmd:main",
+    "config": "mowerd.config_loader:main",
+    "bench": "mowerd.bench_cmd:main",
+    "make-recording": "camera.synthetic:main",
+}
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", metavar="FILE", help="TOML configuration file (default /etc/mowerd/mowerd.toml)")
+    p.add_argument("--log-level", metavar="LEVEL", help="DEBUG, INFO, WARNING or ERROR")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mowerd", description=__doc__.splitlines()[0])
+    parser.add_argument("--version", action="version", version=f"mowerd {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    p = sub.add_parser("replay", help="run the perception on a recording folder")
+    p.add_argument("recording", metavar="RECORDING", help="recording folder (calibration.json, left/, right/)")
+    p.add_argument("--json", action="store_true", help="print one JSON object per frame on stdout")
+    p.add_argument("--save-depth", metavar="DIR", help="write each frame's depth as 16-bit PNG millimetres")
+    _add_common(p)
+
+    p = sub.add_parser("run", help="the daemon: camera -> perception -> MAVLink to the motor controller")
+    p.add_argument("--camera", metavar="SOURCE", help="replay:PATH, synthetic:NAME, depthai[:MXID_OR_IP]")
+    p.add_argument("--serial", metavar="PORT", help="serial device, pseudo-terminal or pyserial URL")
+    p.add_argument("--baud", type=int, metavar="N", help="serial baud rate (default 115200)")
+    p.add_argument("--fps", type=float, metavar="N", help="pace replays at N frames per second")
+    p.add_argument("--loop", action="store_true", help="replay the recording again and again")
+    p.add_argument("--json", action="store_true", help="also print the per-frame JSON objects on stdout")
+    _add_common(p)
+
+    p = sub.add_parser("mock-controller", help="simulate the motor-controller firmware on a serial port")
+    p.add_argument("--serial", metavar="PORT", required=True, help="serial device, pseudo-terminal or URL")
+    p.add_argument("--baud", type=int, default=115200, metavar="N")
+    p.add_argument("--perception-timeout-ms", type=float, default=500.0, metavar="MS")
+    p.add_argument("--duration", type=float, default=0.0, metavar="S", help="exit after S seconds (0 = never)")
+    p.add_argument("--log-level", metavar="LEVEL")
+
+    p = sub.add_parser("record", help="record frames from a source in the recording format")
+    p.add_argument("--camera", metavar="SOURCE", required=True)
+    p.add_argument("--out", metavar="DIR", required=True)
+    g = p.add_mutually_exclusive_group()
+    g.add_argument("--seconds", type=float, metavar="N")
+    g.add_argument("--frames", type=int, metavar="N")
+    _add_common(p)
+
+    p = sub.add_parser("config", help="show or check the configuration")
+    csub = p.add_subparsers(dest="config_command", metavar="ACTION")
+    csub.required = True
+    c = csub.add_parser("show", help="print the effective configuration and where each value came from")
+    _add_common(c)
+    c = csub.add_parser("check", help="validate a configuration file")
+    c.add_argument("file", metavar="FILE")
+    c.add_argument("--log-level", metavar="LEVEL")
+
+    p = sub.add_parser("bench", help="benchmarks (print tables)")
+    p.add_argument("which", choices=["accuracy", "pedestrians", "speed"])
+    p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
+    p.add_argument("--log-level", metavar="LEVEL")
+
+    p = sub.add_parser("make-recording", help="write a synthetic recording (for demos and tests)")
+    p.add_argument("out", metavar="DIR")
+    p.add_argument("--scene", default="demo", help="scenario name (see camera.synthetic.SCENARIOS)")
+    p.add_argument("--frames", type=int, default=20)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--log-level", metavar="LEVEL")
+    return parser
+
+
+def _setup_logging(level: str | None) -> None:
+    logging.basicConfig(
+        level=getattr(logging, (level or "INFO").upper(), logging.INFO),
+        stream=sys.stderr,
+        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
+    )
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    _setup_logging(getattr(args, "log_level", None))
+    try:
+        module_name, _, func_name = COMMANDS[args.command].partition(":")
+        func: Callable[[argparse.Namespace], int] = getattr(importlib.import_module(module_name), func_name)
+        return int(func(args) or 0)
+    except MowerdError as exc:
+        print(f"mowerd {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+    except BrokenPipeError:
+        return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Dense-stereo obstacle estimation and pedestrian detection (pure numpy/OpenCV stages)."""
