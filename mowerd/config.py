@@ -27,20 +27,64 @@ class CameraConfig:
 @dataclass
 class DepthConfig:
     #: closest range the disparity search must cover: max disparity = fx * baseline / min_range_m
+    #: (rounded up to a multiple of 16, as SGBM requires); 0.5 m is less than the mower's stopping distance
     min_range_m: float = 0.5
-    #: depth beyond this is treated as unknown (disparity too small to be trusted)
+    #: depth beyond this is treated as unknown: at 12 m an OAK-D (fx 441 px, 7.5 cm) sees 2.8 px of disparity
     max_range_m: float = 12.0
+    #: SGBM matching: "sgbm" (5 directions), "3way" (faster, same quality on grass) or "hh" (8 directions, slow)
+    sgbm_mode: str = "sgbm"
+    #: SGBM matching window; 5 px matches grass texture reliably and blurs object edges by only ~2 px
+    block_size_px: int = 5
+    #: SGBM smoothness penalties per pixel of the window (P = k * channels * block^2; 8 and 32 are OpenCV's advice)
+    smoothness_p1: int = 8
+    smoothness_p2: int = 32
+    #: a match must beat the second best by this many percent; 10 rejects ambiguous repetitive texture
+    uniqueness_ratio_pct: int = 10
+    #: left-right consistency: the right-to-left match may differ by at most this many pixels
+    lr_max_diff_px: int = 1
+    #: speckle filter: disparity blobs smaller than this (pixels) whose disparity varies by less than
+    #: speckle_range_px are removed; 100 px is a 10x10 patch, far smaller than a 20 cm stone at 5 m (~300 px)
+    speckle_window_px: int = 100
+    speckle_range_px: int = 2
+    #: texture mask: mean absolute horizontal gradient (Sobel, 8-bit grey levels) over the matching window
+    #: below which no disparity is trusted; sensor noise (sigma 2) gives ~5, grass 30-80, sky and flat paint < 5
+    min_texture: float = 12.0
+    #: refine each obstacle's disparity by direct photometric alignment of its face (plane model
+    #: d = a u + b v + c, Gauss-Newton); removes SGBM's pixel-locking bias (see bench/accuracy.py)
+    refine_faces: bool = True
+    #: Gauss-Newton iterations of the face refinement (it converges in 3-5)
+    refine_iterations: int = 8
+    #: the face refinement blurs both images with this Gaussian sigma (px) to widen its convergence basin
+    refine_blur_px: float = 1.0
 
 
 @dataclass
 class GroundConfig:
     #: points lower than this above the ground are ground or mowable clutter (grass tufts, twigs);
-    #: 0.05 m keeps a 20 cm stone (its top 15 cm above the band) and ignores 3-4 cm tufts
+    #: 0.05 m keeps a 20 cm stone (its top 15 cm above the band) and ignores 3-4 cm tufts; it is also
+    #: about 3 sigma of the height noise of ground points at 10 m (disparity noise 0.1 px)
     min_height_m: float = 0.05
     #: points higher than this are overhanging (branches) and not an obstacle to a mower
     max_height_m: float = 3.0
-    #: refine the ground plane per frame (the mount is the prior)
+    #: refine the ground plane per frame (RANSAC on near-ground points, the mount is the prior)
     refine: bool = True
+    #: the refined plane may tilt at most this much from the mount's prior: a 10 degree slope plus a
+    #: 2 degree pitch error, with margin; steeper than that the mower should not be mowing
+    max_tilt_deg: float = 14.0
+    #: ... and its camera height may differ from the mount's by at most this (tyre sink, uneven lawn)
+    max_offset_m: float = 0.15
+    #: ground candidates are valid points within this horizontal distance (near ground has the best depth)
+    fit_range_m: float = 8.0
+    #: RANSAC: a point is an inlier when within this height of the plane (plus depth noise growing as Z^2)
+    inlier_tol_m: float = 0.03
+    #: RANSAC hypotheses per frame; with >= 50 % ground inliers, 40 draws miss a good one with p < 1e-10
+    ransac_iterations: int = 40
+    #: points sampled for the RANSAC scoring (a subsample keeps the stage cheap)
+    ransac_samples: int = 3000
+    #: the refined plane is used only if it explains at least this fraction of the ground candidates
+    min_inlier_fraction: float = 0.3
+    #: random seed of the RANSAC draws (a fixed seed makes replays reproducible)
+    seed: int = 0
 
 
 @dataclass
@@ -49,6 +93,21 @@ class ObstacleConfig:
     min_area_m2: float = 0.01
     #: obstacles farther than this (horizontal distance) are not reported
     max_distance_m: float = 12.0
+    #: morphology on the obstacle mask: opening removes isolated noisy pixels, closing fills holes
+    open_px: int = 3
+    close_px: int = 5
+    #: split an obstacle where neighbouring disparities jump by more than this fraction (two objects
+    #: overlapping in the image at different ranges); 8 % is ~0.3 m at 4 m, well above the face's own slant
+    split_disparity_ratio: float = 0.08
+    #: robust percentiles of the obstacle's 3-D points: distance = low percentile of the horizontal
+    #: distances, width from the low/high lateral percentiles, height from the high percentile
+    distance_percentile: float = 2.0
+    extent_percentile: float = 1.0
+    #: an obstacle needs this many pixels with valid depth whatever its area (noise blobs are smaller)
+    min_pixels: int = 40
+    #: the frame is "unsure" (the mower stops) if less than this fraction of the lower half of the
+    #: image has valid depth: a covered lens, a blinded or a broken camera
+    min_valid_fraction: float = 0.15
 
 
 @dataclass
@@ -76,6 +135,12 @@ class StopConfig:
     auto_resume: bool = False
     #: "mode" (MAV_CMD_DO_SET_MODE to HOLD) or "pause" (MAV_CMD_DO_PAUSE_CONTINUE)
     stop_command: str = "mode"
+    #: the stop (and resume) command is repeated at this rate until the controller's COMMAND_ACK
+    #: MAV_RESULT_ACCEPTED arrives (issue 3: 5 Hz)
+    command_retry_hz: float = 5.0
+    #: no frame for this long = the camera is lost: status "camera lost" and stop; 1 s is 10 frames
+    #: at the default 10 fps, so one slow frame does not trip it
+    camera_lost_after_ms: float = 1000.0
 
 
 @dataclass
@@ -93,6 +158,23 @@ class LinkConfig:
     max_distance_cm: int = 1200
     #: optional MAVLink 2 signing key file (32 bytes, raw or hex)
     signing_key_file: str = ""
+    #: HEARTBEAT rate (issue 3: 1 Hz)
+    heartbeat_rate_hz: float = 1.0
+    #: MOWER_PERCEPTION_STATUS rate, also when no frames arrive (issue 3: >= 2 Hz); 5 Hz puts two
+    #: copies inside the controller's 500 ms perception fail-safe window
+    status_rate_hz: float = 5.0
+    #: telemetry waiting for the port beyond this many messages is dropped oldest-first; 64 is ~4
+    #: frames of OBSTACLE_DISTANCE + DISTANCE_SENSOR + a dozen MOWER_OBSTACLE (older ones are stale)
+    telemetry_queue_messages: int = 64
+    #: a write to the port that does not finish in this long counts as back-pressure (telemetry is
+    #: dropped, a stop command is retried); 0.5 s is ~5 KB at 115200 baud
+    write_timeout_s: float = 0.5
+    #: reopen a lost or missing port after this back-off, doubling up to the cap (issue 3: 1 s cap)
+    reconnect_initial_backoff_s: float = 0.1
+    reconnect_max_backoff_s: float = 1.0
+    #: an OBSTACLE_DISTANCE sector with less valid depth than this fraction of its pixels is sent as
+    #: unknown (UINT16_MAX); 2 % keeps sectors whose lower image part sees the lawn
+    sector_min_valid_fraction: float = 0.02
 
 
 @dataclass

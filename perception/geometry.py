@@ -1,0 +1,127 @@
+"""Camera <-> ground geometry: depth from disparity, back-projection, the ground plane.
+
+Conventions (those of ``camera.mount_geometry``, shared with the synthetic renderer):
+
+* camera frame: x right, y down, z forward (the left rectified camera's optical centre);
+* the mount's ``pitch_deg`` is positive when the camera looks down, ``roll_deg`` positive when
+  the right side of the image is lower (clockwise seen from behind);
+* a ground plane is stored in the camera frame as an upward unit normal ``n`` and an offset
+  ``d`` so that a point's height above the ground is ``h = n . p + d`` (``d`` is the camera's
+  height above the plane);
+* on the ground plane, *forward* is the camera's optical axis projected onto the plane,
+  *right* is ``forward x up``; the bearing of a point is ``atan2(right, forward)`` (0 ahead,
+  positive to the right) and its horizontal distance is measured from the point under the
+  camera (the optical centre projected onto the plane).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from camera.frames import Calibration, Mount
+from camera.mount_geometry import camera_to_ground
+
+
+def depth_from_disparity(disparity_px: np.ndarray, fx: float, baseline_m: float) -> np.ndarray:
+    """Z-depth in metres (float32) from disparity in pixels; 0 where the disparity is not positive."""
+    d = np.asarray(disparity_px, dtype=np.float32)
+    out = np.zeros_like(d)
+    ok = d > 0
+    out[ok] = np.float32(fx * baseline_m) / d[ok]
+    return out
+
+
+def disparity_from_depth(depth_m: np.ndarray, fx: float, baseline_m: float) -> np.ndarray:
+    """Disparity in pixels (float32) from z-depth; 0 where the depth is unknown (0)."""
+    z = np.asarray(depth_m, dtype=np.float32)
+    out = np.zeros_like(z)
+    ok = z > 0
+    out[ok] = np.float32(fx * baseline_m) / z[ok]
+    return out
+
+
+@dataclass(frozen=True)
+class GroundPlane:
+    """A plane in the camera frame: height above it is ``normal . p + offset_m``."""
+
+    normal: np.ndarray  # (3,) unit, pointing up (away from the ground), camera frame
+    offset_m: float  # the camera's height above the plane
+
+    @staticmethod
+    def from_mount(mount: Mount) -> GroundPlane:
+        n = camera_to_ground(mount).T @ np.array([0.0, 0.0, 1.0])  # ground Z (up) in the camera frame
+        return GroundPlane(n / np.linalg.norm(n), float(mount.height_m))
+
+    @staticmethod
+    def from_points(points: np.ndarray) -> GroundPlane:
+        """Least-squares plane through ``points`` (N, 3), normal oriented towards the camera (up)."""
+        centroid = points.mean(axis=0)
+        _, _, vt = np.linalg.svd(points - centroid, full_matrices=False)
+        n = vt[2]
+        d = -float(n @ centroid)
+        if d < 0:  # the camera is above the ground: its height must be positive
+            n, d = -n, -d
+        return GroundPlane(n, d)
+
+    def height(self, points: np.ndarray) -> np.ndarray:
+        """Height above the plane of points (..., 3)."""
+        return points @ self.normal + self.offset_m
+
+    def tilt_to_deg(self, other: GroundPlane) -> float:
+        """Angle between the two planes' normals in degrees."""
+        c = float(np.clip(self.normal @ other.normal, -1.0, 1.0))
+        return math.degrees(math.acos(c))
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(forward, right) unit vectors on the plane, camera frame."""
+        n = self.normal
+        z = np.array([0.0, 0.0, 1.0])
+        fwd = z - (z @ n) * n
+        fwd /= np.linalg.norm(fwd)
+        right = np.cross(fwd, n)
+        return fwd, right
+
+    def ground_coordinates(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(forward_m, right_m, height_m) of points (..., 3) relative to the point under the camera."""
+        fwd, right = self.axes()
+        # the point under the camera is -offset * n, which has no forward or right component
+        return points @ fwd, points @ right, self.height(points)
+
+    def pitch_roll_deg(self) -> tuple[float, float]:
+        """The mount (pitch, roll) this plane corresponds to (inverse of ``from_mount``)."""
+        nx, ny, nz = (float(v) for v in self.normal)
+        # n = Rz(roll)^T Rx(pitch)^T (0,-1,0) = (-sin r cos p, -cos r cos p, -sin p)
+        pitch = math.degrees(math.asin(max(-1.0, min(1.0, -nz))))
+        roll = math.degrees(math.atan2(-nx, -ny))
+        return pitch, roll
+
+
+def rays(calib: Calibration) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel normalized ray components ((u - cx) / fx, (v - cy) / fy) as float32 (H, W) grids."""
+    u = (np.arange(calib.width, dtype=np.float32) - np.float32(calib.cx)) / np.float32(calib.fx)
+    v = (np.arange(calib.height, dtype=np.float32) - np.float32(calib.cy)) / np.float32(calib.fy)
+    return np.broadcast_to(u[None, :], (calib.height, calib.width)), np.broadcast_to(
+        v[:, None], (calib.height, calib.width)
+    )
+
+
+def back_project(depth_m: np.ndarray, calib: Calibration) -> np.ndarray:
+    """(H, W, 3) float32 camera-frame points from a z-depth map (0 depth gives the origin)."""
+    ru, rv = rays(calib)
+    z = depth_m.astype(np.float32, copy=False)
+    return np.stack([ru * z, rv * z, z], axis=-1)
+
+
+def back_project_pixels(u: np.ndarray, v: np.ndarray, z: np.ndarray, calib: Calibration) -> np.ndarray:
+    """(N, 3) camera-frame points of pixel coordinates ``u, v`` at z-depth ``z``."""
+    x = (np.asarray(u, dtype=np.float64) - calib.cx) / calib.fx * z
+    y = (np.asarray(v, dtype=np.float64) - calib.cy) / calib.fy * z
+    return np.stack([x, y, np.asarray(z, dtype=np.float64)], axis=-1)
+
+
+def bearing_deg(forward_m: np.ndarray | float, right_m: np.ndarray | float) -> np.ndarray:
+    """0 straight ahead, positive to the right."""
+    return np.degrees(np.arctan2(right_m, forward_m))

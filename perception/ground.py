@@ -1,0 +1,106 @@
+"""Stage 2: the ground plane, refined per frame with the mount as the prior.
+
+The paper removes the ground by the height above it, ``h = h_c - y`` for a level camera.  Here
+the height is taken against a plane in the camera frame (``perception.geometry.GroundPlane``),
+which covers the mount's pitch and roll; and since a real mount is never exact and a lawn is
+not flat, the plane is re-fitted in every frame: RANSAC on the points near the prior plane,
+then least squares on the inliers, accepted only while it stays within ``max_tilt_deg`` and
+``max_offset_m`` of the prior (so a large obstacle can never *become* the ground).
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from camera.frames import Calibration
+from mowerd.config import GroundConfig
+from perception.geometry import GroundPlane
+
+log = logging.getLogger(__name__)
+
+#: sampling stride (pixels) of the candidate grid; the ground is smooth, every 4th pixel is plenty
+_STRIDE_PX = 4
+#: the RANSAC inlier tolerance grows with range by this many metres per metre (depth noise)
+_TOL_PER_M = 0.003
+
+
+@dataclass
+class GroundFit:
+    plane: GroundPlane
+    #: True when the per-frame fit replaced the prior
+    refined: bool
+    #: fraction of the ground candidates within tolerance of the plane
+    inlier_fraction: float
+    candidates: int
+
+
+class GroundEstimator:
+    def __init__(self, config: GroundConfig, calib: Calibration) -> None:
+        self.config = config
+        self.calib = calib
+        self.prior = GroundPlane.from_mount(calib.mount)
+        self._rng = np.random.default_rng(config.seed)
+
+    def _within_bounds(self, plane: GroundPlane) -> bool:
+        return (
+            plane.tilt_to_deg(self.prior) <= self.config.max_tilt_deg
+            and abs(plane.offset_m - self.prior.offset_m) <= self.config.max_offset_m
+        )
+
+    def candidates(self, points: np.ndarray, valid: np.ndarray) -> np.ndarray:
+        """(N, 3) float64 points that may be ground: valid, ahead, within range and near the prior."""
+        s = _STRIDE_PX
+        p = points[::s, ::s][valid[::s, ::s]].astype(np.float64)
+        if p.size == 0:
+            return p.reshape(0, 3)
+        fwd, right, h = self.prior.ground_coordinates(p)
+        dist = np.hypot(fwd, right)
+        # how far the true ground may be from the prior at this range, given the bounds
+        slack = self.config.max_offset_m + dist * math.tan(math.radians(self.config.max_tilt_deg))
+        keep = (fwd > 0) & (dist < self.config.fit_range_m) & (np.abs(h) < slack)
+        return p[keep]
+
+    def estimate(self, points: np.ndarray, valid: np.ndarray) -> GroundFit:
+        """The ground plane of this frame from camera-frame points (H, W, 3) and their validity."""
+        prior = self.prior
+        if not self.config.refine:
+            return GroundFit(prior, False, 0.0, 0)
+        cand = self.candidates(points, valid)
+        n = len(cand)
+        if n < 30:
+            return GroundFit(prior, False, 0.0, n)
+        if n > self.config.ransac_samples:
+            cand = cand[self._rng.choice(n, self.config.ransac_samples, replace=False)]
+        tol = self.config.inlier_tol_m + _TOL_PER_M * cand[:, 2]
+        best, best_count = prior, int((np.abs(prior.height(cand)) < tol).sum())
+        for _ in range(self.config.ransac_iterations):
+            tri = cand[self._rng.choice(len(cand), 3, replace=False)]
+            normal = np.cross(tri[1] - tri[0], tri[2] - tri[0])
+            norm = float(np.linalg.norm(normal))
+            if norm < 1e-9:
+                continue
+            normal /= norm
+            d = -float(normal @ tri[0])
+            if d < 0:
+                normal, d = -normal, -d
+            plane = GroundPlane(normal, d)
+            if not self._within_bounds(plane):
+                continue
+            count = int((np.abs(plane.height(cand)) < tol).sum())
+            if count > best_count:
+                best, best_count = plane, count
+        inliers = cand[np.abs(best.height(cand)) < tol]
+        if len(inliers) < 30:
+            return GroundFit(prior, False, 0.0, len(cand))
+        refined = GroundPlane.from_points(inliers)
+        if not self._within_bounds(refined):
+            refined = best
+        frac = float((np.abs(refined.height(cand)) < tol).mean())
+        if frac < self.config.min_inlier_fraction:
+            log.debug("ground fit rejected: %.0f %% inliers", 100 * frac)
+            return GroundFit(prior, False, frac, len(cand))
+        return GroundFit(refined, True, frac, len(cand))

@@ -1,0 +1,141 @@
+"""The perception pipeline: a list of named stages over one per-frame context.
+
+``Perception(config, calibration).process(frame) -> FrameResult``.  Each stage reads what the
+earlier ones left in the ``FrameContext`` and adds its own part (extract -> compute -> emit);
+the time of every stage is recorded in ``FrameResult.stage_ms`` under its name.  A later stage
+(pedestrians, tracking, stop logic) is added with ``insert_stage``::
+
+    perception.insert_stage("pedestrians", detect, after="obstacles")
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from camera.frames import Calibration, Mount, StereoFrame
+from mowerd.config import Config
+from mowerd.errors import ConfigError
+from perception.depth import DepthMap, StereoDepth
+from perception.geometry import GroundPlane, back_project
+from perception.ground import GroundEstimator, GroundFit
+from perception.obstacles import ObstacleExtractor
+from perception.result import FrameResult, Obstacle
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class FrameContext:
+    """Everything the stages know about one frame; each stage fills its fields."""
+
+    frame: StereoFrame
+    left_gray: np.ndarray
+    right_gray: np.ndarray | None
+    depth: DepthMap | None = None
+    points: np.ndarray | None = None  # (H, W, 3) camera-frame points
+    ground: GroundFit | None = None
+    obstacles: list[Obstacle] = field(default_factory=list)
+    confident: bool = True
+    stop: bool = False
+    stage_ms: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def plane(self) -> GroundPlane:
+        assert self.ground is not None, "the ground stage has not run"
+        return self.ground.plane
+
+
+Stage = Callable[[FrameContext], None]
+
+
+def effective_calibration(config: Config, calib: Calibration) -> Calibration:
+    """The calibration with the config's mount overrides (``camera.mount_*``) applied."""
+    cam = config.camera
+    if cam.mount_height_m is None and cam.mount_pitch_deg is None and cam.mount_roll_deg is None:
+        return calib
+    m = calib.mount
+    return calib.with_mount(
+        Mount(
+            m.height_m if cam.mount_height_m is None else cam.mount_height_m,
+            m.pitch_deg if cam.mount_pitch_deg is None else cam.mount_pitch_deg,
+            m.roll_deg if cam.mount_roll_deg is None else cam.mount_roll_deg,
+        )
+    )
+
+
+class Perception:
+    def __init__(self, config: Config, calibration: Calibration) -> None:
+        self.config = config
+        self.calibration = effective_calibration(config, calibration)
+        self.stereo = StereoDepth(config.depth, self.calibration)
+        self.ground_estimator = GroundEstimator(config.ground, self.calibration)
+        self.extractor = ObstacleExtractor(config.obstacles, config.ground, config.depth, self.calibration)
+        self.stages: list[tuple[str, Stage]] = [
+            ("depth", self.stage_depth),
+            ("ground", self.stage_ground),
+            ("obstacles", self.stage_obstacles),
+        ]
+
+    # -- composition -------------------------------------------------------------------------
+    def insert_stage(self, name: str, stage: Stage, after: str | None = None) -> None:
+        """Add a stage after the named one (at the end when ``after`` is None)."""
+        if after is None:
+            self.stages.append((name, stage))
+            return
+        for i, (n, _) in enumerate(self.stages):
+            if n == after:
+                self.stages.insert(i + 1, (name, stage))
+                return
+        raise ValueError(f"no stage named {after!r}")
+
+    # -- the stages --------------------------------------------------------------------------
+    def stage_depth(self, ctx: FrameContext) -> None:
+        f = ctx.frame
+        if f.depth_m is not None:
+            ctx.depth = self.stereo.from_device_depth(f.depth_m)
+        elif ctx.right_gray is not None:
+            ctx.depth = self.stereo.compute(ctx.left_gray, ctx.right_gray)
+        else:
+            raise ConfigError(f"frame {f.index}: neither a right image nor on-device depth")
+        ctx.points = back_project(ctx.depth.depth_m, self.calibration)
+        # safety: a covered lens or a blinded camera gives (almost) no depth where the ground should be
+        lower = ctx.depth.valid[ctx.depth.valid.shape[0] // 2 :]
+        frac = float(lower.mean()) if lower.size else 0.0
+        if frac < self.config.obstacles.min_valid_fraction:
+            log.debug("frame %d: only %.0f %% valid depth in the lower half", f.index, 100 * frac)
+            ctx.confident = False
+
+    def stage_ground(self, ctx: FrameContext) -> None:
+        assert ctx.depth is not None and ctx.points is not None
+        ctx.ground = self.ground_estimator.estimate(ctx.points, ctx.depth.valid)
+
+    def stage_obstacles(self, ctx: FrameContext) -> None:
+        assert ctx.depth is not None and ctx.points is not None
+        # the face refinement aligns the host pair; on-device depth has no right image here
+        right = ctx.right_gray if ctx.frame.depth_m is None else None
+        ctx.obstacles = self.extractor.extract(ctx.depth, ctx.points, ctx.plane, ctx.left_gray, right)
+
+    # -- per frame ---------------------------------------------------------------------------
+    def process(self, frame: StereoFrame) -> FrameResult:
+        t0 = time.perf_counter()
+        ctx = FrameContext(frame, frame.left_gray, frame.right_gray)
+        for name, stage in self.stages:
+            ts = time.perf_counter()
+            stage(ctx)
+            ctx.stage_ms[name] = (time.perf_counter() - ts) * 1e3
+        assert ctx.depth is not None
+        return FrameResult(
+            frame=frame.index,
+            timestamp_ns=frame.timestamp_ns,
+            obstacles=ctx.obstacles,
+            stop=ctx.stop,
+            latency_ms=(time.perf_counter() - t0) * 1e3,
+            stage_ms=ctx.stage_ms,
+            depth_m=ctx.depth.depth_m,
+            confident=ctx.confident,
+        )
