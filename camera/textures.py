@@ -1,0 +1,261 @@
+"""Real textures for the synthetic scenes, mip-mapped and sampled in world metres.
+
+Textures are photographs shipped with scikit-image (``skimage.data.grass``,
+``brick``, ``gravel``, ``astronaut`` ...), tinted, stored as float32 BGR in
+[0, 1] with a mip pyramid.  The renderer looks them up at world coordinates,
+so the left and right views see the same surface pattern (what stereo needs),
+and picks the mip level from each sample's footprint so distant grass does
+not alias into view-dependent noise.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+
+#: BGR -> gray weights, the same as cv2.COLOR_BGR2GRAY
+GRAY_WEIGHTS_BGR = np.array([0.114, 0.587, 0.299], dtype=np.float32)
+
+
+@dataclass(eq=False)
+class Texture:
+    """A tileable (or stretched) image: float32 BGR in [0, 1], optional alpha.
+
+    ``tile_m`` is the world size of one repeat of the image (tiled textures
+    on the ground and on boxes); billboards stretch the image over their
+    face instead and ignore it.
+    """
+
+    bgr: np.ndarray
+    tile_m: float = 0.5
+    alpha: np.ndarray | None = None
+    name: str = "custom"
+    _pyramids: dict[bool, list[np.ndarray]] = field(default_factory=dict, repr=False)
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in texels."""
+        return int(self.bgr.shape[1]), int(self.bgr.shape[0])
+
+    def pyramid(self, color: bool) -> list[np.ndarray]:
+        """Mip levels, each (H, W, C) float32 with C = 3 (BGR) or 1 (gray)."""
+        if color not in self._pyramids:
+            base = self.bgr if color else (self.bgr @ GRAY_WEIGHTS_BGR)[..., None]
+            levels = [np.ascontiguousarray(base, dtype=np.float32)]
+            while min(levels[-1].shape[:2]) > 4:
+                down = cv2.pyrDown(levels[-1])
+                levels.append(down if down.ndim == 3 else down[..., None])
+            self._pyramids[color] = levels
+        return self._pyramids[color]
+
+    def sample(
+        self, u: np.ndarray, v: np.ndarray, footprint_texels: np.ndarray, color: bool, wrap: bool = True
+    ) -> np.ndarray:
+        """Bilinear lookup at level-0 texel coordinates (u right, v down) -> (N, C) float32.
+
+        ``footprint_texels`` is the size of one sample on the texture (level-0
+        texels); the mip level is log2 of it.  ``wrap`` tiles the texture,
+        otherwise coordinates are clamped to the edge.
+        """
+        levels = self.pyramid(color)
+        channels = levels[0].shape[2]
+        out = np.empty((u.shape[0], channels), dtype=np.float32)
+        lev = np.clip(np.log2(np.maximum(footprint_texels, 1.0)) + 0.5, 0, len(levels) - 1).astype(np.int32)
+        for k in np.unique(lev):
+            sel = np.nonzero(lev == k)[0]
+            img = levels[int(k)]
+            scale = 0.5**k
+            out[sel] = _bilinear(img, u[sel] * scale - 0.5 * (1 - scale), v[sel] * scale - 0.5 * (1 - scale), wrap)
+        return out
+
+    def alpha_at(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Nearest-texel alpha (True = opaque) at level-0 texel coordinates, clamped."""
+        if self.alpha is None:
+            return np.ones(u.shape, dtype=bool)
+        h, w = self.alpha.shape
+        iu = np.clip(u.astype(np.int64), 0, w - 1)
+        iv = np.clip(v.astype(np.int64), 0, h - 1)
+        return self.alpha[iv, iu]
+
+
+def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool) -> np.ndarray:
+    h, w = img.shape[:2]
+    u0f = np.floor(u)
+    v0f = np.floor(v)
+    fu = (u - u0f).astype(np.float32)[:, None]
+    fv = (v - v0f).astype(np.float32)[:, None]
+    u0 = u0f.astype(np.int64)
+    v0 = v0f.astype(np.int64)
+    if wrap:
+        u0 %= w
+        v0 %= h
+        u1 = (u0 + 1) % w
+        v1 = (v0 + 1) % h
+    else:
+        u1 = np.clip(u0 + 1, 0, w - 1)
+        v1 = np.clip(v0 + 1, 0, h - 1)
+        u0 = np.clip(u0, 0, w - 1)
+        v0 = np.clip(v0, 0, h - 1)
+    top = img[v0, u0] * (1 - fu) + img[v0, u1] * fu
+    bot = img[v1, u0] * (1 - fu) + img[v1, u1] * fu
+    return top * (1 - fv) + bot * fv  # type: ignore[no-any-return]
+
+
+def from_array(image: np.ndarray, tile_m: float = 0.5, name: str = "custom") -> Texture:
+    """A texture from an 8-bit image: gray (H, W), BGR (H, W, 3) or BGRA (H, W, 4) with alpha cut-out."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        raise ValueError(f"texture '{name}': expected uint8 image, got {img.dtype}")
+    alpha = None
+    if img.ndim == 2:
+        bgr = np.repeat(img[..., None], 3, axis=2)
+    elif img.ndim == 3 and img.shape[2] in (3, 4):
+        bgr = img[..., :3]
+        if img.shape[2] == 4:
+            alpha = img[..., 3] >= 128
+    else:
+        raise ValueError(f"texture '{name}': expected (H, W), (H, W, 3) or (H, W, 4), got {img.shape}")
+    return Texture(bgr.astype(np.float32) / 255.0, tile_m=tile_m, alpha=alpha, name=name)
+
+
+def _tinted(gray: np.ndarray, tint_bgr: tuple[float, float, float], contrast: float, mean: float) -> np.ndarray:
+    """Normalize a gray photo to the given mean and contrast, then colour it."""
+    g = gray.astype(np.float32) / 255.0
+    g = (g - g.mean()) / max(float(g.std()), 1e-6)
+    g = np.clip(mean + contrast * g, 0.0, 1.0)
+    tint = np.array(tint_bgr, dtype=np.float32)
+    return np.clip(g[..., None] * tint[None, None, :], 0.0, 1.0)
+
+
+def _seamless(img: np.ndarray) -> np.ndarray:
+    """Mirror-tile a photo 2x2 so it repeats without seams (the repeat doubles: tile_m covers the 2x2)."""
+    top = np.concatenate([img, img[:, ::-1]], axis=1)
+    return np.ascontiguousarray(np.concatenate([top, top[::-1]], axis=0))
+
+
+def _skimage(name: str) -> np.ndarray:
+    import skimage.data
+
+    img: np.ndarray = getattr(skimage.data, name)()
+    return img
+
+
+def _grass() -> Texture:
+    # skimage grass photo: blades ~8 px wide -> 512 px ~ 0.5 m of lawn (blades ~ 8 mm), mirrored 2x2
+    return Texture(_seamless(_tinted(_skimage("grass"), (0.45, 1.0, 0.62), 0.16, 0.5)), tile_m=1.0, name="grass")
+
+
+def _dry_grass() -> Texture:
+    return Texture(_seamless(_tinted(_skimage("grass"), (0.45, 0.85, 0.95), 0.14, 0.5)), tile_m=1.0, name="dry_grass")
+
+
+def _brick() -> Texture:
+    # bricks ~ 40 px tall in the photo -> 512 px ~ 0.6 m (a 7 cm brick course)
+    return Texture(_seamless(_tinted(_skimage("brick"), (0.55, 0.62, 1.0), 0.18, 0.5)), tile_m=1.2, name="brick")
+
+
+def _gravel() -> Texture:
+    return Texture(_seamless(_tinted(_skimage("gravel"), (0.9, 0.95, 1.0), 0.18, 0.5)), tile_m=0.6, name="gravel")
+
+
+def _stone() -> Texture:
+    return Texture(_seamless(_tinted(_skimage("gravel"), (0.92, 0.92, 0.95), 0.12, 0.45)), tile_m=0.3, name="stone")
+
+
+def _cardboard() -> Texture:
+    # corrugated-cardboard look: weak fibre texture (gravel, low contrast) in a brown tint
+    return Texture(_seamless(_tinted(_skimage("gravel"), (0.45, 0.65, 0.85), 0.07, 0.62)), tile_m=1.6, name="cardboard")
+
+
+def _plastic() -> Texture:
+    # a grey plastic trash can: very weak texture (a hard case for stereo)
+    return Texture(_seamless(_tinted(_skimage("camera"), (0.55, 0.58, 0.55), 0.05, 0.5)), tile_m=3.0, name="plastic")
+
+
+def _astronaut() -> Texture:
+    rgb = _skimage("astronaut")
+    return from_array(np.ascontiguousarray(rgb[..., ::-1]), name="astronaut")
+
+
+def person_texture(height_px: int = 360) -> Texture:
+    """A standing-person cut-out (BGRA): a head, torso, arms and legs silhouette filled with
+    the ``astronaut`` photograph (a real person's clothes and face) for billboards."""
+    w_px = height_px * 2 // 5
+    rgb = _skimage("astronaut")
+    photo = cv2.resize(np.ascontiguousarray(rgb[:, 64:448, ::-1]), (w_px, height_px), interpolation=cv2.INTER_AREA)
+    mask = np.zeros((height_px, w_px), np.uint8)
+    cxp = w_px // 2
+    u = height_px / 100.0  # one percent of the body height
+    cv2.ellipse(mask, (cxp, int(7 * u)), (int(5.5 * u), int(7 * u)), 0, 0, 360, 255, -1)  # head
+    cv2.rectangle(mask, (cxp - int(3 * u), int(13 * u)), (cxp + int(3 * u), int(17 * u)), 255, -1)  # neck
+    torso = np.array(
+        [[cxp - 11 * u, 17 * u], [cxp + 11 * u, 17 * u], [cxp + 9 * u, 52 * u], [cxp - 9 * u, 52 * u]], np.int32
+    )
+    cv2.fillPoly(mask, [torso], 255)
+    for side in (-1, 1):  # arms and legs
+        arm = np.array(
+            [[cxp + side * 10 * u, 18 * u], [cxp + side * 15 * u, 20 * u], [cxp + side * 17 * u, 50 * u],
+             [cxp + side * 12 * u, 50 * u]],
+            np.int32,
+        )
+        cv2.fillPoly(mask, [arm], 255)
+        leg = np.array(
+            [[cxp + side * 1 * u, 50 * u], [cxp + side * 9 * u, 50 * u], [cxp + side * 8 * u, 99 * u],
+             [cxp + side * 2 * u, 99 * u]],
+            np.int32,
+        )
+        cv2.fillPoly(mask, [leg], 255)
+    bgra = np.dstack([photo, mask])
+    return from_array(bgra, name="person")
+
+
+#: name -> factory; textures are built once per process
+TEXTURES: dict[str, Callable[[], Texture]] = {
+    "grass": _grass,
+    "dry_grass": _dry_grass,
+    "brick": _brick,
+    "gravel": _gravel,
+    "stone": _stone,
+    "cardboard": _cardboard,
+    "plastic": _plastic,
+    "astronaut": _astronaut,
+    "person": person_texture,
+}
+
+
+@functools.cache
+def get_texture(name: str) -> Texture:
+    try:
+        factory = TEXTURES[name]
+    except KeyError:
+        raise ValueError(f"unknown texture '{name}' (known: {', '.join(sorted(TEXTURES))})") from None
+    return factory()
+
+
+def resolve(texture: str | np.ndarray | Texture, tile_m: float | None = None) -> Texture:
+    """A Texture from a registered name, an 8-bit image array or a Texture."""
+    if isinstance(texture, Texture):
+        return texture
+    if isinstance(texture, str):
+        return get_texture(texture)
+    return _cached_array_texture(texture, 0.5 if tile_m is None else tile_m)
+
+
+_ARRAY_CACHE: dict[int, tuple[np.ndarray, Texture]] = {}
+
+
+def _cached_array_texture(image: np.ndarray, tile_m: float) -> Texture:
+    key = id(image)
+    hit = _ARRAY_CACHE.get(key)
+    if hit is not None and hit[0] is image and math.isclose(hit[1].tile_m, tile_m):
+        return hit[1]
+    tex = from_array(image, tile_m=tile_m)
+    if len(_ARRAY_CACHE) > 64:
+        _ARRAY_CACHE.clear()
+    _ARRAY_CACHE[key] = (image, tex)
+    return tex
