@@ -1,0 +1,196 @@
+"""A MAVLink connection over a ``Link``: a writer thread, a reader thread, reopening with back-off.
+
+The reader thread owns the port: it opens it (retrying with a back-off that
+doubles up to a cap, 1 s by default), reads and parses what the controller
+sends, and closes it when it is lost.  The writer thread empties the
+``OutboundQueue`` (priority lane first) while the port is open.  Neither ever
+blocks the caller: :meth:`send` and :meth:`send_priority` only enqueue.
+
+On every (re)connection queued telemetry is discarded (it is stale) and
+``on_connect`` is called, so the owner can send a fresh status at once.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+from firmware_bridge.link import Link
+from firmware_bridge.writer import PRIORITY, OutboundQueue, Outgoing
+from mowerd.errors import LinkError, LinkLostError
+from protocol.codec import Codec
+
+log = logging.getLogger(__name__)
+
+#: how long the reader waits for bytes before looking at its flags again
+_READ_POLL_S = 0.05
+
+
+@dataclass
+class LinkStats:
+    connects: int = 0
+    losses: int = 0
+    open_failures: int = 0
+    sent_messages: int = 0
+    sent_bytes: int = 0
+    write_timeouts: int = 0
+
+
+class Connection:
+    def __init__(
+        self,
+        link: Link,
+        codec: Codec,
+        *,
+        telemetry_queue_messages: int = 64,
+        initial_backoff_s: float = 0.1,
+        max_backoff_s: float = 1.0,
+        on_connect: Callable[[], None] | None = None,
+        on_message: Callable[[Any], None] | None = None,
+    ) -> None:
+        self.link = link
+        self.codec = codec
+        self.queue = OutboundQueue(telemetry_queue_messages)
+        self.initial_backoff_s = initial_backoff_s
+        self.max_backoff_s = max_backoff_s
+        self.on_connect = on_connect
+        self.on_message = on_message
+        self.stats = LinkStats()
+        self._connected = threading.Event()
+        self._lost = threading.Event()
+        self._closing = threading.Event()
+        self._flush_deadline = 0.0
+        self._threads: list[threading.Thread] = []
+
+    # ------------------------------------------------------------------ API
+
+    def start(self) -> Connection:
+        for target, name in ((self._read_loop, "link-reader"), (self._write_loop, "link-writer")):
+            t = threading.Thread(target=target, name=f"{name}:{self.link.name}", daemon=True)
+            t.start()
+            self._threads.append(t)
+        return self
+
+    def send(self, msg: Any) -> None:
+        """Queue a telemetry message (may be dropped oldest-first under back-pressure)."""
+        self.queue.put_telemetry(self.codec.pack(msg))
+
+    def send_priority(self, key: str, msg: Any) -> None:
+        """Queue a message ahead of all telemetry; never dropped (a newer one with the same key replaces it)."""
+        self.queue.put_priority(key, self.codec.pack(msg))
+
+    @property
+    def connected(self) -> bool:
+        return self._connected.is_set()
+
+    def wait_connected(self, timeout_s: float) -> bool:
+        return self._connected.wait(timeout_s)
+
+    def close(self, flush_timeout_s: float = 0.5) -> None:
+        """Send what is in the priority lane (for at most ``flush_timeout_s``), then close the port."""
+        self._flush_deadline = time.monotonic() + flush_timeout_s
+        self._closing.set()
+        for t in self._threads:
+            t.join(timeout=flush_timeout_s + 1.0)
+        self._threads.clear()
+        self.link.close()
+        self._connected.clear()
+
+    def __enter__(self) -> Connection:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    # ------------------------------------------------------------------ threads
+
+    def _mark_lost(self, exc: BaseException) -> None:
+        if self._connected.is_set():
+            self._connected.clear()
+            self.stats.losses += 1
+            log.warning("%s; reopening (back-off up to %.1f s)", exc, self.max_backoff_s)
+        self._lost.set()
+
+    def _open(self, backoff_s: float, failures: int) -> float:
+        """Try to open the port; returns the next back-off."""
+        try:
+            self.link.open()
+        except LinkError as exc:
+            self.stats.open_failures += 1
+            if failures == 0:
+                log.warning("%s; retrying every %.1f s at most", exc, self.max_backoff_s)
+            else:
+                log.debug("%s (attempt %d)", exc, failures + 1)
+            self._closing.wait(backoff_s)
+            return min(backoff_s * 2.0, self.max_backoff_s)
+        self._lost.clear()
+        dropped = self.queue.clear_telemetry()
+        self.stats.connects += 1
+        log.info("link %s open%s", self.link.name, f" ({dropped} stale telemetry dropped)" if dropped else "")
+        self._connected.set()
+        if self.on_connect is not None:
+            try:
+                self.on_connect()
+            except Exception:
+                log.exception("on_connect hook failed")
+        return self.initial_backoff_s
+
+    def _read_loop(self) -> None:
+        backoff = self.initial_backoff_s
+        failures = 0
+        while not self._closing.is_set():
+            if self._lost.is_set() and self.link.is_open:
+                self.link.close()
+            if not self.link.is_open:
+                next_backoff = self._open(backoff, failures)
+                failures = 0 if self.link.is_open else failures + 1
+                backoff = next_backoff
+                continue
+            try:
+                data = self.link.read(_READ_POLL_S)
+            except LinkLostError as exc:
+                self._mark_lost(exc)
+                self.link.close()
+                continue
+            if not data:
+                continue
+            for msg in self.codec.parse(data):
+                if self.on_message is not None:
+                    try:
+                        self.on_message(msg)
+                    except Exception:
+                        log.exception("on_message hook failed on %s", msg.get_type())
+
+    def _write_loop(self) -> None:
+        while True:
+            if self._closing.is_set():
+                if time.monotonic() > self._flush_deadline or self.queue.pending()[0] == 0:
+                    return
+            if not self._connected.wait(0.05):
+                continue
+            item = self.queue.get(0.05)
+            if item is None:
+                continue
+            if self._closing.is_set() and item.lane != PRIORITY:
+                continue
+            self._write(item)
+
+    def _write(self, item: Outgoing) -> None:
+        try:
+            self.link.write(item.data)
+        except TimeoutError:
+            self.stats.write_timeouts += 1
+            if item.lane == PRIORITY:
+                self.queue.requeue_priority(item)
+            return
+        except LinkLostError as exc:
+            if item.lane == PRIORITY:
+                self.queue.requeue_priority(item)
+            self._mark_lost(exc)
+            return
+        self.stats.sent_messages += 1
+        self.stats.sent_bytes += len(item.data)
