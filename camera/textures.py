@@ -46,7 +46,7 @@ class Texture:
         """Mip levels, each (H, W, C) float32 with C = 3 (BGR) or 1 (gray)."""
         if color not in self._pyramids:
             base = self.bgr if color else (self.bgr @ GRAY_WEIGHTS_BGR)[..., None]
-            levels = [np.ascontiguousarray(base, dtype=np.float32)]
+            levels: list[np.ndarray] = [np.ascontiguousarray(base, dtype=np.float32)]
             while min(levels[-1].shape[:2]) > 4:
                 down = cv2.pyrDown(levels[-1])
                 levels.append(down if down.ndim == 3 else down[..., None])

@@ -1,0 +1,135 @@
+"""Writing a recording folder (the format is read by ``camera.replay``).
+
+Layout::
+
+    DIR/calibration.json      see camera.calibration
+    DIR/left/000000.png       8-bit gray or BGR, lossless
+    DIR/right/000000.png
+    DIR/color/000000.png      optional: the colour camera's frame, when the source has one
+    DIR/frames.csv            index,timestamp_ns - one row per frame
+
+Each frame's row is appended to ``frames.csv`` (and flushed) only after both
+PNGs are completely on disk, so a writer stopped at any moment (disk full,
+power cut, Ctrl-C) leaves a readable recording of the frames before.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from pathlib import Path
+from types import TracebackType
+from typing import IO
+
+import cv2
+import numpy as np
+
+from camera.calibration import CALIBRATION_FILE, save_calibration
+from camera.frames import Calibration, StereoFrame
+from mowerd.errors import RecordingError
+
+log = logging.getLogger(__name__)
+
+FRAMES_CSV = "frames.csv"
+FRAMES_CSV_HEADER = "index,timestamp_ns"
+#: file names are the frame number, zero-padded to this many digits
+NAME_DIGITS = 6
+#: the timestamp spacing of a recording without frames.csv (the contract: 100 ms)
+DEFAULT_FRAME_INTERVAL_NS = 100_000_000
+#: zlib level for the PNGs: 1 is ~3x faster than the default 3 for ~10 % more bytes (recording runs live)
+PNG_COMPRESSION = 1
+
+
+def frame_name(index: int) -> str:
+    return f"{index:0{NAME_DIGITS}d}.png"
+
+
+class RecordingWriter:
+    """Write frames into a new (or empty) folder in the recording format."""
+
+    def __init__(self, out_dir: str | os.PathLike[str], calibration: Calibration, fsync: bool = False) -> None:
+        self.root = Path(out_dir)
+        self.calibration = calibration
+        self.fsync = fsync
+        self.count = 0
+        if self.root.exists():
+            if not self.root.is_dir():
+                raise RecordingError(f"{self.root}: exists and is not a folder")
+            if any(self.root.iterdir()):
+                raise RecordingError(f"{self.root}: folder is not empty (refusing to overwrite a recording)")
+        try:
+            for sub in ("left", "right"):
+                (self.root / sub).mkdir(parents=True, exist_ok=True)
+            save_calibration(calibration, self.root / CALIBRATION_FILE)
+            self._csv: IO[str] | None = open(self.root / FRAMES_CSV, "w", encoding="ascii")
+            self._csv.write(FRAMES_CSV_HEADER + "\n")
+            self._csv.flush()
+        except OSError as exc:
+            raise RecordingError(f"{self.root}: cannot create the recording ({exc.strerror or exc})") from exc
+
+    def _check(self, name: str, img: np.ndarray) -> None:
+        if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+            raise RecordingError(f"{name}: image must be 8-bit gray or BGR, got {img.dtype} {img.shape}")
+        h, w = img.shape[:2]
+        if (w, h) != self.calibration.image_size and not name.startswith("color"):
+            raise RecordingError(
+                f"{name}: image size {w}x{h} differs from the calibration's image_size "
+                f"{self.calibration.width}x{self.calibration.height}"
+            )
+
+    def _write_png(self, rel: str, img: np.ndarray) -> None:
+        path = self.root / rel
+        tmp = path.with_name(path.stem + ".tmp.png")
+        try:
+            ok, buf = cv2.imencode(".png", img, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+            if not ok:
+                raise RecordingError(f"{path}: PNG encoding failed")
+            with open(tmp, "wb") as fh:
+                fh.write(buf.tobytes())
+                if self.fsync:
+                    fh.flush()
+                    os.fsync(fh.fileno())
+            os.replace(tmp, path)
+        except OSError as exc:
+            raise RecordingError(f"{path}: cannot write ({exc.strerror or exc})") from exc
+
+    def write(self, frame: StereoFrame) -> str:
+        """Append one frame; returns its file name.  Needs both views (``frame.right``)."""
+        if self._csv is None:
+            raise RecordingError(f"{self.root}: recording is closed")
+        if frame.right is None:
+            raise RecordingError(f"{self.root}: frame {frame.index} has no right image (depth-only frames cannot be recorded)")
+        name = frame_name(self.count)
+        self._check(f"left/{name}", frame.left)
+        self._check(f"right/{name}", frame.right)
+        self._write_png(f"left/{name}", frame.left)
+        self._write_png(f"right/{name}", frame.right)
+        if frame.color is not None:
+            (self.root / "color").mkdir(exist_ok=True)
+            self._check(f"color/{name}", frame.color)
+            self._write_png(f"color/{name}", frame.color)
+        try:
+            self._csv.write(f"{self.count},{int(frame.timestamp_ns)}\n")
+            self._csv.flush()
+            if self.fsync:
+                os.fsync(self._csv.fileno())
+        except OSError as exc:
+            raise RecordingError(f"{self.root / FRAMES_CSV}: cannot write ({exc.strerror or exc})") from exc
+        self.count += 1
+        return name
+
+    def close(self) -> None:
+        if self._csv is not None:
+            try:
+                self._csv.close()
+            except OSError as exc:
+                log.warning("%s: closing frames.csv failed: %s", self.root, exc)
+            self._csv = None
+
+    def __enter__(self) -> RecordingWriter:
+        return self
+
+    def __exit__(
+        self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None
+    ) -> None:
+        self.close()

@@ -1,0 +1,95 @@
+"""Stereo rectification of an unrectified recording (the paper's step IV.A).
+
+``stereo_rectify`` runs ``cv2.stereoRectify`` on the raw calibration (zero
+disparity at infinity, no black borders: ``alpha=0``) and ``Rectifier``
+builds the remap tables once and rectifies every pair with them.  The
+rectified left camera's intrinsics and the baseline are what the perception
+then uses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from camera.frames import Calibration, RawStereoCalibration
+
+#: 0 keeps only valid pixels (no black borders that would look like texture-less regions)
+RECTIFY_ALPHA = 0.0
+
+
+@dataclass(frozen=True)
+class StereoRectification:
+    R1: np.ndarray
+    R2: np.ndarray
+    P1: np.ndarray
+    P2: np.ndarray
+
+    @property
+    def fx(self) -> float:
+        return float(self.P1[0, 0])
+
+    @property
+    def fy(self) -> float:
+        return float(self.P1[1, 1])
+
+    @property
+    def cx(self) -> float:
+        return float(self.P1[0, 2])
+
+    @property
+    def cy(self) -> float:
+        return float(self.P1[1, 2])
+
+    @property
+    def baseline_m(self) -> float:
+        return float(-self.P2[0, 3] / self.P2[0, 0])
+
+
+def stereo_rectify(raw: RawStereoCalibration, size: tuple[int, int]) -> StereoRectification:
+    """Rectifying rotations and projections for image ``size`` = (width, height)."""
+    r1, r2, p1, p2, _q, _roi1, _roi2 = cv2.stereoRectify(
+        np.asarray(raw.left_K, np.float64),
+        np.asarray(raw.left_D, np.float64),
+        np.asarray(raw.right_K, np.float64),
+        np.asarray(raw.right_D, np.float64),
+        size,
+        np.asarray(raw.R, np.float64),
+        np.asarray(raw.T, np.float64).reshape(3, 1),
+        flags=cv2.CALIB_ZERO_DISPARITY,
+        alpha=RECTIFY_ALPHA,
+    )
+    rect = StereoRectification(r1, r2, p1, p2)
+    if not (rect.fx > 0 and rect.baseline_m > 0 and np.all(np.isfinite(p1)) and np.all(np.isfinite(p2))):
+        raise ValueError("field 'T' / 'R': stereo rectification failed (not a horizontal stereo pair)")
+    return rect
+
+
+class Rectifier:
+    """Remaps raw left/right images to the rectified pair described by ``rectified_calibration``."""
+
+    def __init__(self, calib: Calibration) -> None:
+        if calib.raw is None:
+            raise ValueError("Rectifier needs an unrectified calibration (calib.raw)")
+        raw = calib.raw
+        size = calib.image_size
+        rect = stereo_rectify(raw, size)
+        self.maps = []
+        for k, d, r, p in ((raw.left_K, raw.left_D, rect.R1, rect.P1), (raw.right_K, raw.right_D, rect.R2, rect.P2)):
+            m1, m2 = cv2.initUndistortRectifyMap(
+                np.asarray(k, np.float64), np.asarray(d, np.float64), r, p, size, cv2.CV_16SC2
+            )
+            self.maps.append((m1, m2))
+        self.rectification = rect
+        #: what the rectified frames are: the rectified left camera, raw = None
+        self.rectified_calibration = Calibration(
+            calib.width, calib.height, rect.fx, rect.fy, rect.cx, rect.cy, rect.baseline_m, calib.mount
+        )
+
+    def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        out = []
+        for img, (m1, m2) in zip((left, right), self.maps, strict=True):
+            out.append(cv2.remap(img, m1, m2, interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE))
+        return out[0], out[1]
