@@ -116,20 +116,49 @@ class PedestrianConfig:
     detector: str = "ssd"
     #: ONNX model path; empty = the bundled person_ssdlite.onnx
     model_path: str = ""
-    #: class id of a person in the model's output
+    #: class id of a person in the model's output (1 = "person" in the COCO label map of the TF OD API)
     person_class_id: int = 1
-    #: detections below this score are ignored
+    #: SSD detections below this score are ignored; 0.5 is the TF OD API's usual operating point
+    #: (bench/pedestrians.py measures recall and false stops at it)
     score_threshold: float = 0.5
+    #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
+    ssd_input_px: int = 300
+    #: onnxruntime intra-op threads; 0 = onnxruntime's default (all cores), the SSD's ~10 ms on 2 cores
+    ssd_threads: int = 0
+    #: the classic detectors (hog, cascade) slide only over the stereo's obstacle candidates: faster, and
+    #: a far person is rescaled to the detector's window instead of needing a full-frame upscaled pyramid
+    roi_only: bool = True
+    #: each candidate box is grown by this fraction of its size before the search: a person's box is
+    #: wider than the stereo blob of their legs and the HOG window has ~16 px of margin around a person
+    roi_margin_frac: float = 0.2
+    #: HOG SVM margin a window must exceed (OpenCV's hitThreshold); 0 is the SVM's own decision boundary
+    hog_hit_threshold: float = 0.0
+    #: full-frame HOG/cascade only: upscale the frame by this factor so people under 128 px tall fit the window
+    full_frame_upscale: float = 1.0
+    #: Haar cascade: raw hits that must overlap to report a body (OpenCV's minNeighbors; 3 is its default)
+    cascade_min_neighbors: int = 3
+    #: fusion: an obstacle is a pedestrian when this fraction of its image box lies inside a person box
+    #: (or of the person box inside it); 0.5 keeps a carton beside a person, half outside the box, unlabelled
+    fusion_min_overlap: float = 0.5
+    #: tracking: an obstacle continues a track when its ground position is within this distance of the
+    #: track's predicted position; 1.0 m covers a walking person (1.5 m/s) plus the mower (0.5 m/s) over
+    #: 0.3 s and the obstacle-extent jitter of a blob that changes from whole body to legs
+    track_gate_m: float = 1.0
+    #: a track survives this many frames without a matching obstacle (0.5 s at 10 fps: a depth dropout)
+    track_max_missed_frames: int = 5
 
 
 @dataclass
 class StopConfig:
     #: stop while a pedestrian is within this horizontal distance
     stop_distance_m: float = 8.0
-    #: enter the stop after N of the last M frames saw a pedestrian within range
+    #: enter the stop after N of the last M frames saw a pedestrian within range; 1 of 2 stops on the
+    #: first frame that sees a pedestrian (one 100 ms frame period + the processing at 10 fps, inside
+    #: the 150 ms target); N=2 would add a whole frame period and miss it
     enter_frames: int = 1
     window_frames: int = 2
-    #: clear the stop after this long without a pedestrian in range
+    #: clear the stop after this long without a pedestrian in range; 3 s outlasts a person hidden for a
+    #: few frames (occlusion, a missed detection) and is short enough not to stall the mowing
     resume_after_s: float = 3.0
     #: send the resume (restore the controller's last mode) when the stop clears
     auto_resume: bool = False

@@ -24,6 +24,7 @@ from perception.depth import DepthMap, StereoDepth
 from perception.geometry import GroundPlane, back_project
 from perception.ground import GroundEstimator, GroundFit
 from perception.obstacles import ObstacleExtractor
+from perception.pedestrians.stage import PedestrianStages
 from perception.result import FrameResult, Obstacle
 
 log = logging.getLogger(__name__)
@@ -80,6 +81,9 @@ class Perception:
             ("ground", self.stage_ground),
             ("obstacles", self.stage_obstacles),
         ]
+        # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
+        self.pedestrians = PedestrianStages(config, self.calibration)
+        self.pedestrians.install(self)
 
     # -- composition -------------------------------------------------------------------------
     def insert_stage(self, name: str, stage: Stage, after: str | None = None) -> None:

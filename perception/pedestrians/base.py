@@ -1,0 +1,169 @@
+"""The person-detector interface and the image helpers every detector shares.
+
+A detector takes one image (8-bit grayscale ``(H, W)`` or BGR ``(H, W, 3)``, as
+``StereoFrame.left`` / ``StereoFrame.color``) and returns person boxes in that
+image's pixels with a score in [0, 1].  Detectors that can search only where
+the stereo found obstacles take ``rois`` (x, y, w, h boxes): the search is
+then faster and sees small, far people at a usable scale.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from mowerd.config import PedestrianConfig
+
+Box = tuple[int, int, int, int]  # x, y, w, h in pixels
+
+
+@dataclass(frozen=True)
+class PersonBox:
+    """One detected person: a box in image pixels and a score in [0, 1]."""
+
+    x: int
+    y: int
+    w: int
+    h: int
+    score: float
+
+    @property
+    def bbox(self) -> Box:
+        return (self.x, self.y, self.w, self.h)
+
+    @property
+    def area(self) -> int:
+        return max(0, self.w) * max(0, self.h)
+
+
+class PersonDetector(ABC):
+    """Finds people in one image."""
+
+    #: registry name ("ssd", "hog", "cascade")
+    name: str = ""
+    #: True when ``detect`` uses ``rois`` (searches obstacle candidates only)
+    uses_rois: bool = False
+
+    @classmethod
+    @abstractmethod
+    def from_config(cls, config: PedestrianConfig) -> PersonDetector:
+        """Build the detector from the ``pedestrians`` config section."""
+
+    @abstractmethod
+    def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
+        """Person boxes in ``image`` pixels; ``rois`` restricts the search where supported."""
+
+
+def to_bgr(image: np.ndarray) -> np.ndarray:
+    """An 8-bit 3-channel image: grayscale (the OAK-D's mono cameras) is replicated to 3 channels."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        img = np.clip(img, 0, 255).astype(np.uint8)
+    if img.ndim == 2:
+        return np.repeat(img[:, :, None], 3, axis=2)
+    if img.ndim == 3 and img.shape[2] == 1:
+        return np.repeat(img, 3, axis=2)
+    if img.ndim == 3 and img.shape[2] == 4:
+        return np.ascontiguousarray(img[:, :, :3])
+    return img
+
+
+def to_gray(image: np.ndarray) -> np.ndarray:
+    """An 8-bit single-channel image (BGR is converted, grayscale passes through)."""
+    img = np.asarray(image)
+    if img.dtype != np.uint8:
+        img = np.clip(img, 0, 255).astype(np.uint8)
+    if img.ndim == 2:
+        return img
+    if img.shape[2] == 1:
+        return img[:, :, 0]
+    import cv2
+
+    return cv2.cvtColor(np.ascontiguousarray(img[:, :, :3]), cv2.COLOR_BGR2GRAY)
+
+
+def person_search_window(roi: Box, image_w: int, image_h: int, margin_frac: float) -> Box:
+    """The region to search for a person around an obstacle candidate.
+
+    The candidate box (from the stereo) is grown by ``margin_frac`` of its
+    height on every side and widened to at least half its height (a standing
+    person's box is about 1:2), then clipped to the image.
+    """
+    x, y, w, h = roi
+    pad = int(round(margin_frac * max(h, w)))
+    cx = x + w / 2.0
+    half_w = max(w / 2.0 + pad, (h + 2 * pad) / 4.0)
+    x0 = max(0, int(np.floor(cx - half_w)))
+    x1 = min(image_w, int(np.ceil(cx + half_w)))
+    y0 = max(0, y - pad)
+    y1 = min(image_h, y + h + pad)
+    return (x0, y0, max(0, x1 - x0), max(0, y1 - y0))
+
+
+def box_iou(a: Box, b: Box) -> float:
+    """Intersection over union of two x, y, w, h boxes."""
+    inter = box_intersection(a, b)
+    union = a[2] * a[3] + b[2] * b[3] - inter
+    return inter / union if union > 0 else 0.0
+
+
+def box_intersection(a: Box, b: Box) -> int:
+    """Intersection area (pixels) of two x, y, w, h boxes."""
+    ix = min(a[0] + a[2], b[0] + b[2]) - max(a[0], b[0])
+    iy = min(a[1] + a[3], b[1] + b[3]) - max(a[1], b[1])
+    return max(0, ix) * max(0, iy)
+
+
+def merge_overlapping(boxes: list[PersonBox], iou_threshold: float) -> list[PersonBox]:
+    """Greedy non-maximum suppression: keep the best-scored of boxes overlapping by more than the threshold."""
+    kept: list[PersonBox] = []
+    for b in sorted(boxes, key=lambda p: p.score, reverse=True):
+        if all(box_iou(b.bbox, k.bbox) <= iou_threshold for k in kept):
+            kept.append(b)
+    return kept
+
+
+def detect_in_windows(
+    gray: np.ndarray,
+    rois: Sequence[Box],
+    margin_frac: float,
+    target_height_px: int,
+    min_window: tuple[int, int],
+    detect_crop: Callable[[np.ndarray], list[PersonBox]],
+) -> list[PersonBox]:
+    """Run a sliding-window detector only around obstacle candidates.
+
+    Each candidate is grown into a person search window (``person_search_window``)
+    and rescaled so that the window is ``target_height_px`` tall (at least
+    ``min_window`` = (w, h) of the detector's window, padding with replicated
+    borders); ``detect_crop`` gets the rescaled crop and returns boxes in its
+    pixels, which are mapped back to the image.
+    """
+    import cv2
+
+    img_h, img_w = gray.shape[:2]
+    found: list[PersonBox] = []
+    for roi in rois:
+        x0, y0, w, h = person_search_window(roi, img_w, img_h, margin_frac)
+        if w < 4 or h < 8:
+            continue
+        scale = target_height_px / float(h)
+        cw, ch = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
+        crop = cv2.resize(gray[y0 : y0 + h, x0 : x0 + w], (cw, ch), interpolation=cv2.INTER_LINEAR)
+        pad_x, pad_y = max(0, min_window[0] - cw), max(0, min_window[1] - ch)
+        if pad_x or pad_y:
+            crop = cv2.copyMakeBorder(
+                crop, pad_y // 2, pad_y - pad_y // 2, pad_x // 2, pad_x - pad_x // 2, cv2.BORDER_REPLICATE
+            )
+        for b in detect_crop(crop):
+            bx = (b.x - pad_x // 2) / scale + x0
+            by = (b.y - pad_y // 2) / scale + y0
+            found.append(
+                PersonBox(int(round(bx)), int(round(by)), int(round(b.w / scale)), int(round(b.h / scale)), b.score)
+            )
+    return found

@@ -1,0 +1,104 @@
+"""PD-ML: OpenCV's HOG descriptor (64x128 window, 3780 values) with its default people SVM.
+
+As in the paper, the descriptor is a sliding window.  By default it slides only
+over the obstacle candidates found by the stereo (``roi_only``): each candidate
+is rescaled so that a person filling it fits the 64x128 window, which is both
+faster than a full-frame pyramid and finds small, far people the full frame
+would need upscaling for.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import cv2
+import numpy as np
+
+from perception.pedestrians.base import (
+    Box,
+    PersonBox,
+    PersonDetector,
+    detect_in_windows,
+    merge_overlapping,
+    to_gray,
+)
+
+if TYPE_CHECKING:
+    from mowerd.config import PedestrianConfig
+
+#: the default people detector's window (the paper's 64x128, 3780-dimensional descriptor)
+WINDOW = (64, 128)
+#: a person fills about the middle 3/4 of the INRIA training window; the returned window is shrunk to that
+PERSON_FRACTION = 0.75
+
+
+def _window_to_person(x: float, y: float, w: float, h: float, score: float) -> PersonBox:
+    mx, my = w * (1 - PERSON_FRACTION) / 2, h * (1 - PERSON_FRACTION) / 2
+    return PersonBox(int(round(x + mx)), int(round(y + my)), int(round(w - 2 * mx)), int(round(h - 2 * my)), score)
+
+
+class HOGDetector(PersonDetector):
+    name = "hog"
+
+    def __init__(
+        self,
+        roi_only: bool = True,
+        hit_threshold: float = 0.0,
+        roi_margin_frac: float = 0.2,
+        scale_step: float = 1.05,
+        full_frame_upscale: float = 1.0,
+        nms_iou: float = 0.4,
+    ) -> None:
+        self.roi_only = roi_only
+        self.uses_rois = roi_only
+        self.hit_threshold = float(hit_threshold)
+        self.roi_margin_frac = float(roi_margin_frac)
+        self.scale_step = float(scale_step)
+        self.full_frame_upscale = float(full_frame_upscale)
+        self.nms_iou = float(nms_iou)
+        self.hog = cv2.HOGDescriptor()  # the defaults are the 64x128 people window
+        self.hog.setSVMDetector(np.asarray(cv2.HOGDescriptor.getDefaultPeopleDetector(), dtype=np.float32))
+
+    @classmethod
+    def from_config(cls, config: PedestrianConfig) -> HOGDetector:
+        return cls(
+            roi_only=config.roi_only,
+            hit_threshold=config.hog_hit_threshold,
+            roi_margin_frac=config.roi_margin_frac,
+            full_frame_upscale=config.full_frame_upscale,
+        )
+
+    def _windows(self, gray: np.ndarray, stride: int) -> list[PersonBox]:
+        if gray.shape[0] < WINDOW[1] or gray.shape[1] < WINDOW[0]:
+            return []
+        rects, weights = self.hog.detectMultiScale(
+            gray,
+            hitThreshold=self.hit_threshold,
+            winStride=(stride, stride),
+            padding=(8, 8),
+            scale=self.scale_step,
+        )
+        out = []
+        for (x, y, w, h), wt in zip(np.asarray(rects).reshape(-1, 4), np.asarray(weights).reshape(-1), strict=True):
+            score = 1.0 / (1.0 + math.exp(-float(wt)))  # SVM margin -> (0, 1); margin 0 is 0.5
+            out.append(_window_to_person(float(x), float(y), float(w), float(h), score))
+        return out
+
+    def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
+        gray = to_gray(image)
+        if self.roi_only and rois is not None:
+            # a person filling the candidate (plus margins) must fit the window at about its training scale
+            target_h = int(round(WINDOW[1] * (1 + 2 * self.roi_margin_frac) * PERSON_FRACTION * 1.1))
+            boxes = detect_in_windows(
+                gray, rois, self.roi_margin_frac, target_h, WINDOW, lambda crop: self._windows(crop, 4)
+            )
+        else:
+            up = self.full_frame_upscale
+            src = gray if up == 1.0 else cv2.resize(gray, None, fx=up, fy=up, interpolation=cv2.INTER_LINEAR)
+            boxes = [
+                PersonBox(int(b.x / up), int(b.y / up), int(b.w / up), int(b.h / up), b.score)
+                for b in self._windows(src, 8)
+            ]
+        return merge_overlapping(boxes, self.nms_iou)

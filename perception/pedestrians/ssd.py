@@ -1,0 +1,155 @@
+"""PD-DL: an SSD person detector (SSDLite-MobileNetV2 by default) run through onnxruntime.
+
+Two output layouts are accepted:
+
+* TensorFlow Object Detection API (the bundled ``person_ssdlite.onnx``):
+  input ``image_tensor:0`` uint8 NHWC RGB, outputs ``num_detections``,
+  ``detection_boxes`` (normalized y0, x0, y1, x1), ``detection_scores``,
+  ``detection_classes``;
+* torchvision style: float NCHW RGB in [0, 1] (or uint8 NHWC), outputs
+  ``boxes`` (x0, y0, x1, y1 in input pixels or normalized), ``labels``, ``scores``.
+
+The person class id is configurable.  A missing or unusable model is a
+``ModelError`` naming the file.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Sequence
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import cv2
+import numpy as np
+
+from mowerd.errors import ModelError
+from perception.pedestrians.base import Box, PersonBox, PersonDetector, to_bgr
+
+if TYPE_CHECKING:
+    from mowerd.config import PedestrianConfig
+
+log = logging.getLogger(__name__)
+
+#: the model shipped with the package (see perception/models/PROVENANCE.md)
+BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "models" / "person_ssdlite.onnx"
+
+TF_OUTPUTS = ("num_detections", "detection_boxes", "detection_scores", "detection_classes")
+TORCHVISION_OUTPUTS = ("boxes", "labels", "scores")
+
+
+def _base_name(name: str) -> str:
+    """``detection_boxes:0`` -> ``detection_boxes`` (TF graphs keep the tensor index in the name)."""
+    return name.split(":", 1)[0]
+
+
+class SSDDetector(PersonDetector):
+    name = "ssd"
+
+    def __init__(
+        self,
+        model_path: str | Path = "",
+        person_class_id: int = 1,
+        score_threshold: float = 0.5,
+        input_size_px: int = 300,
+        threads: int = 0,
+    ) -> None:
+        path = Path(model_path) if model_path else BUNDLED_MODEL
+        self.model_path = path
+        self.person_class_id = int(person_class_id)
+        self.score_threshold = float(score_threshold)
+        if not path.is_file():
+            raise ModelError(f"pedestrian model {path}: no such file")
+        import onnxruntime as ort
+
+        opts = ort.SessionOptions()
+        if threads > 0:
+            opts.intra_op_num_threads = int(threads)
+        opts.log_severity_level = 3
+        try:
+            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types for a bad file
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ModelError(f"pedestrian model {path}: cannot be loaded by onnxruntime ({first})") from exc
+
+        inputs = self.session.get_inputs()
+        if len(inputs) != 1:
+            raise ModelError(f"pedestrian model {path}: expected one image input, found {len(inputs)}")
+        self.input_name: str = inputs[0].name
+        shape: list[Any] = list(inputs[0].shape)
+        if len(shape) != 4:
+            raise ModelError(f"pedestrian model {path}: input {self.input_name} is not a 4-D image tensor")
+        self.input_uint8 = "uint8" in inputs[0].type
+        self.nchw = shape[1] == 3 and shape[3] != 3
+        h, w = (shape[2], shape[3]) if self.nchw else (shape[1], shape[2])
+        self.input_w = int(w) if isinstance(w, int) and w > 0 else int(input_size_px)
+        self.input_h = int(h) if isinstance(h, int) and h > 0 else int(input_size_px)
+
+        outputs = {_base_name(o.name): o.name for o in self.session.get_outputs()}
+        if all(k in outputs for k in TF_OUTPUTS):
+            self.layout = "tf"
+            self.output_names = [outputs[k] for k in TF_OUTPUTS]
+        elif all(k in outputs for k in TORCHVISION_OUTPUTS):
+            self.layout = "torchvision"
+            self.output_names = [outputs[k] for k in TORCHVISION_OUTPUTS]
+        else:
+            raise ModelError(
+                f"pedestrian model {path}: outputs {sorted(outputs)} are neither "
+                f"{', '.join(TF_OUTPUTS)} nor {', '.join(TORCHVISION_OUTPUTS)}"
+            )
+        log.info(
+            "SSD person detector %s (%s layout, %dx%d %s input)",
+            path.name, self.layout, self.input_w, self.input_h, "uint8" if self.input_uint8 else "float",
+        )
+
+    @classmethod
+    def from_config(cls, config: PedestrianConfig) -> SSDDetector:
+        return cls(
+            model_path=config.model_path,
+            person_class_id=config.person_class_id,
+            score_threshold=config.score_threshold,
+            input_size_px=config.ssd_input_px,
+            threads=config.ssd_threads,
+        )
+
+    def _tensor(self, rgb: np.ndarray) -> np.ndarray:
+        if self.input_uint8:
+            t = rgb
+        else:
+            t = rgb.astype(np.float32) / np.float32(255.0)
+        if self.nchw:
+            t = np.transpose(t, (2, 0, 1))
+        return np.ascontiguousarray(t[None])
+
+    def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
+        """Whole-image detection (``rois`` are not needed: the SSD sees the whole frame at once)."""
+        bgr = to_bgr(image)
+        img_h, img_w = bgr.shape[:2]
+        small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
+        rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
+        out = self.session.run(self.output_names, {self.input_name: self._tensor(rgb)})
+        if self.layout == "tf":
+            n = int(np.asarray(out[0]).reshape(-1)[0])
+            boxes = np.asarray(out[1]).reshape(-1, 4)[:n]
+            scores = np.asarray(out[2]).reshape(-1)[:n]
+            classes = np.asarray(out[3]).reshape(-1)[:n]
+            x0, y0, x1, y1 = boxes[:, 1], boxes[:, 0], boxes[:, 3], boxes[:, 2]
+            sx, sy = float(img_w), float(img_h)
+        else:
+            boxes = np.asarray(out[0]).reshape(-1, 4)
+            classes = np.asarray(out[1]).reshape(-1)
+            scores = np.asarray(out[2]).reshape(-1)
+            x0, y0, x1, y1 = boxes[:, 0], boxes[:, 1], boxes[:, 2], boxes[:, 3]
+            normalized = boxes.size == 0 or float(np.max(boxes)) <= 1.5
+            sx = float(img_w) if normalized else img_w / self.input_w
+            sy = float(img_h) if normalized else img_h / self.input_h
+        keep = (np.rint(classes).astype(np.int64) == self.person_class_id) & (scores >= self.score_threshold)
+        result: list[PersonBox] = []
+        for i in np.flatnonzero(keep):
+            bx0 = int(np.clip(round(float(x0[i]) * sx), 0, img_w))
+            by0 = int(np.clip(round(float(y0[i]) * sy), 0, img_h))
+            bx1 = int(np.clip(round(float(x1[i]) * sx), 0, img_w))
+            by1 = int(np.clip(round(float(y1[i]) * sy), 0, img_h))
+            if bx1 > bx0 and by1 > by0:
+                result.append(PersonBox(bx0, by0, bx1 - bx0, by1 - by0, float(scores[i])))
+        return result

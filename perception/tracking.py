@@ -1,0 +1,108 @@
+"""Obstacle tracking across frames: stable ids, and a pedestrian label that sticks to its track.
+
+Each obstacle is a point on the ground (from its distance and bearing); a
+track predicts its next position with a constant velocity and takes the
+nearest obstacle within ``gate_m`` (greedy, nearest pairs first).  A track
+once labelled pedestrian keeps the label while it lives: a person walking up
+to a low camera soon shows only legs, which no detector calls a person.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from perception.result import Obstacle
+
+#: weight of a new velocity measurement in the smoothed track velocity (a light low-pass)
+VELOCITY_GAIN = 0.5
+#: velocities above this (m/s) are measurement jumps, not motion (a running person is ~4 m/s)
+MAX_SPEED_MPS = 6.0
+
+
+def ground_position(o: Obstacle) -> tuple[float, float]:
+    """(right, forward) metres of an obstacle on the ground plane, from its distance and bearing."""
+    b = math.radians(o.bearing_deg)
+    return (o.distance_m * math.sin(b), o.distance_m * math.cos(b))
+
+
+@dataclass
+class Track:
+    id: int
+    x_m: float
+    y_m: float
+    timestamp_ns: int
+    vx_mps: float = 0.0
+    vy_mps: float = 0.0
+    missed: int = 0
+    hits: int = 1
+    pedestrian: bool = False
+
+    def predict(self, timestamp_ns: int) -> tuple[float, float]:
+        dt = max(0.0, (timestamp_ns - self.timestamp_ns) * 1e-9)
+        return (self.x_m + self.vx_mps * dt, self.y_m + self.vy_mps * dt)
+
+    def update(self, x: float, y: float, timestamp_ns: int) -> None:
+        dt = (timestamp_ns - self.timestamp_ns) * 1e-9
+        if dt > 0:
+            vx, vy = (x - self.x_m) / dt, (y - self.y_m) / dt
+            if math.hypot(vx, vy) <= MAX_SPEED_MPS:
+                self.vx_mps += VELOCITY_GAIN * (vx - self.vx_mps)
+                self.vy_mps += VELOCITY_GAIN * (vy - self.vy_mps)
+        self.x_m, self.y_m, self.timestamp_ns = x, y, timestamp_ns
+        self.missed = 0
+        self.hits += 1
+
+
+class ObstacleTracker:
+    """Gives each obstacle a stable ``id`` and carries the pedestrian label along its track."""
+
+    def __init__(self, gate_m: float = 1.0, max_missed_frames: int = 5) -> None:
+        self.gate_m = float(gate_m)
+        self.max_missed_frames = int(max_missed_frames)
+        self.tracks: list[Track] = []
+        self._next_id = 1
+
+    def reset(self) -> None:
+        self.tracks.clear()
+
+    def update(self, obstacles: list[Obstacle], timestamp_ns: int) -> list[Obstacle]:
+        """Set ``id`` (and ``pedestrian`` from the track) of this frame's obstacles, in place; returns them."""
+        if self.tracks and timestamp_ns < min(t.timestamp_ns for t in self.tracks):
+            self.reset()  # time went backwards: a new recording or a replay loop
+        positions = [ground_position(o) for o in obstacles]
+        pairs = []
+        for ti, t in enumerate(self.tracks):
+            px, py = t.predict(timestamp_ns)
+            for oi, (x, y) in enumerate(positions):
+                d = math.hypot(x - px, y - py)
+                if d <= self.gate_m:
+                    pairs.append((d, ti, oi))
+        pairs.sort()
+        used_t: set[int] = set()
+        used_o: set[int] = set()
+        for _, ti, oi in pairs:
+            if ti in used_t or oi in used_o:
+                continue
+            used_t.add(ti)
+            used_o.add(oi)
+            t, o = self.tracks[ti], obstacles[oi]
+            t.update(*positions[oi], timestamp_ns)
+            t.pedestrian = t.pedestrian or o.pedestrian
+            o.id = t.id
+            o.pedestrian = t.pedestrian
+        survivors = []
+        for ti, t in enumerate(self.tracks):
+            if ti not in used_t:
+                t.missed += 1
+            if t.missed <= self.max_missed_frames:
+                survivors.append(t)
+        self.tracks = survivors
+        for oi, o in enumerate(obstacles):
+            if oi in used_o:
+                continue
+            t = Track(self._next_id, *positions[oi], timestamp_ns, pedestrian=o.pedestrian)
+            self._next_id += 1
+            self.tracks.append(t)
+            o.id = t.id
+        return obstacles
