@@ -101,6 +101,8 @@ class ReplaySource(FrameSource):
         )
         self.files = self._list_frames()
         self.has_color = (self.root / "color").is_dir()
+        #: file name of the frame ``read`` returned last (``--save-depth`` names its output after it)
+        self.last_name: str | None = None
         self._pos = 0
         self._loops = 0
         self._t0: float | None = None
@@ -281,6 +283,7 @@ class ReplaySource(FrameSource):
             self._wait(ts)
         self._pos += 1
         self._n += 1
+        self.last_name = f.name
         return StereoFrame(
             index=f.index + self._loops * self._index_span,
             timestamp_ns=ts,

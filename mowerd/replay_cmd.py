@@ -1,0 +1,135 @@
+"""``mowerd replay RECORDING [--json] [--save-depth DIR]``: the perception over a recording folder.
+
+With ``--json`` stdout carries exactly one JSON object per frame (the
+``FrameResult.to_json()`` contract) and nothing else; logs go to stderr.
+Without it, one readable line per frame.  The whole recording is validated
+(every PNG decoded) before the first line, so bad input gives exit status 2
+and a one-line message naming the file and field, with no partial output.
+``--save-depth DIR`` writes the left view's depth per frame as a 16-bit PNG
+in millimetres under the frame's file name, 0 where unknown.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import math
+import os
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import TextIO
+
+import cv2
+import numpy as np
+
+from camera.replay import ReplaySource
+from camera.source import FrameSource
+from mowerd.errors import RecordingError
+from perception.result import FrameResult
+
+log = logging.getLogger(__name__)
+
+#: 16-bit millimetres cannot hold more than 65.535 m; farther depth is written as unknown (0)
+DEPTH_PNG_MAX_MM = 65535
+
+
+def depth_to_mm16(depth_m: np.ndarray) -> np.ndarray:
+    """float metres (0 / NaN / inf unknown) -> uint16 millimetres, 0 where unknown or out of range."""
+    d = np.asarray(depth_m, dtype=np.float64)
+    mm = np.rint(np.where(np.isfinite(d), d, 0.0) * 1000.0)
+    mm[(mm <= 0) | (mm > DEPTH_PNG_MAX_MM)] = 0
+    return mm.astype(np.uint16)
+
+
+def save_depth_png(path: Path, depth_m: np.ndarray) -> None:
+    try:
+        ok = cv2.imwrite(str(path), depth_to_mm16(depth_m))
+    except cv2.error as exc:
+        raise RecordingError(f"{path}: cannot write the depth PNG ({exc})") from exc
+    if not ok:
+        raise RecordingError(f"{path}: cannot write the depth PNG")
+
+
+def format_result(result: FrameResult) -> str:
+    """One readable line: frame, time, nearest distance, each obstacle."""
+    head = f"frame {result.frame:4d}  t={result.timestamp_ns / 1e9:7.2f}s"
+    nearest = result.nearest_m
+    if nearest is None:
+        body = "nothing in view"
+    else:
+        parts = []
+        for o in sorted(result.obstacles, key=lambda o: o.distance_m):
+            kind = "PEDESTRIAN" if o.pedestrian else "obstacle"
+            parts.append(
+                f"{kind} {o.distance_m:5.2f} m at {o.bearing_deg:+5.1f} deg, {o.width_m:.2f} m wide, {o.height_m:.2f} m tall"
+            )
+        body = f"nearest {nearest:5.2f} m | " + "; ".join(parts)
+    flags = []
+    if result.stop:
+        flags.append("STOP")
+    if not result.confident:
+        flags.append("UNSURE")
+    tail = f"  [{result.latency_ms:5.1f} ms]" + (" " + " ".join(flags) if flags else "")
+    return f"{head}  {body}{tail}"
+
+
+def prepare_depth_dir(path: str) -> Path:
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise RecordingError(f"{out}: cannot create the --save-depth folder ({exc.strerror or exc})") from exc
+    if not os.access(out, os.W_OK):
+        raise RecordingError(f"{out}: --save-depth folder is not writable")
+    return out
+
+
+def run_replay(
+    source: FrameSource,
+    process: Callable[..., FrameResult],
+    out: TextIO,
+    as_json: bool = False,
+    depth_dir: Path | None = None,
+) -> list[FrameResult]:
+    """Process every frame of ``source``; write one line per frame to ``out`` (flushed)."""
+    results = []
+    for frame in source:
+        result = process(frame)
+        if depth_dir is not None and result.depth_m is not None:
+            name = getattr(source, "last_name", None) or f"{frame.index:06d}.png"
+            save_depth_png(depth_dir / name, result.depth_m)
+        line = json.dumps(result.to_json()) if as_json else format_result(result)
+        out.write(line + "\n")
+        out.flush()
+        results.append(result)
+    return results
+
+
+def summarize(results: list[FrameResult]) -> str:
+    if not results:
+        return "no frames"
+    lat = np.array([r.latency_ms for r in results])
+    found = sum(1 for r in results if r.obstacles)
+    p99 = float(np.percentile(lat, 99))
+    fps = 1000.0 / float(np.median(lat)) if np.median(lat) > 0 else math.inf
+    return (
+        f"{len(results)} frames, {found} with obstacles; latency median {np.median(lat):.1f} ms, "
+        f"p99 {p99:.1f} ms ({fps:.1f} fps)"
+    )
+
+
+def main(args: argparse.Namespace) -> int:
+    from mowerd.config_loader import load_config, overrides_from_args
+    from perception.pipeline import Perception
+
+    config = load_config(getattr(args, "config", None), overrides_from_args(args))
+    source = ReplaySource(args.recording)
+    source.validate(full=True)
+    depth_dir = prepare_depth_dir(args.save_depth) if args.save_depth else None
+    perception = Perception(config, source.calibration)
+    with source:
+        results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir)
+    log.info("%s: %s", args.recording, summarize(results))
+    return 0
