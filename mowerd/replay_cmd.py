@@ -61,11 +61,9 @@ def format_result(result: FrameResult) -> str:
     else:
         parts = []
         for o in sorted(result.obstacles, key=lambda o: o.distance_m):
-            kind = "PEDESTRIAN" if o.pedestrian else "obstacle"
-            parts.append(
-                f"{kind} {o.distance_m:5.2f} m at {o.bearing_deg:+5.1f} deg, {o.width_m:.2f} m wide, {o.height_m:.2f} m tall"
-            )
-        body = f"nearest {nearest:5.2f} m | " + "; ".join(parts)
+            kind = "PEDESTRIAN " if o.pedestrian else ""
+            parts.append(f"{kind}{o.distance_m:.2f} m {o.bearing_deg:+.0f} deg {o.width_m:.2f}x{o.height_m:.2f} m")
+        body = f"{len(parts)} obstacle{'s' if len(parts) != 1 else ''}, nearest {nearest:5.2f} m: " + ", ".join(parts)
     flags = []
     if result.stop:
         flags.append("STOP")
