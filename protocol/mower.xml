@@ -54,6 +54,9 @@
       <entry value="16" name="MOWER_STOP_REASON_ERROR">
         <description>The last frame failed to process.</description>
       </entry>
+      <entry value="32" name="MOWER_STOP_REASON_SHUTDOWN">
+        <description>The daemon is shutting down (the last status it sends).</description>
+      </entry>
     </enum>
   </enums>
   <messages>

@@ -1,0 +1,403 @@
+"""``mowerd run``: camera -> perception -> MAVLink 2 to the motor controller.
+
+Three activities, each in its own thread, none waiting for another:
+
+- the perception loop (the calling thread): read a frame, ``Perception.process``,
+  queue OBSTACLE_DISTANCE + DISTANCE_SENSOR + one MOWER_OBSTACLE per obstacle;
+- the ticker (20 Hz): HEARTBEAT at ``link.heartbeat_rate_hz``, MOWER_PERCEPTION_STATUS
+  at ``link.status_rate_hz`` *even when no frame arrives* (so the controller sees
+  "camera lost"), and the stop/resume state machine (``firmware_bridge.stop_command``);
+- the link's reader and writer (``firmware_bridge.connection``): never block the
+  perception, reopen a lost port with back-off, send a fresh status on reconnect.
+
+The mower is asked to stop (status stop flag + the stop command) whenever the
+perception decides so (pedestrian), is unsure (``FrameResult.confident`` false),
+late (latency above ``service.max_latency_ms``), failed on the last frame, has
+no frame yet, or has had no frame for ``stop.camera_lost_after_ms``.
+
+Hooks for the service manager: the ``notifier`` (``mowerd.sdnotify.Notifier``
+or anything with ``ready/status/stopping/watchdog_tick``) is told READY once
+the source and the link are set up, WATCHDOG on perception progress, STATUS
+on every state change and STOPPING at shutdown; ``on_frame`` sees each result.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import signal
+import sys
+import threading
+import time
+from collections import deque
+from collections.abc import Callable
+from typing import Any, TextIO
+
+from camera.frames import StereoFrame
+from camera.source import FrameSource, open_source
+from firmware_bridge.connection import Connection
+from firmware_bridge.link import Link, open_link
+from firmware_bridge.stop_command import StopCommander
+from mowerd.config import Config
+from mowerd.errors import CameraError, CameraLostError, ConfigError
+from perception.result import FrameResult
+from protocol import encode
+from protocol.codec import Codec, load_signing_key
+
+log = logging.getLogger(__name__)
+
+#: the ticker's period: fine enough for the 5 Hz command retry and >= 2 Hz status
+_TICK_S = 0.05
+#: frame rate is measured over this window
+_FPS_WINDOW_S = 2.0
+#: the perception loop waits at most this long in one read, so SIGTERM is served quickly
+_READ_TIMEOUT_S = 0.5
+#: back-off between attempts to (re)open a camera that is missing
+_CAMERA_RETRY_S = 1.0
+#: how long the final status may take to leave at shutdown (the exit must happen within 2 s)
+_FLUSH_S = 0.5
+
+#: a perception step: frame -> result (``perception.pipeline.Perception.process``)
+Processor = Callable[[StereoFrame], FrameResult]
+
+
+class _NullNotifier:
+    def ready(self, status: str | None = None) -> bool:
+        return False
+
+    def status(self, text: str) -> bool:
+        return False
+
+    def stopping(self, status: str | None = None) -> bool:
+        return False
+
+    def watchdog_tick(self) -> bool:
+        return False
+
+
+class Daemon:
+    """The perception daemon; ``run()`` returns the exit code."""
+
+    def __init__(
+        self,
+        config: Config,
+        *,
+        source: FrameSource | None = None,
+        source_spec: str | None = None,
+        link: Link | None = None,
+        processor_factory: Callable[[Config, Any], Processor] | None = None,
+        loop: bool = False,
+        json_out: TextIO | None = None,
+        notifier: Any = None,
+        stop_override: Callable[[FrameResult], bool] | None = None,
+        on_frame: Callable[[FrameResult], None] | None = None,
+    ) -> None:
+        self.config = config
+        self.source = source
+        self.source_spec = source_spec or config.camera.source
+        self.loop = loop
+        self.json_out = json_out
+        self.notifier = notifier if notifier is not None else _NullNotifier()
+        #: test/bench hook: force a stop for a result (until the pedestrian stage decides by itself)
+        self.stop_override = stop_override
+        self.on_frame = on_frame
+        self._processor_factory = processor_factory or _default_processor
+        self._processor: Processor | None = None
+        self._processor_calibration: Any = None
+
+        key = load_signing_key(config.link.signing_key_file) if config.link.signing_key_file else None
+        self.codec = Codec(config.link.system_id, config.link.component_id, key)
+        self.mav = self.codec.mav
+        if link is None and config.link.serial:
+            link = open_link(config.link.serial, config.link.baud, write_timeout_s=config.link.write_timeout_s)
+        self.connection: Connection | None = None
+        if link is not None:
+            self.connection = Connection(
+                link,
+                self.codec,
+                telemetry_queue_messages=config.link.telemetry_queue_messages,
+                initial_backoff_s=config.link.reconnect_initial_backoff_s,
+                max_backoff_s=config.link.reconnect_max_backoff_s,
+                on_connect=self._send_status,
+                on_message=self._on_message,
+            )
+        self.commander = StopCommander(self.mav, self._send_priority, config.stop, config.link)
+        self.classified = config.pedestrians.detector != "none"
+
+        self._lock = threading.Lock()
+        self._stopping = threading.Event()
+        self._t0 = time.monotonic()
+        self._last_frame_t: float | None = None
+        self._frame_times: deque[float] = deque()
+        self._camera_lost = False
+        self._frame_reasons = encode.REASON_CAMERA_LOST  # nothing seen yet: blind
+        self._frame_degraded = True
+        self.frames = 0
+        self.errors = 0
+        self._last_latency_ms = 0.0
+        self._last_nearest: float | None = None
+        self._last_count = 0
+        self._last_state_name = ""
+        self._received: dict[str, int] = {}
+
+    # ------------------------------------------------------------------ state
+
+    def status(self, now: float | None = None) -> encode.PerceptionStatus:
+        """The current health snapshot (what MOWER_PERCEPTION_STATUS carries)."""
+        now = time.monotonic() if now is None else now
+        lost_after = self.config.stop.camera_lost_after_ms / 1000.0
+        with self._lock:
+            since = now - (self._last_frame_t if self._last_frame_t is not None else self._t0)
+            lost = self._camera_lost or since > lost_after
+            reasons = self._frame_reasons
+            if lost:
+                reasons |= encode.REASON_CAMERA_LOST
+                state = encode.STATE_CAMERA_LOST
+            elif self._frame_degraded:
+                state = encode.STATE_DEGRADED
+            else:
+                state = encode.STATE_OK
+            while self._frame_times and now - self._frame_times[0] > _FPS_WINDOW_S:
+                self._frame_times.popleft()
+            fps = len(self._frame_times) / _FPS_WINDOW_S
+            return encode.PerceptionStatus(
+                state=state,
+                stop=reasons != 0,
+                stop_reason=reasons,
+                fps=fps,
+                latency_ms=self._last_latency_ms,
+                nearest_m=self._last_nearest,
+                frames=self.frames,
+                errors=self.errors,
+                obstacle_count=self._last_count,
+                uptime_us=int((now - self._t0) * 1e6),
+            )
+
+    def request_stop(self) -> None:
+        """Ask ``run`` to finish (SIGTERM): the loop ends after the current frame."""
+        self._stopping.set()
+
+    # ------------------------------------------------------------------ link
+
+    def _send_priority(self, key: str, msg: Any) -> None:
+        if self.connection is not None:
+            self.connection.send_priority(key, msg)
+
+    def _send(self, msg: Any) -> None:
+        if self.connection is not None:
+            self.connection.send(msg)
+
+    def _send_status(self, status: encode.PerceptionStatus | None = None) -> None:
+        self._send_priority("status", encode.status_message(self.mav, status or self.status()))
+
+    def _on_message(self, msg: Any) -> None:
+        kind = msg.get_type()
+        self._received[kind] = self._received.get(kind, 0) + 1
+        self.commander.on_message(msg)
+
+    # ------------------------------------------------------------------ threads
+
+    def _tick_loop(self) -> None:
+        status_period = 1.0 / self.config.link.status_rate_hz
+        heartbeat_period = 1.0 / self.config.link.heartbeat_rate_hz
+        next_status = next_heartbeat = time.monotonic()
+        while not self._stopping.is_set():
+            now = time.monotonic()
+            status = self.status(now)
+            self.commander.update(status.stop, now)
+            if now >= next_heartbeat:
+                self._send_priority("heartbeat", encode.heartbeat(self.mav))
+                next_heartbeat = max(next_heartbeat + heartbeat_period, now)
+            if now >= next_status:
+                self._send_status(status)
+                next_status = max(next_status + status_period, now)
+            self._report_state(status)
+            self._stopping.wait(_TICK_S)
+
+    def _report_state(self, status: encode.PerceptionStatus) -> None:
+        name = status.state_name + (" stop" if status.stop else "")
+        if name != self._last_state_name:
+            self._last_state_name = name
+            (log.warning if status.stop else log.info)(
+                "perception %s (reasons 0x%02x, %d frames, %d errors)", name, status.stop_reason, status.frames,
+                status.errors,
+            )
+            self.notifier.status(f"{name}; {status.frames} frames, {status.errors} errors")
+
+    # ------------------------------------------------------------------ perception
+
+    def _open_source(self) -> FrameSource | None:
+        """Open the frame source; a missing live camera is retried (recordings fail at once)."""
+        try:
+            return open_source(self.source_spec, self.config)
+        except CameraError as exc:
+            if not (isinstance(exc, CameraLostError) or self.source_spec.startswith("depthai")):
+                raise
+            log.warning("%s; retrying in %.0f s", exc, _CAMERA_RETRY_S)
+        with self._lock:
+            self._camera_lost = True
+        self._stopping.wait(_CAMERA_RETRY_S)
+        return None
+
+    def _processor_for(self, frame: StereoFrame) -> Processor:
+        if self._processor is None or frame.calibration != self._processor_calibration:
+            self._processor = self._processor_factory(self.config, frame.calibration)
+            self._processor_calibration = frame.calibration
+        return self._processor
+
+    def process(self, frame: StereoFrame) -> FrameResult | None:
+        """Process one frame and queue its telemetry; ``None`` when the frame failed (counted)."""
+        started = time.monotonic()
+        try:
+            result = self._processor_for(frame)(frame)
+        except Exception as exc:  # a bad frame must not take the daemon down
+            with self._lock:
+                self.errors += 1
+                self._last_frame_t = time.monotonic()
+                self._camera_lost = False
+                self._frame_reasons = encode.REASON_ERROR
+                self._frame_degraded = True
+            log.error("frame %d failed to process: %s", frame.index, exc, exc_info=log.isEnabledFor(logging.DEBUG))
+            return None
+        latency = result.latency_ms if result.latency_ms > 0 else (time.monotonic() - started) * 1000.0
+        result.latency_ms = latency
+        if self.stop_override is not None and self.stop_override(result):
+            result.stop = True
+        reasons = 0
+        if result.stop:
+            reasons |= encode.REASON_PEDESTRIAN
+        if not result.confident:
+            reasons |= encode.REASON_UNSURE
+        late = latency > self.config.service.max_latency_ms
+        if late:
+            reasons |= encode.REASON_LATE
+        now = time.monotonic()
+        with self._lock:
+            self.frames += 1
+            self._frame_times.append(now)
+            self._last_frame_t = now
+            self._camera_lost = False
+            self._frame_reasons = reasons
+            self._frame_degraded = late or not result.confident
+            self._last_latency_ms = latency
+            self._last_nearest = result.nearest_m
+            self._last_count = len(result.obstacles)
+        calib = self._processor_calibration
+        self._send(encode.obstacle_distance(self.mav, result, calib, self.config.link))
+        self._send(encode.distance_sensor(self.mav, result, calib, self.config.link, int((now - self._t0) * 1000)))
+        for msg in encode.obstacle_messages(self.mav, result, self.classified):
+            self._send(msg)
+        return result
+
+    def _perceive(self) -> None:
+        ready_sent = False
+        while not self._stopping.is_set():
+            if self.source is None:
+                self.source = self._open_source()
+                if self.source is None:
+                    self.notifier.watchdog_tick()
+                    continue
+            if not ready_sent:
+                self.notifier.ready("perceiving")
+                ready_sent = True
+            try:
+                frame = self.source.read(timeout_s=_READ_TIMEOUT_S)
+            except CameraLostError as exc:
+                with self._lock:
+                    if not self._camera_lost:
+                        log.warning("%s; retrying", exc)
+                    self._camera_lost = True
+                self.notifier.watchdog_tick()
+                self._stopping.wait(0.1)
+                continue
+            if frame is None:
+                if self.source.is_live:
+                    continue  # a read timeout of a live camera: the ticker judges the silence
+                if self.loop:
+                    self.source.close()
+                    self.source = None
+                    continue
+                log.info("end of the recording after %d frames", self.frames)
+                return
+            result = self.process(frame)
+            self.notifier.watchdog_tick()
+            if result is not None:
+                if self.json_out is not None:
+                    self.json_out.write(json.dumps(result.to_json()) + "\n")
+                    self.json_out.flush()
+                if self.on_frame is not None:
+                    self.on_frame(result)
+
+    def run(self) -> int:
+        self._t0 = time.monotonic()
+        if self.connection is not None:
+            self.connection.start()
+        else:
+            log.warning("no serial link configured (link.serial empty): perceiving only")
+        ticker = threading.Thread(target=self._tick_loop, name="daemon-ticker", daemon=True)
+        ticker.start()
+        try:
+            self._perceive()
+        finally:
+            self._stopping.set()
+            ticker.join(timeout=1.0)
+            self.notifier.stopping("shutting down")
+            final = self.status()
+            final = encode.PerceptionStatus(
+                **{**final.__dict__, "stop": True, "stop_reason": final.stop_reason | encode.REASON_SHUTDOWN,
+                   "state": encode.STATE_DEGRADED if final.state == encode.STATE_OK else final.state}
+            )
+            if self.connection is not None:
+                self._send_status(final)
+                self.connection.close(flush_timeout_s=_FLUSH_S)
+            if self.source is not None:
+                self.source.close()
+            log.info("stopped after %d frames (%d errors)", self.frames, self.errors)
+        return 0
+
+
+def _default_processor(config: Config, calibration: Any) -> Processor:
+    from perception.pipeline import Perception
+
+    return Perception(config, calibration).process
+
+
+def _source_spec(spec: str, loop: bool, fps: float | None) -> str:
+    """Add the daemon's pacing/loop options to a replay or synthetic spec."""
+    name, _, rest = spec.partition(":")
+    if name not in ("replay", "synthetic"):
+        return spec
+    params = ["pace=1"]
+    if loop:
+        params.append("loop=1")
+    if fps is not None:
+        params.append(f"fps={fps:g}")
+    return f"{spec}{'&' if '?' in rest else '?'}{'&'.join(params)}"
+
+
+def main(args: argparse.Namespace) -> int:
+    """``mowerd run [--config FILE] [--camera SOURCE] [--serial PORT] [--baud N] [--fps N] [--loop] [--json]``."""
+    from mowerd.config_loader import load_config, overrides_from_args
+
+    config = load_config(getattr(args, "config", None), overrides_from_args(args))
+    if config.link.status_rate_hz < 2.0:
+        raise ConfigError(f"link.status_rate_hz: {config.link.status_rate_hz} is below the required 2 Hz")
+    spec = _source_spec(config.camera.source, bool(args.loop), args.fps)
+    try:
+        from mowerd.sdnotify import Notifier
+
+        notifier: Any = Notifier()
+    except ImportError:
+        notifier = None
+    daemon = Daemon(
+        config, source_spec=spec, loop=bool(args.loop), json_out=sys.stdout if args.json else None, notifier=notifier
+    )
+
+    def _terminate(signum: int, _frame: Any) -> None:
+        log.info("signal %d: stopping", signum)
+        daemon.request_stop()
+
+    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
+    return daemon.run()
