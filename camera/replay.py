@@ -93,6 +93,8 @@ class ReplaySource(FrameSource):
         self._sleep = sleep
         if not self.root.is_dir():
             raise RecordingError(f"{self.root}: recording folder does not exist")
+        if not any(self.root.iterdir()):
+            raise RecordingError(f"{self.root}: empty folder (a recording has calibration.json, left/, right/)")
         raw_calib = load_calibration(self.root / CALIBRATION_FILE)
         self.raw_calibration = raw_calib
         self._rectifier = Rectifier(raw_calib) if raw_calib.raw is not None else None

@@ -120,12 +120,13 @@ def summarize(results: list[FrameResult]) -> str:
 
 def main(args: argparse.Namespace) -> int:
     from mowerd.config_loader import load_config, overrides_from_args
-    from perception.pipeline import Perception
 
     config = load_config(getattr(args, "config", None), overrides_from_args(args))
     source = ReplaySource(args.recording)
     source.validate(full=True)
     depth_dir = prepare_depth_dir(args.save_depth) if args.save_depth else None
+    from perception.pipeline import Perception  # heavy (onnxruntime): only once the input is known good
+
     perception = Perception(config, source.calibration)
     with source:
         results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir)
