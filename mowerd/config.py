@@ -46,9 +46,11 @@ class DepthConfig:
     #: speckle_range_px are removed; 100 px is a 10x10 patch, far smaller than a 20 cm stone at 5 m (~300 px)
     speckle_window_px: int = 100
     speckle_range_px: int = 2
-    #: texture mask: mean absolute horizontal gradient (Sobel, 8-bit grey levels) over the matching window
-    #: below which no disparity is trusted; sensor noise (sigma 2) gives ~5, grass 30-80, sky and flat paint < 5
-    min_texture: float = 12.0
+    #: texture mask: mean absolute horizontal gradient (grey levels per pixel) over the matching window
+    #: below which no disparity is trusted; sensor noise alone (sigma 2, sky, flat paint) gives 1.0-1.4,
+    #: grass 8-15, cardboard 2-4 (less when far), smooth plastic 2-3; 2.5 (about twice the noise floor)
+    #: keeps SGBM from spreading a face into weakly textured surroundings (measured: bench/accuracy.py)
+    min_texture: float = 2.5
     #: refine each obstacle's disparity by direct photometric alignment of its face (plane model
     #: d = a u + b v + c, Gauss-Newton); removes SGBM's pixel-locking bias (see bench/accuracy.py)
     refine_faces: bool = True
@@ -99,6 +101,9 @@ class ObstacleConfig:
     #: split an obstacle where neighbouring disparities jump by more than this fraction (two objects
     #: overlapping in the image at different ranges); 8 % is ~0.3 m at 4 m, well above the face's own slant
     split_disparity_ratio: float = 0.08
+    #: ... and by at least this many pixels: SGBM's own noise on a far face reaches ~0.3 px (a box at
+    #: 10 m and one at 12 m differ by 0.55 px)
+    split_min_jump_px: float = 0.5
     #: robust percentiles of the obstacle's 3-D points: distance = low percentile of the horizontal
     #: distances, width from the low/high lateral percentiles, height from the high percentile
     distance_percentile: float = 2.0

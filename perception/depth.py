@@ -59,9 +59,8 @@ def num_disparities(calib: Calibration, min_range_m: float) -> int:
 
 def texture_mask(gray: np.ndarray, min_texture: float, window_px: int) -> np.ndarray:
     """True where the mean absolute horizontal gradient over the window reaches ``min_texture``."""
-    gx = cv2.Sobel(gray, cv2.CV_16S, 1, 0, ksize=3)
-    mag = cv2.convertScaleAbs(gx, alpha=0.25)  # Sobel 3x3 sums 4x the central difference
-    mean = cv2.blur(mag, (window_px, window_px))
+    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.25)  # Sobel 3x3 sums 4x the central difference
+    mean = cv2.blur(np.abs(gx), (window_px, window_px))
     return np.asarray(mean >= min_texture)
 
 

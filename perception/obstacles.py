@@ -24,8 +24,8 @@ from perception.result import Obstacle
 log = logging.getLogger(__name__)
 
 #: the face refinement ignores this many pixels along the component's border, where SGBM
-#: smears the background into the face and where the right view is occluded
-_FACE_ERODE_PX = 2
+#: smears the background into the face (~3 px with a 5 px window) and the right view is occluded
+_FACE_ERODE_PX = 4
 
 
 @dataclass
@@ -36,6 +36,8 @@ class Measured:
     right_m: np.ndarray
     height_m: np.ndarray
     refined: bool
+    #: the points on the refined face (the nearest point of an obstacle is on its front face)
+    on_face: np.ndarray
 
 
 def obstacle_mask(
@@ -49,7 +51,7 @@ def obstacle_mask(
     return m.astype(np.uint8)
 
 
-def discontinuities(disparity: np.ndarray, ratio: float) -> np.ndarray:
+def discontinuities(disparity: np.ndarray, ratio: float, min_jump_px: float) -> np.ndarray:
     """True on the far side of a depth jump between 4-neighbours (both valid)."""
     d = disparity
     cut = np.zeros(d.shape, dtype=bool)
@@ -58,7 +60,7 @@ def discontinuities(disparity: np.ndarray, ratio: float) -> np.ndarray:
         (d[:-1, :], d[1:, :], (slice(None, -1), slice(None)), (slice(1, None), slice(None))),
     ):
         both = (a > 0) & (b > 0)
-        jump = both & (np.abs(a - b) > ratio * np.maximum(a, b))
+        jump = both & (np.abs(a - b) > np.maximum(ratio * np.maximum(a, b), min_jump_px))
         cut[sa] |= jump & (a < b)
         cut[sb] |= jump & (b < a)
     return cut
@@ -82,7 +84,8 @@ class ObstacleExtractor:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
         if self.config.close_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
-        m[discontinuities(depth.disparity_px, self.config.split_disparity_ratio)] = 0
+        cut = discontinuities(depth.disparity_px, self.config.split_disparity_ratio, self.config.split_min_jump_px)
+        m[cut] = 0
         return m
 
     def extract(
@@ -127,6 +130,7 @@ class ObstacleExtractor:
         u = (vx + x).astype(np.float64)
         v = (vy + y).astype(np.float64)
         refined = False
+        on_face = np.ones(d.shape, dtype=bool)
         inner = cv2.erode(sub.astype(np.uint8), self._erode).astype(bool) & (disp > 0)
         iy, ix = np.nonzero(inner)
         plane_d: np.ndarray | None = None
@@ -150,7 +154,7 @@ class ObstacleExtractor:
         z = self.calib.fx * self.calib.baseline_m / d
         pts = back_project_pixels(u, v, z, self.calib)
         fwd, right, hh = plane.ground_coordinates(pts)
-        return Measured(fwd, right, hh, refined)
+        return Measured(fwd, right, hh, refined, on_face)
 
     def _measure(
         self,
@@ -170,7 +174,8 @@ class ObstacleExtractor:
         if area_m2 < c.min_area_m2:
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
-        distance = float(np.percentile(dist, c.distance_percentile))
+        face = pts.on_face if pts.on_face.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
+        distance = float(np.percentile(dist[face], c.distance_percentile))
         if distance > c.max_distance_m:
             return None
         p = c.extent_percentile

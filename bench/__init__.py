@@ -1,0 +1,1 @@
+"""Benchmarks that print tables: ``mowerd bench accuracy|speed|pedestrians``."""

@@ -1,0 +1,24 @@
+"""``mowerd bench accuracy|speed|pedestrians [--quick]``: dispatch to the benchmark modules in ``bench/``."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from mowerd.errors import ConfigError
+
+#: benchmark name -> module with ``main(args) -> int``
+BENCHMARKS: dict[str, str] = {
+    "accuracy": "bench.accuracy",
+    "speed": "bench.speed",
+    "pedestrians": "bench.pedestrians",
+}
+
+
+def main(args: argparse.Namespace) -> int:
+    try:
+        module_name = BENCHMARKS[args.which]
+    except KeyError:
+        raise ConfigError(f"bench: unknown benchmark '{args.which}' (known: {', '.join(BENCHMARKS)})") from None
+    module = importlib.import_module(module_name)
+    return int(module.main(args) or 0)
