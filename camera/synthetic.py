@@ -388,7 +388,7 @@ def _shade(
     # sky: smooth gradient by elevation, identical in both views for the same direction
     sky = cast.ids == -2
     if np.any(sky):
-        elev = np.sqrt(np.clip(dirs[..., 2][sky], 0.0, 1.0))[:, None]
+        elev = np.clip(dirs[..., 2][sky], 0.0, 1.0)[:, None]
         horizon = np.array(SKY_HORIZON_BGR, np.float32)
         zenith = np.array(SKY_ZENITH_BGR, np.float32)
         col = horizon[None, :] + (zenith - horizon)[None, :] * elev
