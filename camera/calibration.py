@@ -74,7 +74,7 @@ class _Fields:
         except (TypeError, ValueError):
             raise self.err(name, f"must be a {shape} array of numbers") from None
         want = (rows, cols) if rows > 1 else (cols,)
-        if arr.shape != want or not np.all(np.isfinite(arr)) or _has_bool(v):
+        if arr.shape != want or not np.all(np.isfinite(arr)) or _not_all_numbers(v):
             raise self.err(name, f"must be a {shape} array of numbers")
         return arr
 
@@ -84,17 +84,16 @@ class _Fields:
             arr = np.array(v, dtype=np.float64)
         except (TypeError, ValueError):
             arr = np.zeros((0, 0))
-        if arr.ndim != 1 or len(arr) not in lengths or not np.all(np.isfinite(arr)) or _has_bool(v):
+        if arr.ndim != 1 or len(arr) not in lengths or not np.all(np.isfinite(arr)) or _not_all_numbers(v):
             raise self.err(name, f"must be a list of {' or '.join(map(str, lengths))} numbers")
         return arr
 
 
-def _has_bool(v: Any) -> bool:
-    if isinstance(v, bool):
-        return True
+def _not_all_numbers(v: Any) -> bool:
+    """True if a (nested) list holds anything but JSON numbers (strings, booleans, null)."""
     if isinstance(v, list):
-        return any(_has_bool(x) for x in v)
-    return False
+        return any(_not_all_numbers(x) for x in v)
+    return isinstance(v, bool) or not isinstance(v, (int, float))
 
 
 def _mount(f: _Fields) -> Mount:
