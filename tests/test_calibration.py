@@ -13,8 +13,8 @@ import pytest
 
 from camera.calibration import calibration_to_json, load_calibration, save_calibration
 from camera.frames import Calibration, Mount, RawStereoCalibration
-from camera.rectify import Rectifier, stereo_rectify
 from camera.recording import RecordingWriter
+from camera.rectify import Rectifier, stereo_rectify
 from camera.replay import ReplaySource
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.errors import CalibrationError
