@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import serial
+from pty_peer import Peer, wait_until
 
 from firmware_bridge.connection import Connection
 from firmware_bridge.link import open_link
@@ -18,42 +19,6 @@ from firmware_bridge.writer import PRIORITY, TELEMETRY, OutboundQueue
 from mowerd.errors import ConfigError, LinkError
 from protocol import encode
 from protocol.codec import Codec
-
-
-def _wait(predicate, timeout_s: float = 3.0) -> bool:  # type: ignore[no-untyped-def]
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return bool(predicate())
-
-
-class Peer:
-    """The far end of the cable: plain pyserial + the generated parser, collecting what arrives."""
-
-    def __init__(self, port: str) -> None:
-        self.ser = serial.Serial(port, 115200, timeout=0.05)
-        self.codec = Codec(1, 1)
-        self.msgs: list = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            data = self.ser.read(4096)
-            if data:
-                self.msgs.extend(self.codec.parse(data))
-
-    def types(self) -> list[str]:
-        return [m.get_type() for m in self.msgs]
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.ser.close()
-
 
 # ------------------------------------------------------------------ the queue
 
@@ -122,10 +87,10 @@ def test_stop_command_overtakes_queued_telemetry(tmp_path: Path) -> None:
             for _ in range(300):
                 conn.send(hb)
             conn.send_priority("command", codec.mav.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0))
-            assert _wait(lambda: "COMMAND_LONG" in peer.types())
+            assert wait_until(lambda: "COMMAND_LONG" in peer.types())
             # at most the packet being written when the command was queued goes before it
             assert peer.types().index("COMMAND_LONG") <= 1
-            assert _wait(lambda: len(peer.msgs) == 301)
+            assert wait_until(lambda: len(peer.msgs) == 301)
         peer.close()
 
 
@@ -141,8 +106,8 @@ def test_telemetry_is_dropped_oldest_first_when_the_port_cannot_keep_up(tmp_path
                        for i in range(200)]
             for packet in packets:
                 conn.queue.put_telemetry(packet)
-            assert _wait(lambda: conn.queue.pending() == (0, 0))
-            assert _wait(lambda: peer.types().count("MOWER_PERCEPTION_STATUS") == 200 - conn.queue.dropped_telemetry)
+            assert wait_until(lambda: conn.queue.pending() == (0, 0))
+            assert wait_until(lambda: peer.types().count("MOWER_PERCEPTION_STATUS") == 200 - conn.queue.dropped_telemetry)
         peer.close()
         frames = [m.frames for m in peer.msgs]
         assert conn.queue.dropped_telemetry > 0
@@ -169,7 +134,7 @@ def test_missing_port_logs_one_line_and_connects_when_it_appears(tmp_path: Path,
             assert time.monotonic() - t <= 1.2  # the back-off is capped at 1 s
             peer = Peer(nm.port_a)
             conn.send_priority("status", encode.status_message(codec.mav, encode.PerceptionStatus()))
-            assert _wait(lambda: "MOWER_PERCEPTION_STATUS" in peer.types())
+            assert wait_until(lambda: "MOWER_PERCEPTION_STATUS" in peer.types())
             peer.close()
 
 
@@ -185,18 +150,18 @@ def test_unplug_and_replug_reconnects_and_announces_itself(tmp_path: Path) -> No
 
         conn = Connection(open_link(nm.port_b), codec, on_connect=on_connect)
         with conn:
-            assert _wait(lambda: len(peer.msgs) == 1)
+            assert wait_until(lambda: len(peer.msgs) == 1)
             nm.unplug("b")
-            assert _wait(lambda: not conn.connected)
+            assert wait_until(lambda: not conn.connected)
             # telemetry sent while unplugged is stale by the time the cable is back
             for _ in range(5):
                 conn.send(encode.heartbeat(codec.mav))
             time.sleep(0.5)
             nm.replug("b")
             t = time.monotonic()
-            assert _wait(lambda: len(connects) == 2, 2.0)
+            assert wait_until(lambda: len(connects) == 2, 2.0)
             assert connects[1] - t <= 1.2
-            assert _wait(lambda: len(peer.msgs) >= 2)
+            assert wait_until(lambda: len(peer.msgs) >= 2)
             time.sleep(0.2)
         peer.close()
         assert peer.types() == ["MOWER_PERCEPTION_STATUS", "MOWER_PERCEPTION_STATUS"]
@@ -214,6 +179,6 @@ def test_garbage_from_the_peer_is_counted_and_skipped(tmp_path: Path) -> None:
             assert conn.wait_connected(3.0)
             junk = bytes(range(0, 0xFD)) * 2  # no MAVLink start byte in it
             ser.write(junk + other.pack(encode.heartbeat(other.mav)) + junk + other.pack(encode.heartbeat(other.mav)))
-            assert _wait(lambda: len(got) == 2)
+            assert wait_until(lambda: len(got) == 2)
         assert codec.stats.garbage_bytes == 2 * len(junk)
         assert [m.get_type() for m in got] == ["HEARTBEAT", "HEARTBEAT"]

@@ -103,7 +103,6 @@ def test_obstacle_fills_exactly_the_sectors_its_bearing_span_covers() -> None:
 
 
 def test_nearest_obstacle_wins_where_spans_overlap_and_far_ones_are_clear() -> None:
-    codec = Codec(1, 196)
     near, far = _obstacle(1.5, 0.0, 4.0, id=1), _obstacle(4.0, 2.0, 8.0, id=2)
     beyond = _obstacle(20.0, -20.0, -15.0, id=3)  # farther than max_distance: nothing to report
     result = FrameResult(frame=0, timestamp_ns=0, obstacles=[far, beyond, near])
