@@ -126,6 +126,12 @@ class PedestrianConfig:
     #: SSD detections below this score are ignored; 0.5 is the TF OD API's usual operating point
     #: (bench/pedestrians.py measures recall and false stops at it)
     score_threshold: float = 0.5
+    #: a person box that overlaps a stereo obstacle (fusion) needs only this score: the stereo already
+    #: says something stands there, and a far (8-10 m) person scores 0.3-0.6 in the SSD
+    fused_score_threshold: float = 0.3
+    #: the SSD looks at the frame through this many square windows spread across it (2 for 640x400);
+    #: squashing the whole 640x400 frame into 300x300 narrows people by 0.6 and loses the far ones
+    ssd_tiles: int = 2
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300
     #: onnxruntime intra-op threads; 0 = onnxruntime's default (all cores), the SSD's ~10 ms on 2 cores

@@ -72,10 +72,18 @@ def fuse(
     min_overlap: float,
     depth_m: np.ndarray | None,
     calibration: Calibration,
+    score_threshold: float = 0.0,
+    fused_score_threshold: float = 0.0,
 ) -> list[PersonSighting]:
-    """Label the obstacles that are people (``Obstacle.pedestrian = True``) and return every sighting."""
+    """Label the obstacles that are people (``Obstacle.pedestrian = True``) and return every sighting.
+
+    A person box fused with an obstacle counts from ``fused_score_threshold``; one that no obstacle
+    confirms needs ``score_threshold``.
+    """
     sightings = []
     for person, idx in zip(persons, associate(persons, obstacles, min_overlap), strict=True):
+        if person.score < (fused_score_threshold if idx else score_threshold):
+            continue
         for i in idx:
             obstacles[i].pedestrian = True
         if idx:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from perception.fusion import overlap
 from perception.result import Obstacle
 
 #: weight of a new velocity measurement in the smoothed track velocity (a light low-pass)
@@ -57,8 +58,9 @@ class Track:
 class ObstacleTracker:
     """Gives each obstacle a stable ``id`` and carries the pedestrian label along its track."""
 
-    def __init__(self, gate_m: float = 1.0, max_missed_frames: int = 5) -> None:
+    def __init__(self, gate_m: float = 1.0, max_missed_frames: int = 5, fragment_overlap: float = 0.5) -> None:
         self.gate_m = float(gate_m)
+        self.fragment_overlap = float(fragment_overlap)
         self.max_missed_frames = int(max_missed_frames)
         self.tracks: list[Track] = []
         self._next_id = 1
@@ -98,6 +100,7 @@ class ObstacleTracker:
             if t.missed <= self.max_missed_frames:
                 survivors.append(t)
         self.tracks = survivors
+        self._label_fragments(obstacles)
         for oi, o in enumerate(obstacles):
             if oi in used_o:
                 continue
@@ -106,3 +109,15 @@ class ObstacleTracker:
             self.tracks.append(t)
             o.id = t.id
         return obstacles
+
+    def _label_fragments(self, obstacles: list[Obstacle]) -> None:
+        """A piece of a person (an arm, a leg the stereo split off) is a pedestrian too: an obstacle lying
+        inside a pedestrian's image box at about the same distance takes the label."""
+        people = [o for o in obstacles if o.pedestrian]
+        for o in obstacles:
+            if o.pedestrian:
+                continue
+            for p in people:
+                if abs(o.distance_m - p.distance_m) <= self.gate_m and overlap(o.bbox, p.bbox) >= self.fragment_overlap:
+                    o.pedestrian = True
+                    break

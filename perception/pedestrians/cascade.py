@@ -46,8 +46,12 @@ class CascadeDetector(PersonDetector):
         nms_iou: float = 0.4,
     ) -> None:
         path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / CASCADE_FILE  # type: ignore[attr-defined]
-        self.cascade = cv2.CascadeClassifier(str(path))
-        if self.cascade.empty():
+        try:
+            self.cascade = cv2.CascadeClassifier(str(path))
+            empty = self.cascade.empty()
+        except (cv2.error, SystemError) as exc:  # OpenCV raises on a malformed XML file
+            raise ModelError(f"pedestrian cascade {path}: not a cascade file") from exc
+        if empty:
             raise ModelError(f"pedestrian cascade {path}: missing or not a cascade file")
         self.roi_only = roi_only
         self.uses_rois = roi_only

@@ -24,7 +24,7 @@ import cv2
 import numpy as np
 
 from mowerd.errors import ModelError
-from perception.pedestrians.base import Box, PersonBox, PersonDetector, to_bgr
+from perception.pedestrians.base import Box, PersonBox, PersonDetector, merge_overlapping, to_bgr
 
 if TYPE_CHECKING:
     from mowerd.config import PedestrianConfig
@@ -53,11 +53,15 @@ class SSDDetector(PersonDetector):
         score_threshold: float = 0.5,
         input_size_px: int = 300,
         threads: int = 0,
+        tiles: int = 1,
+        nms_iou: float = 0.4,
     ) -> None:
         path = Path(model_path) if model_path else BUNDLED_MODEL
         self.model_path = path
         self.person_class_id = int(person_class_id)
         self.score_threshold = float(score_threshold)
+        self.tiles = max(1, int(tiles))
+        self.nms_iou = float(nms_iou)
         if not path.is_file():
             raise ModelError(f"pedestrian model {path}: no such file")
         import onnxruntime as ort
@@ -107,9 +111,10 @@ class SSDDetector(PersonDetector):
         return cls(
             model_path=config.model_path,
             person_class_id=config.person_class_id,
-            score_threshold=config.score_threshold,
+            score_threshold=min(config.score_threshold, config.fused_score_threshold),
             input_size_px=config.ssd_input_px,
             threads=config.ssd_threads,
+            tiles=config.ssd_tiles,
         )
 
     def _tensor(self, rgb: np.ndarray) -> np.ndarray:
@@ -121,9 +126,29 @@ class SSDDetector(PersonDetector):
             t = np.transpose(t, (2, 0, 1))
         return np.ascontiguousarray(t[None])
 
+    def tile_windows(self, img_w: int, img_h: int) -> list[Box]:
+        """``tiles`` windows of the model's aspect (square for 300x300), spread evenly across a wide frame.
+
+        A 640x400 frame squashed into 300x300 shrinks people horizontally by 0.6; square tiles keep
+        their aspect (the SSD finds far people much better: bench/pedestrians.py), for one inference
+        per tile.  Neighbouring tiles overlap, so a person narrower than the overlap is whole in one.
+        """
+        if self.tiles <= 1:
+            return [(0, 0, img_w, img_h)]
+        tw = min(img_w, int(round(img_h * self.input_w / self.input_h)))
+        xs = np.linspace(0, img_w - tw, self.tiles)
+        return [(int(round(x)), 0, tw, img_h) for x in xs]
+
     def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
-        """Whole-image detection (``rois`` are not needed: the SSD sees the whole frame at once)."""
+        """Whole-image detection, in ``tiles`` windows (``rois`` are not needed: the SSD sees everything)."""
         bgr = to_bgr(image)
+        boxes: list[PersonBox] = []
+        for x0, y0, w, h in self.tile_windows(bgr.shape[1], bgr.shape[0]):
+            for b in self._detect_window(bgr[y0 : y0 + h, x0 : x0 + w]):
+                boxes.append(PersonBox(b.x + x0, b.y + y0, b.w, b.h, b.score))
+        return merge_overlapping(boxes, self.nms_iou) if self.tiles > 1 else boxes
+
+    def _detect_window(self, bgr: np.ndarray) -> list[PersonBox]:
         img_h, img_w = bgr.shape[:2]
         small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
         rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)

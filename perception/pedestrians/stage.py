@@ -50,7 +50,7 @@ class PedestrianStages:
         self.detector: PersonDetector | None = (
             make_detector(pc.detector, pc) if detector is _DEFAULT else detector  # type: ignore[assignment]
         )
-        self.tracker = ObstacleTracker(pc.track_gate_m, pc.track_max_missed_frames)
+        self.tracker = ObstacleTracker(pc.track_gate_m, pc.track_max_missed_frames, pc.fusion_min_overlap)
         self.stop_decision = StopDecision(config.stop)
         #: the last frame's person boxes (left-image pixels) and where they are
         self.sightings: list[PersonSighting] = []
@@ -80,7 +80,11 @@ class PedestrianStages:
         image = frame.color if frame.color is not None else frame.left
         boxes = self.detect(image, [o.bbox for o in ctx.obstacles])
         depth = ctx.depth.depth_m if ctx.depth is not None else None
-        self.sightings = fuse(boxes, ctx.obstacles, self.config.pedestrians.fusion_min_overlap, depth, self.calibration)
+        pc = self.config.pedestrians
+        self.sightings = fuse(
+            boxes, ctx.obstacles, pc.fusion_min_overlap, depth, self.calibration,
+            pc.score_threshold, pc.fused_score_threshold,
+        )
 
     def stage_tracking(self, ctx: FrameContext) -> None:
         self.tracker.update(ctx.obstacles, ctx.frame.timestamp_ns)

@@ -1,0 +1,92 @@
+"""Fusion of person boxes with stereo obstacles: the right obstacle gets ``pedestrian: true``."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from people_data import person_cutouts
+
+from camera.synthetic import Billboard, Box, Scene, oakd_calibration, render
+from mowerd.config import Config
+from perception.fusion import distance_from_depth, fuse
+from perception.pedestrians.base import PersonBox
+from perception.pipeline import Perception
+from perception.result import Obstacle
+
+CALIB = oakd_calibration(640, 400)
+
+
+def obstacle(bbox: tuple[int, int, int, int], distance_m: float) -> Obstacle:
+    return Obstacle(id=0, distance_m=distance_m, bearing_deg=0.0, width_m=0.5, height_m=1.0, bbox=bbox,
+                    confidence=1.0)
+
+
+def test_the_person_obstacle_is_labelled_not_the_carton_beside_it() -> None:
+    person, carton = obstacle((300, 100, 50, 150), 4.0), obstacle((340, 200, 80, 60), 3.8)
+    sightings = fuse([PersonBox(295, 95, 60, 160, 0.9)], [person, carton], 0.5, None, CALIB)
+    assert person.pedestrian and not carton.pedestrian
+    assert sightings[0].obstacle_indices == (0,) and sightings[0].distance_m == 4.0
+
+
+def test_a_person_merged_with_a_hedge_labels_the_merged_obstacle() -> None:
+    merged = obstacle((200, 60, 300, 220), 3.0)  # much larger than the person box, which lies inside it
+    fuse([PersonBox(300, 80, 60, 180, 0.8)], [merged], 0.5, None, CALIB)
+    assert merged.pedestrian
+
+
+def test_a_weak_box_counts_only_where_the_stereo_confirms_it() -> None:
+    o = obstacle((300, 100, 50, 150), 6.0)
+    weak_on_obstacle = PersonBox(298, 98, 54, 154, 0.35)
+    weak_alone = PersonBox(50, 100, 40, 100, 0.35)
+    sightings = fuse([weak_on_obstacle, weak_alone], [o], 0.5, None, CALIB, score_threshold=0.5,
+                     fused_score_threshold=0.3)
+    assert o.pedestrian
+    assert [s.box for s in sightings] == [weak_on_obstacle]
+
+
+def test_an_unfused_person_gets_a_distance_from_depth_or_ground_geometry() -> None:
+    depth = np.zeros((CALIB.height, CALIB.width), np.float32)
+    depth[100:250, 50:90] = 9.5
+    box = (50, 100, 40, 150)
+    assert distance_from_depth(box, depth, CALIB) == 9.5
+    # no depth: the foot row on the flat ground under the mount (35 cm high, 8 degrees down)
+    m = CALIB.mount
+    foot = 250
+    expected = m.height_m / math.tan(math.radians(m.pitch_deg) + math.atan2(foot - CALIB.cy, CALIB.fy))
+    assert distance_from_depth(box, None, CALIB) == expected
+    # feet above the horizon: no ground intersection -> unknown (the stop logic treats it as near)
+    assert distance_from_depth((50, 0, 40, 60), None, CALIB) is None
+
+
+def _scene(with_person: bool, seed: int) -> Scene:
+    objects: list[Box | Billboard] = [
+        Box.at_distance(4.0, -1.2, 0.59, 0.40, 0.56, texture="cardboard", name="carton"),
+        Box(6.5, 1.6, 0.12, 0.12, 1.2, texture="plastic", name="post"),
+    ]
+    if with_person:
+        objects.append(Billboard(6.0, 0.2, 0.62, 1.75, texture=person_cutouts()[1], pedestrian=True, name="person"))
+    return Scene(objects, seed=seed)
+
+
+def test_end_to_end_the_person_among_a_carton_and_a_post_is_the_only_pedestrian() -> None:
+    perception = Perception(Config(), CALIB)
+    f = render(_scene(True, 1), CALIB, supersample=1, timestamp_ns=0)
+    r = perception.process(f)
+    assert f.truth is not None
+    person_truth = next(t for t in f.truth.obstacles if t.name == "person")
+    peds = [o for o in r.obstacles if o.pedestrian]
+    assert peds and all(abs(o.bearing_deg - person_truth.bearing_deg) < 5 for o in peds)
+    assert any(abs(o.distance_m - person_truth.distance_m) < 0.5 for o in peds)
+    assert sum(not o.pedestrian for o in r.obstacles) >= 2  # the carton and the post stay plain obstacles
+    assert r.stop and r.to_json()["stop"] is True
+    assert any(o["pedestrian"] for o in r.to_json()["obstacles"])
+    assert "pedestrians" in r.stage_ms and "tracking" in r.stage_ms
+
+
+def test_end_to_end_no_person_no_pedestrian_no_stop() -> None:
+    perception = Perception(Config(), CALIB)
+    for i in range(3):
+        r = perception.process(render(_scene(False, i), CALIB, supersample=1, index=i, timestamp_ns=i * 100_000_000))
+        assert len(r.obstacles) >= 2
+        assert not any(o.pedestrian for o in r.obstacles) and not r.stop

@@ -1,0 +1,80 @@
+"""PD-DL: the bundled SSDLite-MobileNetV2 on onnxruntime, on real photographs."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+import skimage.data
+from people_data import BASKETBALL_MAN, VTEST_WALKERS, load
+
+from mowerd.config import PedestrianConfig
+from mowerd.errors import ModelError
+from perception.pedestrians.base import box_iou
+from perception.pedestrians.ssd import BUNDLED_MODEL, SSDDetector
+
+
+@pytest.fixture(scope="module")
+def ssd() -> SSDDetector:
+    return SSDDetector.from_config(PedestrianConfig())
+
+
+def test_bundled_model_is_the_converted_one() -> None:
+    assert BUNDLED_MODEL.is_file()
+    assert BUNDLED_MODEL.stat().st_size > 10_000_000  # the real 12 MB network, not a pointer file
+
+
+def test_finds_the_astronaut_in_colour_and_in_grayscale(ssd: SSDDetector) -> None:
+    bgr = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR)
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    for img in (bgr, gray):
+        boxes = ssd.detect(img)
+        assert boxes, "no person found in the astronaut photo"
+        best = max(boxes, key=lambda b: b.score)
+        # she fills the left two thirds of the picture, head to the bottom edge
+        assert best.x < 60 and best.y < 120 and best.x + best.w > 250 and best.y + best.h > 450
+
+
+def test_finds_the_upright_man_in_a_grayscale_photo(ssd: SSDDetector) -> None:
+    gray = load("basketball1.png", cv2.IMREAD_GRAYSCALE)
+    assert gray.ndim == 2
+    boxes = ssd.detect(gray)
+    assert max(box_iou(b.bbox, BASKETBALL_MAN) for b in boxes) > 0.6
+
+
+def test_finds_most_walkers_in_a_street_scene(ssd: SSDDetector) -> None:
+    boxes = ssd.detect(load("vtest_frame300.jpg"))
+    found = sum(any(box_iou(b.bbox, t) > 0.4 for b in boxes) for t in VTEST_WALKERS)
+    assert found >= 4
+    # every reported box is one of the walkers (no false positive on the lamp post, cones or van)
+    assert all(max(box_iou(b.bbox, t) for t in VTEST_WALKERS) > 0.3 for b in boxes)
+
+
+def test_no_person_in_photos_without_people(ssd: SSDDetector) -> None:
+    for img in (skimage.data.coffee(), skimage.data.chelsea(), skimage.data.rocket(), skimage.data.grass()):
+        assert ssd.detect(img) == []
+
+
+def test_score_threshold_and_class_id_are_honoured() -> None:
+    gray = load("basketball1.png", cv2.IMREAD_GRAYSCALE)
+    strict = SSDDetector(score_threshold=0.999999)
+    assert all(b.score >= 0.999999 for b in strict.detect(gray))
+    other_class = SSDDetector(person_class_id=2)  # the model only knows people: class 2 never appears
+    assert other_class.detect(gray) == []
+
+
+def test_missing_model_is_a_one_line_model_error(tmp_path: Path) -> None:
+    missing = tmp_path / "nope.onnx"
+    with pytest.raises(ModelError) as err:
+        SSDDetector(missing)
+    assert str(missing) in str(err.value) and "\n" not in str(err.value)
+
+
+def test_corrupt_model_is_a_one_line_model_error(tmp_path: Path) -> None:
+    bad = tmp_path / "bad.onnx"
+    bad.write_bytes(np.random.default_rng(0).integers(0, 256, 4096, dtype=np.uint8).tobytes())
+    with pytest.raises(ModelError) as err:
+        SSDDetector(bad)
+    assert str(bad) in str(err.value) and "\n" not in str(err.value)
