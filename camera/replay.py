@@ -25,6 +25,7 @@ import re
 import struct
 import time
 import urllib.parse
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -69,6 +70,28 @@ def png_header(path: Path, rel: str) -> tuple[int, int, int, int]:
         raise RecordingError(f"{rel}: not a readable PNG image")
     width, height, depth, ctype = struct.unpack(">IIBB", head[16:26])
     return width, height, depth, ctype
+
+
+def check_png_chunks(data: bytes, rel: str) -> None:
+    """Walk the PNG's chunks and check their CRCs up to IEND, so a truncated or damaged file is
+    reported here in one line (libpng would print its own complaint on stderr)."""
+    if data[:8] != _PNG_SIGNATURE:
+        raise RecordingError(f"{rel}: not a readable PNG image")
+    pos = 8
+    while True:
+        if pos + 8 > len(data):
+            raise RecordingError(f"{rel}: truncated PNG image (no IEND chunk)")
+        (length,) = struct.unpack(">I", data[pos : pos + 4])
+        kind = data[pos + 4 : pos + 8]
+        end = pos + 8 + length
+        if end + 4 > len(data):
+            raise RecordingError(f"{rel}: truncated PNG image ({kind.decode('latin-1')} chunk cut off)")
+        (crc,) = struct.unpack(">I", data[end : end + 4])
+        if zlib.crc32(data[pos + 4 : end]) != crc:
+            raise RecordingError(f"{rel}: damaged PNG image (bad CRC in a {kind.decode('latin-1')} chunk)")
+        if kind == b"IEND":
+            return
+        pos = end + 4
 
 
 class ReplaySource(FrameSource):
@@ -252,10 +275,11 @@ class ReplaySource(FrameSource):
     def _imread(self, side: str, name: str) -> np.ndarray:
         rel = self._rel(side, name)
         try:
-            data = np.fromfile(self.root / side / name, dtype=np.uint8)
+            data = (self.root / side / name).read_bytes()
         except OSError as exc:
             raise RecordingError(f"{rel}: cannot read ({exc.strerror or exc})") from exc
-        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED) if data.size else None
+        check_png_chunks(data, rel)
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
         if img is None or img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
             raise RecordingError(f"{rel}: not a readable 8-bit gray or colour PNG image")
         return img

@@ -164,17 +164,18 @@ def _gravel() -> Texture:
 
 
 def _stone() -> Texture:
-    return Texture(_seamless(_tinted(_skimage("gravel"), (0.92, 0.92, 0.95), 0.12, 0.45)), tile_m=0.3, name="stone")
+    # pebble-sized grain (~1 cm) so the stone keeps texture at a few metres, like lichen and mottling
+    return Texture(_seamless(_tinted(_skimage("gravel"), (0.92, 0.92, 0.95), 0.2, 0.45)), tile_m=0.8, name="stone")
 
 
 def _cardboard() -> Texture:
     # corrugated-cardboard look: weak fibre texture (gravel, low contrast) in a brown tint
-    return Texture(_seamless(_tinted(_skimage("gravel"), (0.45, 0.65, 0.85), 0.07, 0.62)), tile_m=1.6, name="cardboard")
+    return Texture(_seamless(_tinted(_skimage("gravel"), (0.45, 0.65, 0.85), 0.1, 0.62)), tile_m=1.6, name="cardboard")
 
 
 def _plastic() -> Texture:
     # a grey plastic trash can: very weak texture (a hard case for stereo)
-    return Texture(_seamless(_tinted(_skimage("camera"), (0.55, 0.58, 0.55), 0.05, 0.5)), tile_m=3.0, name="plastic")
+    return Texture(_seamless(_tinted(_skimage("camera"), (0.55, 0.58, 0.55), 0.08, 0.5)), tile_m=3.0, name="plastic")
 
 
 def _astronaut() -> Texture:
