@@ -79,9 +79,12 @@ class Connection:
         """Queue a telemetry message (may be dropped oldest-first under back-pressure)."""
         self.queue.put_telemetry(self.codec.pack(msg))
 
-    def send_priority(self, key: str, msg: Any) -> None:
-        """Queue a message ahead of all telemetry; never dropped (a newer one with the same key replaces it)."""
-        self.queue.put_priority(key, self.codec.pack(msg))
+    def send_priority(self, key: str, msg: Any, first: bool = False) -> None:
+        """Queue a message ahead of all telemetry; never dropped (a newer one with the same key replaces it).
+
+        ``first`` puts it ahead of the other priority items too (the fresh status after a reconnect).
+        """
+        self.queue.put_priority(key, self.codec.pack(msg), first=first)
 
     @property
     def connected(self) -> bool:

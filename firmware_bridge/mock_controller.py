@@ -91,6 +91,7 @@ class MockController:
         self._lock = threading.Lock()
         self._t0 = time.monotonic()
         self._last_status: float | None = None
+        self._last_stop_flag: bool | None = None
         self._window: Counter[str] = Counter()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -162,6 +163,9 @@ class MockController:
                 self.state.heartbeat_sources.add((msg.get_srcSystem(), msg.get_srcComponent()))
             elif kind == "MOWER_PERCEPTION_STATUS":
                 self._last_status = now
+                if self._last_stop_flag is None or bool(msg.stop) != self._last_stop_flag:
+                    self._last_stop_flag = bool(msg.stop)
+                    self._event(f"perception stop flag {msg.stop} (state {msg.state}, reasons 0x{msg.stop_reason:02x})")
                 if self.state.failsafe and msg.state == 0 and not msg.stop:
                     self.state.failsafe = False
                     self.state.blades_on = True

@@ -161,6 +161,9 @@ class StopCommander:
             with self._lock:
                 self.controller_mode = int(msg.custom_mode)
                 self.controller_base_mode = int(msg.base_mode)
+                if self.state == STOPPING and self.resume_mode is None:
+                    # the first heartbeat seen came after the stop was sent but before it was obeyed
+                    self.resume_mode = self._mode_to_restore()
         elif kind == "COMMAND_ACK" and int(msg.command) == self._command_id:
             with self._lock:
                 accepted = int(msg.result) == int(self.dialect.MAV_RESULT_ACCEPTED)

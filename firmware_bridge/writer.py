@@ -50,9 +50,12 @@ class OutboundQueue:
             self._telemetry.append(data)
             self._cond.notify()
 
-    def put_priority(self, key: str, data: bytes) -> None:
+    def put_priority(self, key: str, data: bytes, first: bool = False) -> None:
+        """Queue ``data`` under ``key`` (replacing a pending item with that key); ``first`` puts it in front."""
         with self._cond:
             self._priority[key] = data
+            if first:
+                self._priority.move_to_end(key, last=False)
             self._cond.notify()
 
     def requeue_priority(self, item: Outgoing) -> None:

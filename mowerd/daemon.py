@@ -12,8 +12,10 @@ Three activities, each in its own thread, none waiting for another:
 
 The mower is asked to stop (status stop flag + the stop command) whenever the
 perception decides so (pedestrian), is unsure (``FrameResult.confident`` false),
-late (latency above ``service.max_latency_ms``), failed on the last frame, has
-no frame yet, or has had no frame for ``stop.camera_lost_after_ms``.
+late (latency above ``service.max_latency_ms``), failed on the last frame, or
+has had no frame for ``stop.camera_lost_after_ms``.  Before the first frame the
+status carries the stop flag too; the command follows only once that start-up
+grace (``stop.camera_lost_after_ms``) is over without a frame.
 
 Hooks for the service manager: the ``notifier`` (``mowerd.sdnotify.Notifier``
 or anything with ``ready/status/stopping/watchdog_tick``) is told READY once
@@ -119,7 +121,7 @@ class Daemon:
                 telemetry_queue_messages=config.link.telemetry_queue_messages,
                 initial_backoff_s=config.link.reconnect_initial_backoff_s,
                 max_backoff_s=config.link.reconnect_max_backoff_s,
-                on_connect=self._send_status,
+                on_connect=self._on_connect,
                 on_message=self._on_message,
             )
         self.commander = StopCommander(self.mav, self._send_priority, config.stop, config.link)
@@ -174,15 +176,28 @@ class Daemon:
                 uptime_us=int((now - self._t0) * 1e6),
             )
 
+    def _starting(self, now: float) -> bool:
+        """Start-up grace: no frame yet, for less than ``stop.camera_lost_after_ms``.
+
+        The status already carries the stop flag then (the perception is blind),
+        but the stop *command* waits until the grace is over, so a daemon restart
+        does not put a mower in HOLD whose controller already holds by its
+        fail-safe (no status for 500 ms) and would then need an operator.
+        """
+        with self._lock:
+            return self._last_frame_t is None and not self._camera_lost and (
+                now - self._t0 < self.config.stop.camera_lost_after_ms / 1000.0
+            )
+
     def request_stop(self) -> None:
         """Ask ``run`` to finish (SIGTERM): the loop ends after the current frame."""
         self._stopping.set()
 
     # ------------------------------------------------------------------ link
 
-    def _send_priority(self, key: str, msg: Any) -> None:
+    def _send_priority(self, key: str, msg: Any, first: bool = False) -> None:
         if self.connection is not None:
-            self.connection.send_priority(key, msg)
+            self.connection.send_priority(key, msg, first=first)
 
     def _send(self, msg: Any) -> None:
         if self.connection is not None:
@@ -190,6 +205,10 @@ class Daemon:
 
     def _send_status(self, status: encode.PerceptionStatus | None = None) -> None:
         self._send_priority("status", encode.status_message(self.mav, status or self.status()))
+
+    def _on_connect(self) -> None:
+        """The link is (back) up: a fresh status goes out before anything else."""
+        self._send_priority("status", encode.status_message(self.mav, self.status()), first=True)
 
     def _on_message(self, msg: Any) -> None:
         kind = msg.get_type()
@@ -205,7 +224,7 @@ class Daemon:
         while not self._stopping.is_set():
             now = time.monotonic()
             status = self.status(now)
-            self.commander.update(status.stop, now)
+            self.commander.update(status.stop and not self._starting(now), now)
             if now >= next_heartbeat:
                 self._send_priority("heartbeat", encode.heartbeat(self.mav))
                 next_heartbeat = max(next_heartbeat + heartbeat_period, now)

@@ -1,0 +1,360 @@
+"""Hardware in the loop over real pseudo-terminals: the daemon against the mock controller and pymavlink.
+
+Both ends open their port with pyserial; ``NullModem`` wires two ptys together
+and can unplug one side.  The daemon runs either as ``mowerd run`` (a real
+process, for the command-line contract and SIGTERM) or as an in-process
+``Daemon`` (to look at its counters).  The perception is the real pipeline on a
+small rendered recording.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+from camera.frames import SceneTruth, StereoFrame
+from camera.replay import ReplaySource
+from camera.source import FrameSource
+from firmware_bridge.mock_controller import MODE_AUTO, MODE_HOLD, MockController
+from firmware_bridge.null_modem import NullModem
+from hil_recording import write_small_recording
+from mowerd.config import Config
+from mowerd.daemon import Daemon
+from mowerd.errors import CameraLostError
+from protocol import encode
+from pty_peer import Peer, wait_until
+
+
+@pytest.fixture(scope="module")
+def demo_recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[SceneTruth]]:
+    path = tmp_path_factory.mktemp("hil") / "demo"
+    return path, write_small_recording(path, "demo", frames=6)
+
+
+@pytest.fixture()
+def modem(tmp_path: Path) -> Iterator[NullModem]:
+    with NullModem(tmp_path / "dev") as nm:
+        yield nm
+
+
+def _config(port: str, recording: Path, **stop: Any) -> Config:
+    cfg = Config()
+    cfg.link.serial = port
+    cfg.camera.source = f"replay:{recording}?pace=1&loop=1&fps=10"
+    cfg.pedestrians.detector = "none"  # the stop is driven by the tests' hook
+    cfg.service.max_latency_ms = 5000.0  # two shared cores: a slow frame must not decide the test
+    for k, v in stop.items():
+        setattr(cfg.stop, k, v)
+    return cfg
+
+
+_RUNNING: list[Running] = []
+
+
+@pytest.fixture(autouse=True)
+def _stop_daemons() -> Iterator[None]:
+    """A failed assertion must not leave a daemon thread running into the next test."""
+    yield
+    while _RUNNING:
+        run = _RUNNING.pop()
+        if run.thread.is_alive():
+            run.stop()
+
+
+class Running:
+    """An in-process daemon on its own thread."""
+
+    def __init__(self, daemon: Daemon) -> None:
+        self.daemon = daemon
+        self.rc: int | None = None
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+        _RUNNING.append(self)
+
+    def _run(self) -> None:
+        self.rc = self.daemon.run()
+
+    def stop(self) -> int | None:
+        self.daemon.request_stop()
+        self.thread.join(timeout=3.0)
+        assert not self.thread.is_alive()
+        return self.rc
+
+    def __enter__(self) -> Running:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.thread.is_alive():
+            self.stop()
+
+
+def _env(**extra: str) -> dict[str, str]:
+    env = dict(os.environ)
+    env.update({"MOWERD_PEDESTRIANS_DETECTOR": "none", "MOWERD_SERVICE_MAX_LATENCY_MS": "5000"}, **extra)
+    return env
+
+
+# ------------------------------------------------------------------ mowerd run against pymavlink
+
+
+def test_mowerd_run_on_a_recording_against_a_plain_pymavlink_parser(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, truths = demo_recording
+    peer = Peer(modem.port_a)
+    t0 = time.monotonic()
+    proc = subprocess.run(
+        [sys.executable, "-m", "mowerd", "run", "--camera", f"replay:{recording}", "--serial", modem.port_b,
+         "--fps", "5", "--json"],
+        capture_output=True, text=True, timeout=60, env=_env(),
+    )
+    elapsed = time.monotonic() - t0
+    time.sleep(0.2)
+    peer.close()
+    assert proc.returncode == 0, proc.stderr
+    frames = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert [f["frame"] for f in frames] == list(range(6))  # the replay ends: exit 0 after the last frame
+
+    heartbeats = peer.of_type("HEARTBEAT")
+    assert heartbeats and all((m.get_srcSystem(), m.get_srcComponent()) == (1, 196) for m in heartbeats)
+    assert {(m.type, m.autopilot) for m in heartbeats} == {(18, 8)}  # ONBOARD_CONTROLLER, AUTOPILOT_INVALID
+    statuses = peer.of_type("MOWER_PERCEPTION_STATUS")
+    assert len(statuses) >= 2.0 * (elapsed - 1.5)  # >= 2 Hz over the run (minus interpreter start-up)
+
+    sectors = peer.of_type("OBSTACLE_DISTANCE")
+    sensors = peer.of_type("DISTANCE_SENSOR")
+    obstacles = peer.of_type("MOWER_OBSTACLE")
+    assert len(sectors) == len(sensors) == 6
+    assert len(obstacles) == sum(len(f["obstacles"]) for f in frames)
+    for frame, od, ds in zip(frames, sectors, sensors, strict=True):
+        assert od.time_usec == frame["timestamp_ns"] // 1000
+        nearest = frame["nearest_m"]
+        assert nearest is not None
+        assert abs(ds.current_distance - nearest * 100) <= 1
+        assert min(od.distances) == ds.current_distance
+    # the known obstacles of frame 0 (renderer truth): the sector at their bearing shows their distance
+    od = sectors[0]
+    for name in ("box", "stone"):
+        truth = next(t for t in truths[0].obstacles if t.name == name)
+        k = math.floor((truth.bearing_deg - od.angle_offset) / od.increment_f)
+        assert od.distances[k] == pytest.approx(truth.distance_m * 100, rel=0.15), name
+    # far to the left, past the wall, nothing is there
+    assert od.distances[0] in (od.max_distance + 1, encode.UINT16_MAX)
+    assert peer.codec.stats.garbage_bytes == 0 and peer.codec.stats.bad_packets == 0
+
+
+# ------------------------------------------------------------------ in-process daemon against the mock controller
+
+
+def test_stop_and_auto_resume_against_the_mock_controller(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, _ = demo_recording
+    cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.5)
+    pedestrian_frames = range(12, 16)
+    with MockController(modem.port_a) as ctl:
+        run = Running(Daemon(cfg, stop_override=lambda r: r.frame in pedestrian_frames))
+        # the "pedestrian" frames: HOLD, then AUTO again 0.5 s after they passed
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 6.0)
+        hold_at = time.monotonic()
+        assert run.daemon.frames >= 12
+        assert ctl.wait_for(lambda s: s.mode == MODE_AUTO, 5.0)
+        assert time.monotonic() - hold_at >= 0.5
+        assert run.stop() == 0
+    events = ctl.snapshot()["events"]
+    assert any("perception stop flag 1" in e and "0x01" in e for e in events), events  # PEDESTRIAN reason
+    assert ctl.state.received["COMMAND_LONG"] >= 2  # the stop and the resume (each until acknowledged)
+    assert [e[e.index("mode"):] for e in events if " mode " in e][-2:] == [
+        "mode AUTO -> HOLD (DO_SET_MODE)", "mode HOLD -> AUTO (DO_SET_MODE)"]
+
+
+def test_stop_is_repeated_at_5_hz_until_acknowledged(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, _ = demo_recording
+    cfg = _config(modem.port_b, recording)
+    with MockController(modem.port_a, ignore_first_commands=3) as ctl:
+        run = Running(Daemon(cfg, stop_override=lambda r: True))
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 4.0)
+        time.sleep(1.0)  # acknowledged: no more copies
+        assert run.stop() == 0
+    times = [t for t, _ in ctl.state.commands]
+    assert len(times) == 4, times
+    gaps = np.diff(times)
+    assert np.all((gaps > 0.15) & (gaps < 0.35)), gaps
+    assert run.daemon.commander.stop_acknowledged
+
+
+def test_unplugged_cable_is_reopened_and_a_fresh_status_goes_first(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, _ = demo_recording
+    peer = Peer(modem.port_a)
+    run = Running(Daemon(_config(modem.port_b, recording)))
+    assert wait_until(lambda: peer.of_type("OBSTACLE_DISTANCE"), 5.0)
+    modem.unplug("b")
+    assert wait_until(lambda: not run.daemon.connection.connected, 2.0)  # type: ignore[union-attr]
+    frames_at_unplug = run.daemon.frames
+    time.sleep(1.5)
+    assert run.daemon.frames > frames_at_unplug  # still perceiving
+    n = len(peer.msgs)
+    modem.replug("b")
+    replugged = time.monotonic()
+    assert wait_until(lambda: len(peer.msgs) > n, 2.0)
+    assert peer.times[n] - replugged <= 1.2  # back-off capped at 1 s
+    assert peer.msgs[n].get_type() == "MOWER_PERCEPTION_STATUS"
+    assert wait_until(lambda: len(peer.of_type("OBSTACLE_DISTANCE")) > 3, 3.0)
+    assert run.stop() == 0
+    peer.close()
+    assert run.daemon.connection.stats.losses == 1  # type: ignore[union-attr]
+
+
+def test_random_bytes_from_the_controller_are_counted_and_skipped(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, _ = demo_recording
+    peer = Peer(modem.port_a)
+    run = Running(Daemon(_config(modem.port_b, recording)))
+    assert wait_until(lambda: run.daemon.connection.connected, 3.0)  # type: ignore[union-attr]
+    rng = np.random.default_rng(7)
+    d = peer.codec.dialect
+    hb = peer.codec.mav.heartbeat_encode(d.MAV_TYPE_GROUND_ROVER, d.MAV_AUTOPILOT_ARDUPILOTMEGA, 1, MODE_AUTO, 4)
+    for _ in range(5):
+        peer.write(rng.integers(0, 256, 400, dtype=np.uint8).tobytes())
+        for _ in range(3):
+            peer.write(peer.codec.pack(hb))
+        time.sleep(0.1)
+    stats = run.daemon.codec.stats
+    assert wait_until(lambda: stats.garbage_bytes >= 1000, 2.0), stats
+    assert wait_until(lambda: run.daemon.commander.controller_mode == MODE_AUTO, 2.0)
+    n = len(peer.of_type("MOWER_PERCEPTION_STATUS"))
+    frames = run.daemon.frames
+    assert wait_until(lambda: len(peer.of_type("MOWER_PERCEPTION_STATUS")) > n + 2 and run.daemon.frames > frames)
+    assert run.stop() == 0
+    peer.close()
+
+
+class FlakyCamera(FrameSource):
+    """A live camera that goes away: the real recording's frames, then ``CameraLostError`` for a while.
+
+    The DepthAI device is the hardware we lack; this stands in for its disconnect, injected into the daemon.
+    """
+
+    def __init__(self, recording: Path, lost_after: int, lost_for_s: float, bad_frame: int = -1) -> None:
+        self.replay = ReplaySource(str(recording), loop=True, pace=True, fps=10)
+        self.calibration = self.replay.calibration
+        self.lost_after, self.lost_for_s, self.bad_frame = lost_after, lost_for_s, bad_frame
+        self.lost_since: float | None = None
+        self.n = 0
+
+    @classmethod
+    def from_spec(cls, arg: str, config: Any = None) -> FlakyCamera:
+        raise NotImplementedError
+
+    @property
+    def is_live(self) -> bool:
+        return True
+
+    def read(self, timeout_s: float | None = None) -> StereoFrame | None:
+        if self.n == self.lost_after:
+            self.lost_since = self.lost_since or time.monotonic()
+            if time.monotonic() - self.lost_since < self.lost_for_s:
+                time.sleep(0.05)
+                raise CameraLostError("OAK-D 1844301021: device lost (X_LINK_ERROR)")
+        frame = self.replay.read()
+        self.n += 1
+        if frame is not None and self.n == self.bad_frame:
+            frame.left = frame.left[: frame.left.shape[0] // 2]  # a torn frame: the perception rejects it
+        return frame
+
+
+def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, _ = demo_recording
+    cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.3)
+    camera = FlakyCamera(recording, lost_after=6, lost_for_s=1.5, bad_frame=3)
+    with MockController(modem.port_a) as ctl:
+        run = Running(Daemon(cfg, source=camera))
+        assert wait_until(lambda: camera.lost_since is not None, 5.0)
+        assert run.daemon.errors == 1 and run.daemon.frames >= 4  # the torn frame was counted, not fatal
+        assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_CAMERA_LOST, 2.0)
+        lost = ctl.state.last["MOWER_PERCEPTION_STATUS"]
+        assert lost.stop == 1 and lost.stop_reason & encode.REASON_CAMERA_LOST
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 1.0)
+        # the camera comes back: state ok, the mower resumes
+        assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_OK, 4.0)
+        assert ctl.wait_for(lambda s: s.mode == MODE_AUTO, 3.0)
+        assert run.stop() == 0
+    assert not any("FAIL-SAFE" in e for e in ctl.snapshot()["events"][1:])  # statuses never stopped flowing
+
+
+def test_late_frames_stop_the_mower(demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem) -> None:
+    recording, _ = demo_recording
+    cfg = _config(modem.port_b, recording)
+    cfg.service.max_latency_ms = 1.0  # no frame is that fast
+    with MockController(modem.port_a) as ctl:
+        run = Running(Daemon(cfg))
+        assert ctl.wait_for(lambda s: "MOWER_PERCEPTION_STATUS" in s.last and s.last["MOWER_PERCEPTION_STATUS"].frames >= 3, 5.0)
+        st = ctl.state.last["MOWER_PERCEPTION_STATUS"]
+        assert (st.state, st.stop, st.stop_reason) == (encode.STATE_DEGRADED, 1, encode.REASON_LATE)
+        assert ctl.state.mode == MODE_HOLD
+        assert run.stop() == 0
+
+
+# ------------------------------------------------------------------ process-level: missing port, SIGTERM, fail-safe
+
+
+def test_a_port_that_never_existed_one_line_and_the_daemon_keeps_perceiving(
+    demo_recording: tuple[Path, list[SceneTruth]], tmp_path: Path
+) -> None:
+    recording, _ = demo_recording
+    port = tmp_path / "serial" / "by-id" / "usb-never-there"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "mowerd", "run", "--camera", f"replay:{recording}", "--serial", str(port),
+         "--loop", "--json"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
+    )
+    time.sleep(4.0)
+    proc.send_signal(signal.SIGTERM)
+    t = time.monotonic()
+    out, err = proc.communicate(timeout=10)
+    assert time.monotonic() - t < 2.0
+    assert proc.returncode == 0, err
+    lines = [ln for ln in err.splitlines() if "usb-never-there" in ln]
+    assert len(lines) == 1 and "cannot open" in lines[0], err
+    assert len(out.splitlines()) >= 6  # more than one pass over the 6-frame recording
+
+
+def test_sigterm_sends_a_final_status_and_exits_0_then_the_controller_fail_safe_trips(
+    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+) -> None:
+    recording, _ = demo_recording
+    with MockController(modem.port_a, perception_timeout_ms=500) as ctl:
+        proc = subprocess.Popen(
+            [sys.executable, "-m", "mowerd", "run", "--camera", f"replay:{recording}", "--serial", modem.port_b,
+             "--loop"],
+            stderr=subprocess.PIPE, text=True, env=_env(),
+        )
+        assert ctl.wait_for(lambda s: s.received["OBSTACLE_DISTANCE"] >= 3, 10.0)
+        assert ctl.wait_for(lambda s: s.blades_on, 2.0)
+        proc.send_signal(signal.SIGTERM)
+        t = time.monotonic()
+        _, err = proc.communicate(timeout=10)
+        assert time.monotonic() - t < 2.0 and proc.returncode == 0, err
+        assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].stop_reason & encode.REASON_SHUTDOWN, 1.0)
+        assert ctl.state.last["MOWER_PERCEPTION_STATUS"].stop == 1
+        # nothing more comes: the controller's own fail-safe stops the blades
+        assert ctl.wait_for(lambda s: s.failsafe and not s.blades_on, 1.5)
