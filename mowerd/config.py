@@ -132,10 +132,13 @@ class PedestrianConfig:
     #: the SSD looks at the frame through this many square windows spread across it (2 for 640x400);
     #: squashing the whole 640x400 frame into 300x300 narrows people by 0.6 and loses the far ones
     ssd_tiles: int = 2
+    #: run the SSD in a worker thread while the stereo matches (SGBM leaves the second core mostly idle)
+    concurrent: bool = True
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300
-    #: onnxruntime intra-op threads; 0 = onnxruntime's default (all cores), the SSD's ~10 ms on 2 cores
-    ssd_threads: int = 0
+    #: onnxruntime intra-op threads (0 = all cores); 1 because the SSD runs beside the stereo on the
+    #: other core, and on a busy 2-core board one thread measured faster than two (16 vs 42 ms best case)
+    ssd_threads: int = 1
     #: the classic detectors (hog, cascade) slide only over the stereo's obstacle candidates: faster, and
     #: a far person is rescaled to the detector's window instead of needing a full-frame upscaled pyramid
     roi_only: bool = True

@@ -17,7 +17,7 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
-from perception.depth import DepthMap, fit_disparity_plane, refine_face_disparity
+from perception.depth import DepthMap, FaceFit, fit_disparity_plane, refine_face_disparity
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg
 from perception.result import Obstacle
 
@@ -26,6 +26,12 @@ log = logging.getLogger(__name__)
 #: the face refinement ignores this many pixels along the component's border, where SGBM
 #: smears the background into the face (~3 px with a 5 px window) and the right view is occluded
 _FACE_ERODE_PX = 4
+#: the silhouette test looks this far beyond the component's bbox (a face is never fattened inwards,
+#: but the component's bbox may be cut by the height band or the morphology)
+_SILHOUETTE_MARGIN_PX = 4
+#: a pixel belongs to the face only if the face explains it better than the background by this many
+#: grey levels (3x3 mean absolute error; sensor noise alone gives 2.3 +- 0.35): ties go to the background
+_SILHOUETTE_MARGIN_GREY = 1.0
 
 
 @dataclass
@@ -38,6 +44,9 @@ class Measured:
     refined: bool
     #: the points on the refined face (the nearest point of an obstacle is on its front face)
     on_face: np.ndarray
+    #: the face's photometric silhouette for the width and height: right_m of the left-reference
+    #: test (for the right edge), right_m of the right-reference test (left edge), height_m of both
+    silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
 def obstacle_mask(
@@ -64,6 +73,93 @@ def discontinuities(disparity: np.ndarray, ratio: float, min_jump_px: float) -> 
         cut[sa] |= jump & (a < b)
         cut[sb] |= jump & (b < a)
     return cut
+
+
+def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Calibration, floor_px: float) -> np.ndarray:
+    """Disparity of the ground plane seen through pixels (u, v); ``floor_px`` above the horizon."""
+    rx = (u - calib.cx) / calib.fx
+    ry = (v - calib.cy) / calib.fy
+    n = plane.normal
+    down = n[0] * rx + n[1] * ry + n[2]  # n . ray; negative when the ray goes down to the ground
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(down < 0, -plane.offset_m / down, np.inf)
+    return np.maximum(calib.fx * calib.baseline_m / z, floor_px)
+
+
+def face_silhouette(
+    left_gray: np.ndarray,
+    right_gray: np.ndarray,
+    fit: FaceFit,
+    plane: GroundPlane,
+    calib: Calibration,
+    region: tuple[int, int, int, int],
+    floor_px: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which pixels of ``region`` (x0, y0, x1, y1) show the face rather than the ground or sky behind.
+
+    SGBM's window smears a face ~half a window into its background ("foreground fattening"), which
+    inflates widths and heights by centimetres.  Here each pixel compares two hypotheses with a
+    3x3 photometric error: the face's refined disparity plane, and the background (the ground
+    plane's disparity, or ``floor_px`` above the horizon).  Returns two masks in left-view pixels:
+    from the left-reference test (trusted for the right edge) and from the right-reference test
+    (trusted for the left edge); occlusions spoil each test on the other side.
+    """
+    x0, y0, x1, y1 = region
+    vv, uu = np.mgrid[y0:y1, x0:x1].astype(np.float32)
+    uu64, vv64 = uu.astype(np.float64), vv.astype(np.float64)
+    d_face = fit.disparity(uu64, vv64).astype(np.float32)
+    d_bg = ground_disparity(uu64, vv64, plane, calib, floor_px).astype(np.float32)
+    lf, rf = left_gray.astype(np.float32), right_gray.astype(np.float32)
+
+    def error(ref: np.ndarray, other: np.ndarray, shift: np.ndarray) -> np.ndarray:
+        warped = cv2.remap(other, (uu + shift).astype(np.float32), vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        return np.asarray(cv2.blur(np.abs(ref - warped), (3, 3)))
+
+    # left reference: background just left of a face is occluded in the right view, so this test
+    # is trusted for the face's right edge only ...
+    lp = lf[y0:y1, x0:x1]
+    left_ref = error(lp, rf, -d_face) + _SILHOUETTE_MARGIN_GREY < error(lp, rf, -d_bg)
+    # ... and the right reference (pixel u of the right view, face at u + d) for its left edge;
+    # its verdicts are moved to left-view columns u + d_face
+    rp = rf[y0:y1, x0:x1]
+    right_ref = error(rp, lf, d_face) + _SILHOUETTE_MARGIN_GREY < error(rp, lf, d_bg)
+    shifted = np.zeros_like(right_ref)
+    cols = np.clip(np.rint(np.arange(x1 - x0)[None, :] + d_face).astype(np.intp), 0, x1 - x0 - 1)
+    rows = np.broadcast_to(np.arange(y1 - y0)[:, None], cols.shape)
+    shifted[rows[right_ref], cols[right_ref]] = True
+    return np.asarray(left_ref), shifted
+
+
+def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio: float) -> list[np.ndarray]:
+    """Split a component whose disparities are clearly bimodal (two objects at different ranges).
+
+    Otsu's threshold on the log-disparity; split only when it explains most of the spread
+    (effectiveness > 0.85; a slanted face's uniform spread gives 0.75) and the two medians
+    differ by more than ``min_ratio``.
+    """
+    ok = sub & (disp > 0)
+    vals = np.log(disp[ok])
+    if vals.size < 2 * min_pixels:
+        return [sub]
+    hist, edges = np.histogram(vals, bins=64)
+    centres = 0.5 * (edges[:-1] + edges[1:])
+    w0 = np.cumsum(hist)[:-1].astype(np.float64)
+    w1 = vals.size - w0
+    s0 = np.cumsum(hist * centres)[:-1]
+    m0 = s0 / np.maximum(w0, 1)
+    m1 = (float((hist * centres).sum()) - s0) / np.maximum(w1, 1)
+    between = w0 * w1 * (m0 - m1) ** 2 / float(vals.size) ** 2
+    k = int(np.argmax(between))
+    total = float(vals.var())
+    if total <= 0 or between[k] / total < 0.85:
+        return [sub]
+    thr = float(np.exp(edges[k + 1]))
+    near, far = ok & (disp >= thr), ok & (disp < thr)
+    if near.sum() < min_pixels or far.sum() < min_pixels:
+        return [sub]
+    if float(np.median(disp[near])) < (1.0 + min_ratio) * float(np.median(disp[far])):
+        return [sub]
+    return [near, far]
 
 
 class ObstacleExtractor:
@@ -104,9 +200,18 @@ class ObstacleExtractor:
             if area_px < self.config.min_pixels:
                 continue
             sub = labels[y : y + h, x : x + w] == label
-            ob = self._measure(depth, plane, sub, (x, y, w, h), left_gray, right_gray)
-            if ob is not None:
-                found.append(ob)
+            disp = depth.disparity_px[y : y + h, x : x + w]
+            parts = split_by_depth(sub, disp, self.config.min_pixels, 2.0 * self.config.split_disparity_ratio)
+            for part in parts:
+                n, plabels, pstats, _ = cv2.connectedComponentsWithStats(part.astype(np.uint8), connectivity=8)
+                for pl in range(1, n):
+                    px, py, pw, ph, parea = (int(v) for v in pstats[pl])
+                    if parea < self.config.min_pixels:
+                        continue
+                    psub = plabels[py : py + ph, px : px + pw] == pl
+                    ob = self._measure(depth, plane, psub, (x + px, y + py, pw, ph), left_gray, right_gray)
+                    if ob is not None:
+                        found.append(ob)
         found.sort(key=lambda o: o.distance_m)
         for i, ob in enumerate(found, start=1):
             ob.id = i
@@ -134,6 +239,7 @@ class ObstacleExtractor:
         inner = cv2.erode(sub.astype(np.uint8), self._erode).astype(bool) & (disp > 0)
         iy, ix = np.nonzero(inner)
         plane_d: np.ndarray | None = None
+        silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
             fit = refine_face_disparity(
                 left_gray, right_gray, (ix + x).astype(np.float64), (iy + y).astype(np.float64),
@@ -141,6 +247,7 @@ class ObstacleExtractor:
             )
             if fit is not None:
                 plane_d = fit.disparity(u, v)
+                silhouette = self._silhouette(left_gray, right_gray, fit, plane, sub, box)
         if plane_d is None and ix.size >= 30:
             res = fit_disparity_plane(u, v, d)
             if res is not None:
@@ -154,7 +261,43 @@ class ObstacleExtractor:
         z = self.calib.fx * self.calib.baseline_m / d
         pts = back_project_pixels(u, v, z, self.calib)
         fwd, right, hh = plane.ground_coordinates(pts)
-        return Measured(fwd, right, hh, refined, on_face)
+        return Measured(fwd, right, hh, refined, on_face, silhouette)
+
+    def _silhouette(
+        self,
+        left_gray: np.ndarray,
+        right_gray: np.ndarray,
+        fit: FaceFit,
+        plane: GroundPlane,
+        sub: np.ndarray,
+        box: tuple[int, int, int, int],
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        x, y, w, h = box
+        m = _SILHOUETTE_MARGIN_PX
+        hh_img, ww_img = left_gray.shape
+        x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
+        floor = self.calib.fx * self.calib.baseline_m / self.depth_config.max_range_m
+        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, plane, self.calib, (x0, y0, x1, y1), floor)
+        comp = np.zeros(sil_l.shape, dtype=np.uint8)
+        comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
+        grown = np.asarray(cv2.dilate(comp, self._erode)) > 0
+        out = []
+        for sil in (sil_l, sil_r):
+            sy, sx = np.nonzero(sil & grown)
+            if sx.size < self.config.min_pixels:
+                return None
+            su, sv = (sx + x0).astype(np.float64), (sy + y0).astype(np.float64)
+            sd = fit.disparity(su, sv)
+            if np.any(sd <= 0):
+                return None
+            pts = back_project_pixels(su, sv, self.calib.fx * self.calib.baseline_m / sd, self.calib)
+            _, right, height = plane.ground_coordinates(pts)
+            keep = height > self.ground_config.min_height_m
+            if keep.sum() < self.config.min_pixels:
+                return None
+            out.append((right[keep], height[keep]))
+        (right_l, height_l), (right_r, height_r) = out
+        return right_l, right_r, np.concatenate([height_l, height_r])
 
     def _measure(
         self,
@@ -179,12 +322,18 @@ class ObstacleExtractor:
         if distance > c.max_distance_m:
             return None
         p = c.extent_percentile
-        lo, hi = np.percentile(pts.right_m, [p, 100.0 - p])
+        if pts.silhouette is not None:
+            right_edge_pts, left_edge_pts, ext_height = pts.silhouette
+            lo = float(np.percentile(left_edge_pts, p))
+            hi = float(np.percentile(right_edge_pts, 100.0 - p))
+        else:
+            ext_height = pts.height_m
+            lo, hi = (float(v) for v in np.percentile(pts.right_m, [p, 100.0 - p]))
         # percentiles of a uniform spread cut p % off each side; one pixel's footprint covers the
         # half pixels beyond the outermost pixel centres
         pixel_m = z_med / self.calib.fx
         width = float(hi - lo) / (1.0 - 2.0 * p / 100.0) + pixel_m
-        h_lo, h_hi = np.percentile(pts.height_m, [p, 100.0 - p])
+        h_lo, h_hi = np.percentile(ext_height, [p, 100.0 - p])
         height = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0)) + 0.5 * z_med / self.calib.fy
         bearings = bearing_deg(pts.forward_m, pts.right_m)
         b_lo, b_hi = np.percentile(bearings, [p, 100.0 - p])

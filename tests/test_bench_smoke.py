@@ -1,0 +1,17 @@
+"""``mowerd bench accuracy --quick`` runs end to end and prints its tables."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+
+def test_bench_accuracy_quick_prints_the_tables() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "mowerd", "bench", "accuracy", "--quick", "--log-level", "WARNING"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "Table I/III" in out.stdout and "Recall" in out.stdout and "False obstacles" in out.stdout
+    rows = [line for line in out.stdout.splitlines() if line.strip().startswith(("1.342", "5.138", "10.556"))]
+    assert len(rows) == 3

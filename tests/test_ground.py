@@ -1,0 +1,64 @@
+"""Ground: the per-frame plane fit recovers slopes and pitch errors within bounds of the mount prior."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from camera.frames import Mount
+from camera.mount_geometry import ground_points_to_camera
+from camera.synthetic import Scene, oakd_calibration, render
+from mowerd.config import Config, GroundConfig
+from perception.depth import StereoDepth
+from perception.geometry import GroundPlane, back_project
+from perception.ground import GroundEstimator
+
+MOUNT = Mount(0.35, 8.0, 0.0)
+
+
+def _fit(scene: Scene, mount: Mount = MOUNT):  # type: ignore[no-untyped-def]
+    calib = oakd_calibration(mount=mount)
+    frame = render(scene, calib)
+    cfg = Config()
+    dm = StereoDepth(cfg.depth, calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+    fit = GroundEstimator(cfg.ground, calib).estimate(back_project(dm.depth_m, calib), dm.valid)
+    return frame, calib, fit
+
+
+@pytest.mark.parametrize("pitch_error", [2.0, -2.0])
+def test_pitch_error_is_recovered(pitch_error: float) -> None:
+    true = Mount(MOUNT.height_m, MOUNT.pitch_deg + pitch_error)
+    _, _, fit = _fit(Scene(mount=true, seed=11), MOUNT)
+    assert fit.refined
+    pitch, roll = fit.plane.pitch_roll_deg()
+    assert pitch == pytest.approx(true.pitch_deg, abs=0.3)
+    assert roll == pytest.approx(0.0, abs=0.3)
+    assert fit.plane.offset_m == pytest.approx(true.height_m, abs=0.02)
+
+
+def test_ten_degree_slope_is_followed() -> None:
+    frame, calib, fit = _fit(Scene(ground_slope_deg=10.0, seed=12))
+    assert fit.refined
+    assert fit.plane.tilt_to_deg(GroundPlane.from_mount(MOUNT)) == pytest.approx(10.0, abs=1.0)
+    # the true ground points (exact depth) are within 3 cm of the fitted plane out to 6 m
+    assert frame.truth is not None and frame.truth.depth_m is not None
+    z = frame.truth.depth_m
+    pts = back_project(z, calib)[(z > 0) & (z < 6.0)]
+    assert float(np.percentile(np.abs(fit.plane.height(pts)), 95)) < 0.03
+
+
+def test_plane_outside_the_bounds_falls_back_to_the_prior() -> None:
+    calib = oakd_calibration(mount=MOUNT)
+    cfg = GroundConfig()
+    # a "ground" tilted 30 degrees from the mount (say, a wall filling the view): not accepted
+    rng = np.random.default_rng(3)
+    g = np.c_[rng.uniform(-2, 2, 5000), rng.uniform(1, 6, 5000), np.zeros(5000)]
+    pts = ground_points_to_camera(g, Mount(0.35, 38.0)).reshape(50, 100, 3).astype(np.float32)
+    fit = GroundEstimator(cfg, calib).estimate(pts, np.ones((50, 100), dtype=bool))
+    assert not fit.refined
+    assert fit.plane.tilt_to_deg(GroundPlane.from_mount(MOUNT)) == pytest.approx(0.0, abs=1e-9)
+    # the same points from the right mount are accepted and fitted exactly
+    pts = ground_points_to_camera(g, Mount(0.33, 9.0)).reshape(50, 100, 3).astype(np.float32)
+    fit = GroundEstimator(cfg, calib).estimate(pts, np.ones((50, 100), dtype=bool))
+    assert fit.refined and fit.plane.pitch_roll_deg()[0] == pytest.approx(9.0, abs=1e-3)
+    assert fit.plane.offset_m == pytest.approx(0.33, abs=1e-4)

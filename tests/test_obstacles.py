@@ -1,0 +1,100 @@
+"""Obstacles on rendered scenes against the renderer's exact ground truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from bench.accuracy import match
+from camera.frames import Mount
+from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, render
+from mowerd.config import Config
+from perception.obstacles import discontinuities
+from perception.pipeline import Perception
+from perception.result import FrameResult
+
+MOUNT = Mount(0.35, 8.0, 0.0)
+
+
+def _run(objects: tuple[SceneObject, ...], seed: int, mount: Mount = MOUNT, **scene: object):  # type: ignore[no-untyped-def]
+    calib = oakd_calibration(mount=mount)
+    frame = render(Scene(objects, seed=seed, **scene), calib)  # type: ignore[arg-type]
+    res: FrameResult = Perception(Config(), calib).process(frame)
+    assert frame.truth is not None
+    return frame.truth.obstacles, res
+
+
+@pytest.mark.parametrize("distance,lateral", [(2.154, 0.0), (4.088, -0.6), (6.021, 0.45)])
+def test_paper_box_distance_size_and_bearing(distance: float, lateral: float) -> None:
+    truths, res = _run((Box.at_distance(distance, lateral, 0.589, 0.4, 0.558, texture="cardboard"),), seed=5)
+    ob = match(res.obstacles, truths[0])
+    assert ob is not None
+    t = truths[0]
+    # the paper's floor: distance error < 5 %, size error < 6 cm (bench/accuracy.py measures the rest)
+    assert abs(ob.distance_m - t.distance_m) / t.distance_m < 0.05
+    assert abs(ob.width_m - t.width_m) < 0.06
+    assert abs(ob.height_m - t.height_m) < 0.06
+    assert ob.bearing_deg == pytest.approx(t.bearing_deg, abs=1.0)
+    assert ob.bearing_min_deg < t.bearing_deg < ob.bearing_max_deg
+    assert 0.0 < ob.confidence <= 1.0
+    assert len(res.obstacles) == 1
+
+
+def test_twenty_centimetre_stone_and_trash_can_are_found() -> None:
+    stone = Stone(3.5, -0.5, 0.30, 0.30, 0.20, name="stone")
+    can = Box.at_distance(8.0, 1.2, 0.5, 0.5, 1.1, texture="plastic", name="trash can")
+    truths, res = _run((stone, can), seed=6)
+    assert len(truths) == 2
+    for t in truths:
+        ob = match(res.obstacles, t)
+        assert ob is not None, t.name
+        assert abs(ob.distance_m - t.distance_m) / t.distance_m < 0.05, t.name
+        assert abs(ob.height_m - t.height_m) < 0.15 * t.height_m, t.name
+
+
+def test_overlapping_objects_at_different_ranges_are_split() -> None:
+    near = Box.at_distance(2.5, -0.25, 0.5, 0.3, 0.4, texture="cardboard", name="near")
+    far = Box.at_distance(5.0, 0.15, 0.8, 0.3, 0.8, texture="brick", name="far")
+    truths, res = _run((near, far), seed=7)
+    found = {t.name: match(res.obstacles, t) for t in truths}
+    assert found["near"] is not None and found["far"] is not None
+    assert found["near"] is not found["far"]
+    assert found["near"].distance_m == pytest.approx(2.5, rel=0.03)
+    assert found["far"].distance_m == pytest.approx(5.0, rel=0.05)
+
+
+@pytest.mark.parametrize(
+    "name,scene,true_mount",
+    [
+        ("flat", {}, MOUNT),
+        ("slope 5", {"ground_slope_deg": 5.0}, MOUNT),
+        ("slope 10", {"ground_slope_deg": 10.0}, MOUNT),
+        ("side slope 5", {"ground_slope_deg": 5.0, "ground_slope_dir_deg": 90.0}, MOUNT),
+        ("pitch +2", {}, Mount(0.35, 10.0)),
+        ("pitch -2", {}, Mount(0.35, 6.0)),
+    ],
+)
+def test_empty_lawn_gives_no_obstacles(name: str, scene: dict[str, float], true_mount: Mount) -> None:
+    calib = oakd_calibration(mount=MOUNT)  # the mount the perception believes
+    frame = render(Scene((), mount=true_mount, seed=len(name), **scene), calib)  # type: ignore[arg-type]
+    res = Perception(Config(), calib).process(frame)
+    assert res.obstacles == [], name
+    assert res.confident
+
+
+@pytest.mark.parametrize("mount", [Mount(0.25, 0.0), Mount(0.5, 15.0)])
+def test_other_mounts_empty_and_with_a_box(mount: Mount) -> None:
+    truths, res = _run((Box.at_distance(3.0, 0.2, 0.4, 0.3, 0.3, texture="cardboard"),), seed=8, mount=mount)
+    assert len(res.obstacles) == 1
+    ob = match(res.obstacles, truths[0])
+    assert ob is not None and ob.distance_m == pytest.approx(truths[0].distance_m, rel=0.02)
+
+
+def test_discontinuities_mark_the_far_side() -> None:
+    d = np.full((5, 8), 10.0, dtype=np.float32)
+    d[:, 4:] = 5.0  # a jump of 50 %
+    d[0, 0] = 0.0  # unknown: never a cut
+    cut = discontinuities(d, 0.08, 0.5)
+    assert cut[:, 4].all() and not cut[:, 3].any() and cut.sum() == 5
+    smooth = np.tile(np.linspace(10, 9, 8, dtype=np.float32), (5, 1))
+    assert not discontinuities(smooth, 0.08, 0.5).any()
