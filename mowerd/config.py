@@ -19,9 +19,41 @@ class CameraConfig:
     #: frames per second for live cameras and for pacing replays without frames.csv (0 = as recorded)
     fps: float = 10.0
     #: mount of the camera; overrides the recording's or the device's mount when set
+    #: (a live OAK has no mount of its own: unset, camera.synthetic.DEFAULT_MOUNT is assumed, with a warning)
     mount_height_m: float | None = None
     mount_pitch_deg: float | None = None
     mount_roll_deg: float | None = None
+
+    # -- the DepthAI (OAK-D) backend, camera.depthai_source --------------------------------------
+    #: mono output size; 640x400 is the OV9282's 2x2-binned mode: full FOV, on-device stereo at 10+ fps
+    #: on USB 2, and the size the synthetic recordings and the host-SGBM parameters are tuned for
+    device_width_px: int = 640
+    device_height_px: int = 400
+    #: StereoDepth preset (DEFAULT, FAST_ACCURACY, FAST_DENSITY, HIGH_DETAIL, ROBOTICS, ...); ROBOTICS is
+    #: Luxonis' preset for navigation: fewer holes on low texture (grass) than the accuracy presets
+    stereo_preset: str = "ROBOTICS"
+    #: disparities with a confidence value above this (0..255, 0 = most confident) are dropped; 200 keeps
+    #: grass texture and rejects the worst matches (unknown depth is safer than a wrong one)
+    stereo_confidence_threshold: int = 200
+    #: median filter kernel over the disparity: 0 (off), 3, 5 or 7 pixels; 7 removes grass speckle
+    #: and leaves a 20 cm stone at 5 m (about 18 px wide at 640 px) intact
+    stereo_median_px: int = 7
+    #: sub-pixel disparity: depth resolution at 8-12 m (a 1 px step is ~1 m there without it)
+    stereo_subpixel: bool = True
+    #: left-right consistency check: removes the wrong matches at occlusion borders (obstacle edges)
+    stereo_lr_check: bool = True
+    #: also stream the CAM_A colour camera, aligned to the depth, for the pedestrian detector
+    color: bool = False
+    #: host output queue length; small and non-blocking so a slow host sees recent frames, not a backlog
+    queue_frames: int = 2
+    #: take the newest frame in the queue and drop older ones (live runs); record keeps every frame
+    drop_stale_frames: bool = True
+    #: a camera that delivers no frame for this long is lost (the mower stops; 10 frames at 10 fps)
+    frame_timeout_s: float = 1.0
+    #: reconnect back-off: first retry after min, doubling up to max (an unplugged camera is not
+    #: hammered; a USB reset, typically back within 2-5 s, is picked up within a few seconds)
+    reconnect_min_s: float = 0.5
+    reconnect_max_s: float = 8.0
 
 
 @dataclass
