@@ -29,6 +29,8 @@ class Peer:
         self.msgs: list = []
         #: monotonic arrival time of each message
         self.times: list[float] = []
+        #: every byte received, in order
+        self.raw = bytearray()
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._run, daemon=True)
         self._thread.start()
@@ -40,6 +42,7 @@ class Peer:
             except serial.SerialException:
                 return  # the cable was unplugged
             if data:
+                self.raw += data
                 for msg in self.codec.parse(data):
                     self.msgs.append(msg)
                     self.times.append(time.monotonic())

@@ -23,18 +23,18 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hil_recording import write_small_recording
+from pty_peer import Peer, wait_until
 
 from camera.frames import SceneTruth, StereoFrame
 from camera.replay import ReplaySource
 from camera.source import FrameSource
 from firmware_bridge.mock_controller import MODE_AUTO, MODE_HOLD, MockController
 from firmware_bridge.null_modem import NullModem
-from hil_recording import write_small_recording
 from mowerd.config import Config
 from mowerd.daemon import Daemon
 from mowerd.errors import CameraLostError
 from protocol import encode
-from pty_peer import Peer, wait_until
 
 
 @pytest.fixture(scope="module")

@@ -7,10 +7,11 @@ import sys
 import time
 from pathlib import Path
 
+from pty_peer import Peer, wait_until
+
 from firmware_bridge.mock_controller import MODE_AUTO, MODE_HOLD, MockController
 from firmware_bridge.null_modem import NullModem
 from protocol import encode
-from pty_peer import Peer, wait_until
 
 
 def _status(peer: Peer, **kw: object) -> bytes:
