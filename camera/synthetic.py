@@ -42,6 +42,7 @@ and as ``mowerd make-recording DIR --scene NAME --frames N --seed S``.
 from __future__ import annotations
 
 import argparse
+import functools
 import logging
 import math
 import time
@@ -191,6 +192,8 @@ class _Cast:
     t: np.ndarray
     ids: np.ndarray
     face: np.ndarray  # box face axis (0 X, 1 Y, 2 Z) for box hits
+    #: object index -> the sub-sample window its hits can lie in
+    windows: dict[int, tuple[slice, slice]] = field(default_factory=dict)
 
 
 @dataclass
@@ -218,8 +221,19 @@ class _Ground:
         return self.grad[0] * x + self.grad[1] * y
 
 
-def _ray_grid(calib: Calibration, rot: np.ndarray, s: int) -> np.ndarray:
-    """Unit ray directions in the ground frame, shape (H*s, W*s, 3) float32, sub-samples at pixel fractions."""
+def _ray_grid(calib: Calibration, mount: Mount, s: int) -> np.ndarray:
+    """Unit ray directions in the ground frame, shape (H*s, W*s, 3) float32, sub-samples at pixel fractions.
+
+    Cached (read-only) per intrinsics, mount and super-sampling: scenes of one rig reuse them."""
+    return _ray_grid_cached(calib.width, calib.height, calib.fx, calib.fy, calib.cx, calib.cy, mount, s)
+
+
+@functools.lru_cache(maxsize=4)
+def _ray_grid_cached(
+    width: int, height: int, fx: float, fy: float, cx: float, cy: float, mount: Mount, s: int
+) -> np.ndarray:
+    rot = camera_to_ground(mount)
+    calib = Calibration(width, height, fx, fy, cx, cy, 0.0, mount)
     us = (np.arange(calib.width * s, dtype=np.float64) + 0.5) / s - 0.5
     vs = (np.arange(calib.height * s, dtype=np.float64) + 0.5) / s - 0.5
     xc = (us - calib.cx) / calib.fx
@@ -230,7 +244,9 @@ def _ray_grid(calib: Calibration, rot: np.ndarray, s: int) -> np.ndarray:
         + rot[:, 2][None, None, :]
     )
     d /= np.linalg.norm(d, axis=2, keepdims=True)
-    return d.astype(np.float32)
+    out = d.astype(np.float32)
+    out.flags.writeable = False
+    return out
 
 
 def _window(
@@ -296,10 +312,12 @@ def _cast(
     hit = (denom < -1e-6) & (tg > 0)
     t[hit] = tg[hit]
     ids[hit] = -1
+    windows: dict[int, tuple[slice, slice]] = {}
     for k, p in enumerate(objs):
         win = _window(_corners(p), origin, rot, calib, s)
         if win is None:
             continue
+        windows[k] = win
         d = dirs[win]
         if isinstance(p.obj, Box):
             tk, fk = _hit_box(origin, d, p.lo, p.hi)
@@ -312,7 +330,7 @@ def _cast(
         tw[closer] = tk[closer]
         ids[win][closer] = k
         face[win][closer] = fk[closer]
-    return _Cast(t, ids, face)
+    return _Cast(t, ids, face, windows)
 
 
 def _hit_box(o: np.ndarray, d: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -394,15 +412,15 @@ def _shade(
         col = horizon[None, :] + (zenith - horizon)[None, :] * elev
         out[sky] = col if color else (col @ textures.GRAY_WEIGHTS_BGR)[:, None]
 
-    def hits(sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        tt = cast.t[sel]
-        dd = dirs[sel]
+    def hits(t: np.ndarray, d: np.ndarray, sel: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        tt = t[sel]
+        dd = d[sel]
         return origin[None, :].astype(np.float32) + tt[:, None] * dd, tt, dd
 
     # ground
     sel = cast.ids == -1
     if np.any(sel):
-        pts, tt, dd = hits(sel)
+        pts, tt, dd = hits(cast.t, dirs, sel)
         tex = textures.resolve(scene.grass)
         tw, th = tex.size
         texel_m = tex.tile_m / tw
@@ -415,22 +433,26 @@ def _shade(
         col = col * (tint if color else float(tint @ textures.GRAY_WEIGHTS_BGR))
         out[sel] = col * _lambert(ground.normal)
     for k, p in enumerate(objs):
-        sel = cast.ids == k
+        win = cast.windows.get(k)
+        if win is None:
+            continue
+        sel = cast.ids[win] == k
         if not np.any(sel):
             continue
-        pts, tt, dd = hits(sel)
+        pts, tt, dd = hits(cast.t[win], dirs[win], sel)
+        out_w = out[win]
         tex = p.texture
         tw, th = tex.size
         if isinstance(p.obj, Billboard):
             u, v = _billboard_uv(p, pts[:, 0], pts[:, 2])
             foot = tt * pixel_angle * tw / p.obj.width_m
             col = tex.sample(u, v, foot, color, wrap=False)
-            out[sel] = col * _lambert(np.array([0.0, -1.0, 0.0])) / _lambert(np.array([0.0, 0.0, 1.0]))
+            out_w[sel] = col * _lambert(np.array([0.0, -1.0, 0.0])) / _lambert(np.array([0.0, 0.0, 1.0]))
             continue
         texel_m = tex.tile_m / tw
         rel = pts - p.lo[None, :].astype(np.float32)
         if isinstance(p.obj, Box):
-            fa = cast.face[sel]
+            fa = cast.face[win][sel]
             # texture plane per face: X faces (Y, Z), Y faces (X, Z), top (X, Y)
             a_coord = np.where(fa == 0, rel[:, 1], rel[:, 0])
             b_coord = np.where(fa == 2, rel[:, 1], -rel[:, 2])
@@ -448,7 +470,7 @@ def _shade(
         foot = tt * pixel_angle / np.sqrt(np.maximum(cos_inc, 0.05)) / texel_m
         col = tex.sample(a_coord / texel_m, b_coord / texel_m, foot, color)
         shade = AMBIENT + DIFFUSE * np.clip(normals @ SUN_DIRECTION.astype(np.float32), 0.0, 1.0)
-        out[sel] = col * shade[:, None]
+        out_w[sel] = col * shade[:, None]
     return out
 
 
@@ -478,9 +500,10 @@ def _truth_geometry(p: _Prepared) -> tuple[float, float, float, float]:
     return dist, bearing, obj.width_m, obj.height_m + (obj.bottom_m if isinstance(obj, Billboard) else 0.0)
 
 
-def _bbox(mask: np.ndarray, s: int) -> tuple[int, int, int, int]:
-    rows = np.nonzero(mask.any(axis=1))[0]
-    cols = np.nonzero(mask.any(axis=0))[0]
+def _bbox(mask: np.ndarray, s: int, win: tuple[slice, slice]) -> tuple[int, int, int, int]:
+    """Pixel bbox of the sub-samples set in ``mask`` (which covers the sub-sample window ``win``)."""
+    rows = np.nonzero(mask.any(axis=1))[0] + (win[0].start or 0)
+    cols = np.nonzero(mask.any(axis=0))[0] + (win[1].start or 0)
     y0, y1 = int(rows[0]) // s, int(rows[-1]) // s
     x0, x1 = int(cols[0]) // s, int(cols[-1]) // s
     return x0, y0, x1 - x0 + 1, y1 - y0 + 1
@@ -510,7 +533,7 @@ def render(
     right_o = left_o + calib.baseline_m * rot[:, 0]
     pixel_angle = 1.0 / (calib.fx * s)
 
-    dirs = _ray_grid(calib, rot, s)
+    dirs = _ray_grid(calib, mount, s)
     rng = np.random.default_rng(scene.seed)
     images = []
     left_cast: _Cast | None = None
@@ -528,20 +551,23 @@ def render(
     assert left_cast is not None
 
     # exact depth at pixel centres of the left view
-    centre_dirs = _ray_grid(calib, rot, 1)
+    centre_dirs = _ray_grid(calib, mount, 1)
     centre = _cast(left_o, centre_dirs, ground, objs, rot, calib, 1)
     zdepth = np.where(centre.ids == -2, 0.0, centre.t * (centre_dirs @ rot[:, 2].astype(np.float32)))
 
     truths = []
     for k, p in enumerate(objs):
-        mask = left_cast.ids == k
+        win = left_cast.windows.get(k)
+        if win is None:
+            continue
+        mask = left_cast.ids[win] == k
         if not np.any(mask):
             continue
         dist, bearing, width, height = _truth_geometry(p)
         head = True
         if p.obj.pedestrian:
-            tt = left_cast.t[mask]
-            z = left_o[2] + tt * dirs[mask][:, 2]
+            tt = left_cast.t[win][mask]
+            z = left_o[2] + tt * dirs[win][mask][:, 2]
             head = bool(np.any(z >= p.hi[2] - HEAD_FRACTION * (p.hi[2] - p.lo[2])))
         truths.append(
             TruthObstacle(
@@ -551,7 +577,7 @@ def render(
                 width_m=width,
                 height_m=height,
                 pedestrian=p.obj.pedestrian,
-                bbox=_bbox(mask, s),
+                bbox=_bbox(mask, s, win),
                 head_visible=head,
             )
         )

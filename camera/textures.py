@@ -83,27 +83,27 @@ class Texture:
         return self.alpha[iv, iu]
 
 
+#: cv2.remap wants maps narrower than SHRT_MAX: samples are laid out in rows of this many
+_REMAP_ROW = 4096
+
+
 def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool) -> np.ndarray:
-    h, w = img.shape[:2]
-    u0f = np.floor(u)
-    v0f = np.floor(v)
-    fu = (u - u0f).astype(np.float32)[:, None]
-    fv = (v - v0f).astype(np.float32)[:, None]
-    u0 = u0f.astype(np.int64)
-    v0 = v0f.astype(np.int64)
-    if wrap:
-        u0 %= w
-        v0 %= h
-        u1 = (u0 + 1) % w
-        v1 = (v0 + 1) % h
-    else:
-        u1 = np.clip(u0 + 1, 0, w - 1)
-        v1 = np.clip(v0 + 1, 0, h - 1)
-        u0 = np.clip(u0, 0, w - 1)
-        v0 = np.clip(v0, 0, h - 1)
-    top = img[v0, u0] * (1 - fu) + img[v0, u1] * fu
-    bot = img[v1, u0] * (1 - fu) + img[v1, u1] * fu
-    return top * (1 - fv) + bot * fv  # type: ignore[no-any-return]
+    """Bilinear samples of ``img`` (H, W, C) at float texel coordinates -> (N, C), with cv2.remap."""
+    h, w, ch = img.shape
+    n = u.shape[0]
+    if wrap:  # fold into the texture first: remap's fixed-point maps cannot hold large coordinates
+        u = np.mod(u, w)
+        v = np.mod(v, h)
+    rows = -(-n // _REMAP_ROW)
+    mu = np.zeros(rows * _REMAP_ROW, np.float32)
+    mv = np.zeros(rows * _REMAP_ROW, np.float32)
+    mu[:n] = u
+    mv[:n] = v
+    border = cv2.BORDER_WRAP if wrap else cv2.BORDER_REPLICATE
+    src = img[..., 0] if ch == 1 else img
+    out = cv2.remap(src, mu.reshape(rows, _REMAP_ROW), mv.reshape(rows, _REMAP_ROW), cv2.INTER_LINEAR,
+                    borderMode=border)
+    return out.reshape(rows * _REMAP_ROW, ch)[:n]
 
 
 def from_array(image: np.ndarray, tile_m: float = 0.5, name: str = "custom") -> Texture:
