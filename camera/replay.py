@@ -4,8 +4,8 @@ Everything that can be checked without decoding is checked when the source
 is opened, before the first frame: ``calibration.json``, the pairing of
 ``left/`` and ``right/`` files, every PNG's header (size, 8-bit gray or
 colour) against the calibration's ``image_size``, and ``frames.csv``.
-``validate(full=True)`` additionally decodes every PNG (``mowerd replay``
-does this, so a corrupt file is reported before any output).  Errors are
+``validate()`` additionally reads every PNG and checks its chunk CRCs
+(``mowerd replay`` does this, so a damaged file is reported before any output).  Errors are
 one-line ``RecordingError`` / ``CalibrationError`` naming the file and field.
 
 A writer interrupted mid-frame leaves PNGs newer than the last ``frames.csv``
@@ -261,11 +261,29 @@ class ReplaySource(FrameSource):
             stamps[idx] = ts
         return stamps
 
-    def validate(self, full: bool = True) -> None:
-        """With ``full``, decode every PNG now (so a corrupt file is an error before any output)."""
-        if full:
-            for f in self.files:
+    def validate(self, full: bool = True, decode: bool = False) -> None:
+        """Check every PNG now, so a damaged file is an error before any output.
+
+        ``full`` walks each file's chunks and checks their CRCs (reads the bytes, ~0.2 ms a
+        frame); ``decode`` also decodes every image (several ms a frame).
+        """
+        if not (full or decode):
+            return
+        sides = ["left", "right"] + (["color"] if self.has_color else [])
+        for f in self.files:
+            if decode:
                 self._load(f)
+                continue
+            for side in sides:
+                path = self.root / side / f.name
+                if side == "color" and not path.exists():
+                    continue
+                rel = self._rel(side, f.name)
+                try:
+                    data = path.read_bytes()
+                except OSError as exc:
+                    raise RecordingError(f"{rel}: cannot read ({exc.strerror or exc})") from exc
+                check_png_chunks(data, rel)
 
     # ------------------------------------------------------------------ reading
 

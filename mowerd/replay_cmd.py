@@ -3,7 +3,7 @@
 With ``--json`` stdout carries exactly one JSON object per frame (the
 ``FrameResult.to_json()`` contract) and nothing else; logs go to stderr.
 Without it, one readable line per frame.  The whole recording is validated
-(every PNG decoded) before the first line, so bad input gives exit status 2
+(every PNG header, chunk and CRC checked) before the first line, so bad input gives exit status 2
 and a one-line message naming the file and field, with no partial output.
 ``--save-depth DIR`` writes the left view's depth per frame as a 16-bit PNG
 in millimetres under the frame's file name, 0 where unknown.
