@@ -8,7 +8,8 @@ It behaves as the README (``firmware_bridge/README.md``) asks a real firmware to
   ``MAV_CMD_DO_SET_MODE`` switches to ``param2`` (4 = HOLD stops the wheels),
   ``MAV_CMD_DO_PAUSE_CONTINUE`` holds (param1 = 0) or continues (param1 = 1);
   other commands are answered ``MAV_RESULT_UNSUPPORTED``;
-- the fail-safe: when no ``MOWER_PERCEPTION_STATUS`` arrived for
+- the fail-safe: the blades start only once a ``MOWER_PERCEPTION_STATUS`` with
+  state OK and no stop arrived; when no status arrived for
   ``perception_timeout_ms`` (default 500 ms) it stops the blades and holds by
   itself; the blades stay off until statuses flow again with state OK and no stop;
 - logs what it received, one line per message type per second.
@@ -51,9 +52,11 @@ class ControllerEvent:
 @dataclass
 class ControllerState:
     mode: int = MODE_AUTO
-    blades_on: bool = True
+    #: off at boot: the blades start with the first good perception status
+    blades_on: bool = False
     paused: bool = False
-    failsafe: bool = False
+    #: True while the blades are kept off for want of a good perception status (also at boot)
+    failsafe: bool = True
     #: message type -> count, since start
     received: Counter[str] = field(default_factory=Counter)
     #: message type -> the last message of that type
@@ -169,7 +172,7 @@ class MockController:
                 if self.state.failsafe and msg.state == 0 and not msg.stop:
                     self.state.failsafe = False
                     self.state.blades_on = True
-                    self._event("perception status back (ok): blades on")
+                    self._event("perception status ok: blades on")
             elif kind == "COMMAND_LONG" and msg.target_system == self.codec.system_id:
                 self.state.commands.append((now, int(msg.command)))
                 self._command(msg)
@@ -209,7 +212,7 @@ class MockController:
         while not self._stop.wait(_TICK_S):
             now = time.monotonic()
             with self._lock:
-                since = now - (self._last_status if self._last_status is not None else self._t0)
+                since = now - self._last_status if self._last_status is not None else 0.0
                 if since > self.perception_timeout_s and not self.state.failsafe:
                     self.state.failsafe = True
                     self.state.blades_on = False

@@ -20,6 +20,8 @@ from pathlib import Path
 log = logging.getLogger(__name__)
 
 _CHUNK = 4096
+#: how long the cable waits for a side that does not read before it drops bytes
+_STALL_S = 1.0
 
 
 class _Side:
@@ -120,9 +122,22 @@ class NullModem:
                     except (BlockingIOError, OSError):
                         continue
                     if other.plugged and data:
-                        try:
-                            os.write(other.master, data)
-                        except (BlockingIOError, OSError):
-                            # the other side is not reading: a cable drops what the UART cannot hold
-                            continue
-                        self.carried[name] += len(data)
+                        self.carried[name] += _write_all(other.master, data)
+
+
+def _write_all(fd: int, data: bytes) -> int:
+    """Write ``data``, waiting up to ``_STALL_S`` for a slow reader (as hardware flow control would);
+    what still does not fit is dropped, as a UART without flow control drops it.  Returns bytes written."""
+    view = memoryview(data)
+    written = 0
+    while written < len(view):
+        try:
+            written += os.write(fd, view[written:])
+        except BlockingIOError:
+            _, writable, _ = select.select([], [fd], [], _STALL_S)
+            if not writable:
+                log.debug("null modem: reader stalled, %d bytes dropped", len(view) - written)
+                break
+        except OSError:
+            break
+    return written

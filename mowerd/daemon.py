@@ -130,6 +130,8 @@ class Daemon:
         self._lock = threading.Lock()
         self._stopping = threading.Event()
         self._t0 = time.monotonic()
+        #: the start-up grace counts from when the source and the perception are ready
+        self._grace_from = self._t0
         self._last_frame_t: float | None = None
         self._frame_times: deque[float] = deque()
         self._camera_lost = False
@@ -186,7 +188,7 @@ class Daemon:
         """
         with self._lock:
             return self._last_frame_t is None and not self._camera_lost and (
-                now - self._t0 < self.config.stop.camera_lost_after_ms / 1000.0
+                now - self._grace_from < self.config.stop.camera_lost_after_ms / 1000.0
             )
 
     def request_stop(self) -> None:
@@ -259,17 +261,17 @@ class Daemon:
         self._stopping.wait(_CAMERA_RETRY_S)
         return None
 
-    def _processor_for(self, frame: StereoFrame) -> Processor:
-        if self._processor is None or frame.calibration != self._processor_calibration:
-            self._processor = self._processor_factory(self.config, frame.calibration)
-            self._processor_calibration = frame.calibration
+    def _processor_for_calibration(self, calibration: Any) -> Processor:
+        if self._processor is None or not _same_calibration(calibration, self._processor_calibration):
+            self._processor = self._processor_factory(self.config, calibration)
+            self._processor_calibration = calibration
         return self._processor
 
     def process(self, frame: StereoFrame) -> FrameResult | None:
         """Process one frame and queue its telemetry; ``None`` when the frame failed (counted)."""
         started = time.monotonic()
         try:
-            result = self._processor_for(frame)(frame)
+            result = self._processor_for_calibration(frame.calibration)(frame)
         except Exception as exc:  # a bad frame must not take the daemon down
             with self._lock:
                 self.errors += 1
@@ -318,6 +320,10 @@ class Daemon:
                     self.notifier.watchdog_tick()
                     continue
             if not ready_sent:
+                # build the perception now (model loading, SGBM set-up), not inside the first frame's latency
+                self._processor_for_calibration(self.source.calibration)
+                with self._lock:
+                    self._grace_from = time.monotonic()
                 self.notifier.ready("perceiving")
                 ready_sent = True
             try:
@@ -374,6 +380,14 @@ class Daemon:
                 self.source.close()
             log.info("stopped after %d frames (%d errors)", self.frames, self.errors)
         return 0
+
+
+def _same_calibration(a: Any, b: Any) -> bool:
+    """Same intrinsics, baseline and mount (not ``==``: a raw calibration holds numpy arrays)."""
+    if a is b:
+        return True
+    fields = ("width", "height", "fx", "fy", "cx", "cy", "baseline_m", "mount")
+    return all(getattr(a, f, None) == getattr(b, f, None) for f in fields)
 
 
 def _default_processor(config: Config, calibration: Any) -> Processor:
