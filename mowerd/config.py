@@ -186,12 +186,19 @@ class PedestrianConfig:
     #: fusion: an obstacle is a pedestrian when this fraction of its image box lies inside a person box
     #: (or of the person box inside it); 0.5 keeps a carton beside a person, half outside the box, unlabelled
     fusion_min_overlap: float = 0.5
+    #: fusion: a person box must be this tall in metres at the obstacle's distance (unless the top of
+    #: the image cuts it); 0.8 m is below a 3-year-old, 2.3 m above anyone: a carton-sized HOG hit is refused
+    min_person_height_m: float = 0.8
+    max_person_height_m: float = 2.3
     #: tracking: an obstacle continues a track when its ground position is within this distance of the
     #: track's predicted position; 1.0 m covers a walking person (1.5 m/s) plus the mower (0.5 m/s) over
     #: 0.3 s and the obstacle-extent jitter of a blob that changes from whole body to legs
     track_gate_m: float = 1.0
     #: a track survives this many frames without a matching obstacle (0.5 s at 10 fps: a depth dropout)
     track_max_missed_frames: int = 5
+    #: a track keeps its pedestrian label (legs-only frames) once this many frames detected a person on
+    #: it; 2 keeps one stray detection on a carton from labelling the carton for good (bench/pedestrians.py)
+    track_confirm_frames: int = 2
 
 
 @dataclass

@@ -3,8 +3,10 @@
 An obstacle is a pedestrian when most of its image box lies inside a person
 box, or most of the person box lies inside it (a person merged with what they
 stand next to); ``overlap = intersection / min(area_obstacle, area_person)``.
-A person box that no obstacle explains (depth missing, or beyond the obstacle
-range) is still reported with a distance read from the depth map, so the stop
+The box must also be person-sized at the obstacle's distance (its height in
+metres, ``h_px * distance / fy``, within ``person_height_m``) unless it is
+cut by the top of the image (legs only).  A person box that no obstacle
+explains (depth missing, or beyond the obstacle range) is still reported with a distance read from the depth map, so the stop
 logic can act on it.
 """
 
@@ -38,12 +40,34 @@ def overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float
     return box_intersection(a, b) / smaller if smaller > 0 else 0.0
 
 
+#: a box whose top is this close to the image's top edge is cut off (legs only): its height says nothing
+TOP_EDGE_PX = 3
+
+
+def person_sized(box: tuple[int, int, int, int], distance_m: float, fy: float, height_m: tuple[float, float]) -> bool:
+    """Whether a box is as tall as a person would be at ``distance_m`` (always True when cut by the top)."""
+    if box[1] <= TOP_EDGE_PX:
+        return True
+    h = box[3] * distance_m / fy
+    return height_m[0] <= h <= height_m[1]
+
+
 def associate(
-    persons: Sequence[PersonBox], obstacles: Sequence[Obstacle], min_overlap: float
+    persons: Sequence[PersonBox],
+    obstacles: Sequence[Obstacle],
+    min_overlap: float,
+    fy: float | None = None,
+    person_height_m: tuple[float, float] = (0.0, math.inf),
 ) -> list[tuple[int, ...]]:
-    """For each person box, the indices of the obstacles it overlaps by at least ``min_overlap``."""
+    """For each person box, the indices of the obstacles it overlaps by at least ``min_overlap``
+    (and at whose distance it is person-sized, when ``fy`` is given)."""
     return [
-        tuple(i for i, o in enumerate(obstacles) if overlap(p.bbox, o.bbox) >= min_overlap) for p in persons
+        tuple(
+            i for i, o in enumerate(obstacles)
+            if overlap(p.bbox, o.bbox) >= min_overlap
+            and (fy is None or person_sized(p.bbox, o.distance_m, fy, person_height_m))
+        )
+        for p in persons
     ]
 
 
@@ -74,6 +98,7 @@ def fuse(
     calibration: Calibration,
     score_threshold: float = 0.0,
     fused_score_threshold: float = 0.0,
+    person_height_m: tuple[float, float] = (0.0, math.inf),
 ) -> list[PersonSighting]:
     """Label the obstacles that are people (``Obstacle.pedestrian = True``) and return every sighting.
 
@@ -81,7 +106,8 @@ def fuse(
     confirms needs ``score_threshold``.
     """
     sightings = []
-    for person, idx in zip(persons, associate(persons, obstacles, min_overlap), strict=True):
+    matches = associate(persons, obstacles, min_overlap, calibration.fy, person_height_m)
+    for person, idx in zip(persons, matches, strict=True):
         if person.score < (fused_score_threshold if idx else score_threshold):
             continue
         for i in idx:

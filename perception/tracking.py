@@ -3,8 +3,10 @@
 Each obstacle is a point on the ground (from its distance and bearing); a
 track predicts its next position with a constant velocity and takes the
 nearest obstacle within ``gate_m`` (greedy, nearest pairs first).  A track
-once labelled pedestrian keeps the label while it lives: a person walking up
-to a low camera soon shows only legs, which no detector calls a person.
+whose obstacle was called a pedestrian in ``confirm_frames`` frames keeps the
+label while it lives: a person walking up to a low camera soon shows only
+legs, which no detector calls a person.  One stray detection (a carton that
+looked like a person once) labels only its own frame.
 """
 
 from __future__ import annotations
@@ -37,6 +39,9 @@ class Track:
     vy_mps: float = 0.0
     missed: int = 0
     hits: int = 1
+    #: frames in which this track's obstacle was detected as a person
+    person_hits: int = 0
+    #: the track is a confirmed pedestrian (sticky label)
     pedestrian: bool = False
 
     def predict(self, timestamp_ns: int) -> tuple[float, float]:
@@ -58,8 +63,11 @@ class Track:
 class ObstacleTracker:
     """Gives each obstacle a stable ``id`` and carries the pedestrian label along its track."""
 
-    def __init__(self, gate_m: float = 1.0, max_missed_frames: int = 5, fragment_overlap: float = 0.5) -> None:
+    def __init__(
+        self, gate_m: float = 1.0, max_missed_frames: int = 5, fragment_overlap: float = 0.5, confirm_frames: int = 2
+    ) -> None:
         self.gate_m = float(gate_m)
+        self.confirm_frames = max(1, int(confirm_frames))
         self.fragment_overlap = float(fragment_overlap)
         self.max_missed_frames = int(max_missed_frames)
         self.tracks: list[Track] = []
@@ -90,9 +98,9 @@ class ObstacleTracker:
             used_o.add(oi)
             t, o = self.tracks[ti], obstacles[oi]
             t.update(*positions[oi], timestamp_ns)
-            t.pedestrian = t.pedestrian or o.pedestrian
+            self._count_person(t, o.pedestrian)
             o.id = t.id
-            o.pedestrian = t.pedestrian
+            o.pedestrian = o.pedestrian or t.pedestrian
         survivors = []
         for ti, t in enumerate(self.tracks):
             if ti not in used_t:
@@ -104,11 +112,17 @@ class ObstacleTracker:
         for oi, o in enumerate(obstacles):
             if oi in used_o:
                 continue
-            t = Track(self._next_id, *positions[oi], timestamp_ns, pedestrian=o.pedestrian)
+            t = Track(self._next_id, *positions[oi], timestamp_ns)
+            self._count_person(t, o.pedestrian)
             self._next_id += 1
             self.tracks.append(t)
             o.id = t.id
         return obstacles
+
+    def _count_person(self, track: Track, detected: bool) -> None:
+        if detected:
+            track.person_hits += 1
+            track.pedestrian = track.pedestrian or track.person_hits >= self.confirm_frames
 
     def _label_fragments(self, obstacles: list[Obstacle]) -> None:
         """A piece of a person (an arm, a leg the stereo split off) is a pedestrian too: an obstacle lying

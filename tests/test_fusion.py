@@ -35,6 +35,17 @@ def test_a_person_merged_with_a_hedge_labels_the_merged_obstacle() -> None:
     assert merged.pedestrian
 
 
+def test_a_box_of_the_wrong_size_for_its_distance_is_not_a_person() -> None:
+    # a 100 px tall box on an obstacle 3 m away is 0.68 m tall (fy 441): a carton, not a person
+    carton = obstacle((300, 150, 100, 100), 3.0)
+    fuse([PersonBox(300, 140, 50, 100, 0.9)], [carton], 0.5, None, CALIB, person_height_m=(0.8, 2.3))
+    assert not carton.pedestrian
+    # the same box cut by the image top (legs only) is accepted whatever its height
+    legs = obstacle((300, 0, 60, 100), 3.0)
+    fuse([PersonBox(300, 0, 60, 100, 0.9)], [legs], 0.5, None, CALIB, person_height_m=(0.8, 2.3))
+    assert legs.pedestrian
+
+
 def test_a_weak_box_counts_only_where_the_stereo_confirms_it() -> None:
     o = obstacle((300, 100, 50, 150), 6.0)
     weak_on_obstacle = PersonBox(298, 98, 54, 154, 0.35)

@@ -52,11 +52,19 @@ def test_a_track_survives_a_short_dropout_then_is_dropped() -> None:
 
 
 def test_the_pedestrian_label_sticks_to_its_track_only() -> None:
-    tr = ObstacleTracker(gate_m=1.0, max_missed_frames=5)
+    tr = ObstacleTracker(gate_m=1.0, max_missed_frames=5, confirm_frames=2)
     tr.update([obstacle(0.0, 4.0, pedestrian=True), obstacle(2.0, 4.0)], 0)
+    tr.update([obstacle(0.0, 4.0, pedestrian=True), obstacle(2.0, 4.0)], 1)  # confirmed by a second frame
     for i in range(1, 8):  # the detector no longer fires (legs only): the label stays on the walker
         obs = tr.update([obstacle(0.0, 4.0 - 0.15 * i), obstacle(2.0, 4.0)], i * FRAME_NS)
         assert obs[0].pedestrian and not obs[1].pedestrian
+
+
+def test_one_stray_detection_does_not_label_a_track_for_good() -> None:
+    tr = ObstacleTracker(gate_m=1.0, max_missed_frames=5, confirm_frames=2)
+    assert tr.update([obstacle(1.0, 3.0, pedestrian=True)], 0)[0].pedestrian  # that frame: a pedestrian
+    for i in range(1, 5):
+        assert not tr.update([obstacle(1.0, 3.0)], i * FRAME_NS)[0].pedestrian
 
 
 def test_a_fragment_inside_a_pedestrian_takes_the_label() -> None:

@@ -167,3 +167,19 @@ def detect_in_windows(
                 PersonBox(int(round(bx)), int(round(by)), int(round(b.w / scale)), int(round(b.h / scale)), b.score)
             )
     return found
+
+
+def detect_upscaled(
+    gray: np.ndarray, upscale: float, detect_image: Callable[[np.ndarray], list[PersonBox]]
+) -> list[PersonBox]:
+    """Run a whole-frame detector on the frame scaled by ``upscale`` (people smaller than its window
+    become findable) and map the boxes back to the frame."""
+    import cv2
+
+    if upscale == 1.0:
+        return detect_image(gray)
+    big = cv2.resize(gray, None, fx=upscale, fy=upscale, interpolation=cv2.INTER_LINEAR)
+    return [
+        PersonBox(int(b.x / upscale), int(b.y / upscale), int(b.w / upscale), int(b.h / upscale), b.score)
+        for b in detect_image(big)
+    ]

@@ -19,6 +19,7 @@ from perception.pedestrians.base import (
     PersonBox,
     PersonDetector,
     detect_in_windows,
+    detect_upscaled,
     merge_overlapping,
     to_gray,
 )
@@ -44,6 +45,7 @@ class CascadeDetector(PersonDetector):
         scale_step: float = 1.05,
         cascade_path: str | Path | None = None,
         nms_iou: float = 0.4,
+        full_frame_upscale: float = 1.0,
     ) -> None:
         path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / CASCADE_FILE  # type: ignore[attr-defined]
         try:
@@ -59,6 +61,7 @@ class CascadeDetector(PersonDetector):
         self.roi_margin_frac = float(roi_margin_frac)
         self.scale_step = float(scale_step)
         self.nms_iou = float(nms_iou)
+        self.full_frame_upscale = float(full_frame_upscale)
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> CascadeDetector:
@@ -66,6 +69,7 @@ class CascadeDetector(PersonDetector):
             roi_only=config.roi_only,
             min_neighbors=config.cascade_min_neighbors,
             roi_margin_frac=config.roi_margin_frac,
+            full_frame_upscale=config.full_frame_upscale,
         )
 
     def _run(self, gray: np.ndarray, min_height_px: int) -> list[PersonBox]:
@@ -88,5 +92,5 @@ class CascadeDetector(PersonDetector):
                 lambda crop: self._run(crop, int(ROI_HEIGHT_PX / (1 + 3 * self.roi_margin_frac))),
             )
         else:
-            boxes = self._run(gray, WINDOW[1] * 2)
+            boxes = detect_upscaled(gray, self.full_frame_upscale, lambda img: self._run(img, WINDOW[1] * 2))
         return merge_overlapping(boxes, self.nms_iou)

@@ -21,6 +21,7 @@ from perception.pedestrians.base import (
     PersonBox,
     PersonDetector,
     detect_in_windows,
+    detect_upscaled,
     merge_overlapping,
     to_gray,
 )
@@ -95,10 +96,5 @@ class HOGDetector(PersonDetector):
                 gray, rois, self.roi_margin_frac, target_h, WINDOW, lambda crop: self._windows(crop, 4)
             )
         else:
-            up = self.full_frame_upscale
-            src = gray if up == 1.0 else cv2.resize(gray, None, fx=up, fy=up, interpolation=cv2.INTER_LINEAR)
-            boxes = [
-                PersonBox(int(b.x / up), int(b.y / up), int(b.w / up), int(b.h / up), b.score)
-                for b in self._windows(src, 8)
-            ]
+            boxes = detect_upscaled(gray, self.full_frame_upscale, lambda img: self._windows(img, 8))
         return merge_overlapping(boxes, self.nms_iou)

@@ -6,11 +6,17 @@ the recording has colour, else on the left mono image, fused with the
 obstacles), "tracking" (stable ``Obstacle.id``, sticky pedestrian label) and
 "stop" (``FrameResult.stop`` with hysteresis).  With ``detector = "none"``
 the tracking and the stop logic still run (nothing is ever a pedestrian).
+
+A detector that needs no obstacle candidates (the SSD looks at the whole
+frame) starts at the beginning of the frame in a worker thread, so it runs
+while the stereo matches (onnxruntime and OpenCV release the GIL); the
+"pedestrians" stage then only waits for it and fuses.
 """
 
 from __future__ import annotations
 
 import logging
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -50,12 +56,19 @@ class PedestrianStages:
         self.detector: PersonDetector | None = (
             make_detector(pc.detector, pc) if detector is _DEFAULT else detector  # type: ignore[assignment]
         )
-        self.tracker = ObstacleTracker(pc.track_gate_m, pc.track_max_missed_frames, pc.fusion_min_overlap)
+        self.tracker = ObstacleTracker(
+            pc.track_gate_m, pc.track_max_missed_frames, pc.fusion_min_overlap, pc.track_confirm_frames
+        )
         self.stop_decision = StopDecision(config.stop)
         #: the last frame's person boxes (left-image pixels) and where they are
         self.sightings: list[PersonSighting] = []
+        self.concurrent = self.detector is not None and not self.detector.uses_rois and pc.concurrent
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="person-detector") if self.concurrent else None
+        self._pending: tuple[int, Future[list[PersonBox]]] | None = None
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
+        if self.concurrent:
+            perception.stages.insert(0, ("pedestrians_start", self.stage_start))
         perception.insert_stage("pedestrians", self.stage_pedestrians, after=after)
         perception.insert_stage("tracking", self.stage_tracking, after="pedestrians")
         perception.insert_stage("stop", self.stage_stop, after="tracking")
@@ -74,16 +87,38 @@ class PedestrianStages:
             boxes = [PersonBox(*_scale_box(b.bbox, 1 / sx, 1 / sy), b.score) for b in boxes]
         return boxes
 
+    def reset(self) -> None:
+        """Forget the tracks and the stop state (a new recording or scene)."""
+        self.tracker.reset()
+        self.stop_decision = StopDecision(self.config.stop)
+        self.sightings = []
+        self._pending = None
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
+
     # -- the stages ---------------------------------------------------------------------------
-    def stage_pedestrians(self, ctx: FrameContext) -> None:
+    @staticmethod
+    def _image(ctx: FrameContext) -> np.ndarray:
         frame = ctx.frame
-        image = frame.color if frame.color is not None else frame.left
-        boxes = self.detect(image, [o.bbox for o in ctx.obstacles])
+        return frame.color if frame.color is not None else frame.left
+
+    def stage_start(self, ctx: FrameContext) -> None:
+        assert self._pool is not None
+        self._pending = (ctx.frame.index, self._pool.submit(self.detect, self._image(ctx), []))
+
+    def stage_pedestrians(self, ctx: FrameContext) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None and pending[0] == ctx.frame.index:
+            boxes = pending[1].result()
+        else:
+            boxes = self.detect(self._image(ctx), [o.bbox for o in ctx.obstacles])
         depth = ctx.depth.depth_m if ctx.depth is not None else None
         pc = self.config.pedestrians
         self.sightings = fuse(
             boxes, ctx.obstacles, pc.fusion_min_overlap, depth, self.calibration,
-            pc.score_threshold, pc.fused_score_threshold,
+            pc.score_threshold, pc.fused_score_threshold, (pc.min_person_height_m, pc.max_person_height_m),
         )
 
     def stage_tracking(self, ctx: FrameContext) -> None:

@@ -1,0 +1,442 @@
+"""Pedestrian detection benchmark: the paper's Fig. 14 as tables.
+
+``mowerd bench pedestrians [--quick]`` (or ``python -m bench.pedestrians``) compares PD-ML (OpenCV
+HOG with the default people SVM, and the Haar full-body cascade) with PD-DL (SSDLite-MobileNetV2 on
+onnxruntime), each inside the whole pipeline (stereo -> obstacles -> detector -> fusion -> tracking
+-> stop) on rendered OAK-D stereo frames (640x400, 35 cm high, 8 degrees down):
+
+1. single frames (tracks reset before each): photo billboards of real people (tests/data/people,
+   see tests/data/PROVENANCE.md) at 2-10 m among a carton and a post: recall of the person as a
+   pedestrian obstacle, split into "head in view, <= 8 m", "legs only, 2-4 m" and "8-10 m";
+   precision of the pedestrian labels; stops;
+2. walk-ups: a person walks up to the mower from 7 m (10 fps, 1.8 m/s closing speed); recall per
+   legs-only frame at 2-4 m, where the track carries the label of the earlier, whole-body frames;
+3. stop latency: a person steps into view 5 m ahead; time from the first frame showing them to the
+   stop (frames x 100 ms + that frame's processing);
+4. obstacle-only scenes (cartons, posts, bins, stones, walls): frames with a stop (false stops);
+5. the real photographs directly (no stereo: the classic detectors slide over the whole frame);
+6. speed: milliseconds per frame of each detector and of the whole pipeline, against SGBM alone.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from camera.frames import Mount, StereoFrame, TruthObstacle
+from camera.synthetic import Billboard, Box, Scene, SceneObject, Stone, oakd_calibration, render
+from mowerd.config import Config
+from perception.fusion import overlap
+from perception.pedestrians import make_detector
+from perception.pedestrians.base import PersonBox, box_iou
+from perception.pipeline import Perception
+from perception.result import FrameResult
+
+log = logging.getLogger(__name__)
+
+REPO = Path(__file__).resolve().parent.parent
+PEOPLE_DIR = REPO / "tests" / "data" / "people"
+PHOTOS_DIR = REPO / "tests" / "data"
+BENCH_MOUNT = Mount(height_m=0.35, pitch_deg=8.0)
+FPS = 10.0
+FRAME_NS = int(1e9 / FPS)
+DETECTORS = ("hog", "cascade", "ssd")
+BRANCH = {"hog": "PD-ML (HOG)", "cascade": "PD-ML (cascade)", "ssd": "PD-DL (SSD)"}
+#: the issue's targets
+TARGET_RECALL_HEAD = 0.99
+TARGET_RECALL_LEGS = 0.90
+TARGET_FPS = 15.0
+TARGET_STOP_MS = 150.0
+#: a truth and a detected obstacle are the same object when they overlap this much (fusion.overlap)
+MATCH_OVERLAP = 0.5
+#: the hand-drawn truth of the real photos (as tests/people_data.py)
+BASKETBALL_MAN = (35, 85, 130, 392)
+VTEST_WALKERS = [(188, 158, 30, 75), (244, 158, 26, 60), (298, 158, 25, 72), (315, 209, 29, 87),
+                 (583, 158, 28, 77), (619, 157, 24, 76)]
+
+
+def people() -> list[np.ndarray]:
+    return [np.asarray(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)) for p in sorted(PEOPLE_DIR.glob("*.png"))]
+
+
+def person_billboard(img: np.ndarray, forward_m: float, lateral_m: float, height_m: float) -> Billboard:
+    width = height_m * img.shape[1] / img.shape[0]
+    return Billboard(forward_m, lateral_m, width, height_m, texture=img, pedestrian=True, name="person")
+
+
+def distractors(rng: np.random.Generator, person_lateral_m: float) -> list[SceneObject]:
+    """A carton and a post on the other side of the mower's path from the person."""
+    side = -1.0 if person_lateral_m >= 0 else 1.0
+    cd = float(rng.uniform(2.5, 7.0))
+    pd = float(rng.uniform(3.0, 9.0))
+    return [
+        Box.at_distance(cd, side * float(rng.uniform(0.9, 0.35 * cd + 0.9)), 0.59, 0.40, 0.56,
+                        texture="cardboard", name="carton"),
+        Box(pd, side * float(rng.uniform(1.6, 0.3 * pd + 1.6)), 0.12, 0.12, 1.2, texture="plastic", name="post"),
+    ]
+
+
+# --------------------------------------------------------------------------- scenes
+
+
+@dataclass
+class Case:
+    frames: list[StereoFrame]
+    kind: str  # "single", "walkup", "stepin", "empty"
+    label: str = ""
+
+
+def single_cases(quick: bool, seed: int) -> list[Case]:
+    rng = np.random.default_rng(seed)
+    imgs = people()
+    if quick:
+        imgs = imgs[1:3]
+    distances = (2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0) if not quick else (3.0, 5.5, 8.0, 9.5)
+    calib = oakd_calibration(640, 400, BENCH_MOUNT)
+    cases = []
+    n = 0
+    for k, img in enumerate(imgs):
+        for d in distances:
+            for side in (-1.0, 1.0):
+                lateral = side * min(0.25 * d, 1.8) * float(rng.uniform(0.3, 1.0))
+                height = float(rng.uniform(1.6, 1.85))
+                objs = [person_billboard(img, d, lateral, height), *distractors(rng, lateral)]
+                frame = render(Scene(objs, seed=seed + n), calib, supersample=1, index=n, timestamp_ns=0)
+                cases.append(Case([frame], "single", f"person{k} {d:.1f} m"))
+                n += 1
+    return cases
+
+
+def walkup_cases(quick: bool, seed: int) -> list[Case]:
+    rng = np.random.default_rng(seed + 1)
+    imgs = people()
+    if quick:
+        imgs = imgs[1:2]
+    calib = oakd_calibration(640, 400, BENCH_MOUNT)
+    step = 1.8 / FPS  # closing speed: 1.4 m/s walking + 0.4 m/s mowing
+    cases = []
+    for k, img in enumerate(imgs):
+        lateral = float(rng.uniform(-0.4, 0.4))
+        height = float(rng.uniform(1.6, 1.85))
+        extra = distractors(rng, lateral)
+        frames = []
+        d, i = 7.0, 0
+        while d >= 1.9:
+            objs = [person_billboard(img, d, lateral, height), *extra]
+            frames.append(render(Scene(objs, seed=seed + 1000 * k + i), calib, supersample=1, index=i,
+                                 timestamp_ns=i * FRAME_NS))
+            d -= step
+            i += 1
+        cases.append(Case(frames, "walkup", f"person{k}"))
+    return cases
+
+
+def stepin_cases(quick: bool, seed: int) -> list[Case]:
+    """A person steps in from outside the view, 5 m ahead, at 1.4 m/s."""
+    imgs = people()
+    if quick:
+        imgs = imgs[1:2]
+    calib = oakd_calibration(640, 400, BENCH_MOUNT)
+    half_view_m = 5.0 * math.tan(math.radians(calib.hfov_deg / 2))
+    cases = []
+    for k, img in enumerate(imgs):
+        frames = []
+        for i in range(14):
+            lateral = half_view_m + 0.9 - 1.4 * i / FPS
+            objs = [person_billboard(img, 5.0, lateral, 1.75)]
+            frames.append(render(Scene(objs, seed=seed + 77 * k + i), calib, supersample=1, index=i,
+                                 timestamp_ns=i * FRAME_NS))
+        cases.append(Case(frames, "stepin", f"person{k}"))
+    return cases
+
+
+def empty_cases(quick: bool, seed: int) -> list[Case]:
+    rng = np.random.default_rng(seed + 2)
+    calib = oakd_calibration(640, 400, BENCH_MOUNT)
+    cases = []
+    for n in range(8 if quick else 40):
+        objs: list[SceneObject] = []
+        for _ in range(int(rng.integers(2, 5))):
+            kind = int(rng.integers(0, 5))
+            d = float(rng.uniform(1.5, 10.0))
+            lat = float(rng.uniform(-0.4, 0.4)) * d
+            if kind == 0:
+                objs.append(Box.at_distance(d, lat, 0.59, 0.40, 0.56, texture="cardboard", name="carton"))
+            elif kind == 1:
+                objs.append(Box(d, lat, 0.12, 0.12, float(rng.uniform(0.8, 1.8)), texture="plastic", name="post"))
+            elif kind == 2:
+                objs.append(Box(d, lat, 0.5, 0.5, 1.1, texture="plastic", name="trash can"))
+            elif kind == 3:
+                objs.append(Stone(d, lat, 0.3, 0.26, 0.2, name="stone"))
+            else:
+                objs.append(Box(d, lat, 1.2, 0.3, 0.8, texture="brick", name="wall"))
+        frames = [render(Scene(objs, seed=seed + 5000 + n), calib, supersample=1, index=n, timestamp_ns=0)]
+        cases.append(Case(frames, "empty", f"scene{n}"))
+    return cases
+
+
+# --------------------------------------------------------------------------- evaluation
+
+
+def person_truth(frame: StereoFrame) -> TruthObstacle | None:
+    assert frame.truth is not None
+    return next((t for t in frame.truth.obstacles if t.pedestrian), None)
+
+
+def labelled_as_pedestrian(result: FrameResult, truth: TruthObstacle) -> bool:
+    assert truth.bbox is not None
+    return any(o.pedestrian and overlap(o.bbox, truth.bbox) >= MATCH_OVERLAP for o in result.obstacles)
+
+
+@dataclass
+class Tally:
+    hits: int = 0
+    total: int = 0
+
+    def add(self, hit: bool) -> None:
+        self.total += 1
+        self.hits += int(hit)
+
+    def rate(self) -> float | None:
+        return self.hits / self.total if self.total else None
+
+
+@dataclass
+class DetectorResult:
+    name: str
+    head: Tally = field(default_factory=Tally)  # head in view, <= 8 m, single frames
+    legs: Tally = field(default_factory=Tally)  # legs only, 2-4 m, single frames
+    far: Tally = field(default_factory=Tally)  # 8-10 m
+    walk_legs: Tally = field(default_factory=Tally)  # legs only 2-4 m in walk-ups (tracking)
+    walk_head: Tally = field(default_factory=Tally)
+    stops_near: Tally = field(default_factory=Tally)  # single frames with a person <= 8 m that stop
+    labels_true: int = 0
+    labels_all: int = 0
+    false_stops: Tally = field(default_factory=Tally)
+    false_labels: int = 0
+    stop_latency_ms: list[float] = field(default_factory=list)
+    latency_ms: list[float] = field(default_factory=list)
+    detector_ms: list[float] = field(default_factory=list)
+    depth_ms: list[float] = field(default_factory=list)
+
+
+def count_labels(res: DetectorResult, result: FrameResult, truth: TruthObstacle | None) -> None:
+    for o in result.obstacles:
+        if o.pedestrian:
+            res.labels_all += 1
+            if truth is not None and truth.bbox is not None and overlap(o.bbox, truth.bbox) >= MATCH_OVERLAP:
+                res.labels_true += 1
+
+
+def evaluate(name: str, cases: Sequence[Case]) -> DetectorResult:
+    cfg = Config()
+    cfg.pedestrians.detector = name
+    calib = cases[0].frames[0].calibration
+    perception = Perception(cfg, calib)
+    res = DetectorResult(name)
+    for case in cases:
+        perception.pedestrians.reset()
+        first_visible: int | None = None
+        stop_latency: float | None = None
+        for frame in case.frames:
+            result = perception.process(frame)
+            res.latency_ms.append(result.latency_ms)
+            res.depth_ms.append(result.stage_ms.get("depth", 0.0))
+            truth = person_truth(frame)
+            count_labels(res, result, truth)
+            if case.kind == "empty":
+                res.false_stops.add(result.stop)
+                res.false_labels += sum(o.pedestrian for o in result.obstacles)
+                continue
+            if case.kind == "stepin":
+                if truth is not None and truth.bbox is not None and first_visible is None:
+                    x, _, w, _ = truth.bbox
+                    if x > 0 and x + w < frame.calibration.width:  # the whole person is in view
+                        first_visible = frame.index
+                if result.stop and first_visible is not None and stop_latency is None:
+                    stop_latency = (frame.index - first_visible) * 1e3 / FPS + result.latency_ms
+                continue
+            if truth is None:
+                continue
+            hit = labelled_as_pedestrian(result, truth)
+            d = truth.distance_m
+            if case.kind == "single":
+                if truth.head_visible and d <= 8.0:
+                    res.head.add(hit)
+                elif not truth.head_visible and 2.0 <= d <= 4.0:
+                    res.legs.add(hit)
+                elif d > 8.0:
+                    res.far.add(hit)
+                if d <= 8.0:
+                    res.stops_near.add(result.stop)
+            elif case.kind == "walkup":
+                if not truth.head_visible and 2.0 <= d <= 4.0:
+                    res.walk_legs.add(hit)
+                elif truth.head_visible and d <= 8.0:
+                    res.walk_head.add(hit)
+        if case.kind == "stepin":
+            res.stop_latency_ms.append(math.inf if stop_latency is None else stop_latency)
+    # the detector alone, on the pedestrian frames (it runs beside the stereo in the pipeline)
+    det = perception.pedestrians.detector
+    if det is not None:
+        frames = [c.frames[0] for c in cases if c.kind == "single"][:20]
+        rois = [[t.bbox for t in f.truth.obstacles if t.bbox] if f.truth else [] for f in frames]
+        for f, r in zip(frames, rois, strict=True):
+            t0 = time.perf_counter()
+            det.detect(f.left, r if det.uses_rois else None)
+            res.detector_ms.append((time.perf_counter() - t0) * 1e3)
+    perception.pedestrians.close()
+    return res
+
+
+# --------------------------------------------------------------------------- real photos
+
+
+def photo_table(names: Sequence[str]) -> list[list[str]]:
+    import skimage.data
+
+    bb = np.asarray(cv2.imread(str(PHOTOS_DIR / "basketball1.png"), cv2.IMREAD_GRAYSCALE))
+    vt = np.asarray(cv2.imread(str(PHOTOS_DIR / "vtest_frame300.jpg")))
+    astro = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR)
+    positives: list[tuple[np.ndarray, list[tuple[int, int, int, int]]]] = [
+        (bb, [BASKETBALL_MAN]), (vt, VTEST_WALKERS), (astro, [(0, 30, 380, 482)]),
+    ]
+    negatives = [skimage.data.coffee()[:, :, ::-1], skimage.data.chelsea()[:, :, ::-1],
+                 skimage.data.rocket()[:, :, ::-1], skimage.data.grass()]
+    rows = []
+    for name in names:
+        cfg = Config().pedestrians
+        cfg.roi_only = False  # no stereo here: the classic detectors slide over the whole photo,
+        cfg.full_frame_upscale = 2.0  # upscaled 2x so that 60-90 px walkers fill the 64x128 window
+        det = make_detector(name, cfg)
+        assert det is not None
+        found = total = fp = reported = 0
+        ms = []
+        for img, truths in positives:
+            t0 = time.perf_counter()
+            boxes: list[PersonBox] = [b for b in det.detect(img) if b.score >= Config().pedestrians.score_threshold]
+            ms.append((time.perf_counter() - t0) * 1e3)
+            total += len(truths)
+            found += sum(any(box_iou(b.bbox, t) >= 0.4 for b in boxes) for t in truths)
+            reported += len(boxes)
+            fp += sum(all(box_iou(b.bbox, t) < 0.3 for t in truths) for b in boxes)
+        neg_fp = 0
+        for img in negatives:
+            neg_fp += sum(b.score >= Config().pedestrians.score_threshold for b in det.detect(img))
+        rows.append([BRANCH[name], f"{found}/{total}", pct(1 - fp / reported) if reported else "-",
+                     str(neg_fp), f"{statistics.median(ms):.0f}"])
+    return rows
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def pct(x: float | None) -> str:
+    return "-" if x is None else f"{100 * x:.1f} %"
+
+
+def tally(t: Tally) -> str:
+    return "-" if not t.total else f"{pct(t.rate())} ({t.hits}/{t.total})"
+
+
+def table(title: str, header: Sequence[str], rows: Sequence[Sequence[str]]) -> None:
+    widths = [max(len(str(r[i])) for r in [header, *rows]) for i in range(len(header))]
+    print(f"\n{title}")
+    print("  ".join(str(h).ljust(w) for h, w in zip(header, widths, strict=True)))
+    print("  ".join("-" * w for w in widths))
+    for r in rows:
+        print("  ".join(str(c).ljust(w) for c, w in zip(r, widths, strict=True)))
+
+
+def med(xs: Sequence[float]) -> float:
+    return statistics.median(xs) if xs else float("nan")
+
+
+def sgbm_alone_ms(frames: Sequence[StereoFrame]) -> float:
+    cfg = Config()
+    cfg.pedestrians.detector = "none"
+    perception = Perception(cfg, frames[0].calibration)
+    ms = []
+    for f in frames:
+        t0 = time.perf_counter()
+        perception.stereo.compute(f.left_gray, f.right_gray)  # type: ignore[arg-type]
+        ms.append((time.perf_counter() - t0) * 1e3)
+    return med(ms)
+
+
+def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], None] = print) -> int:
+    t0 = time.perf_counter()
+    cases = single_cases(quick, seed) + walkup_cases(quick, seed) + stepin_cases(quick, seed) + empty_cases(quick, seed)
+    n_frames = sum(len(c.frames) for c in cases)
+    out(f"rendered {n_frames} frames ({len(cases)} scenes) in {time.perf_counter() - t0:.0f} s")
+    results = []
+    for name in names:
+        t1 = time.perf_counter()
+        results.append(evaluate(name, cases))
+        log.info("%s: %.0f s", name, time.perf_counter() - t1)
+
+    table(
+        "Recall of pedestrians (single frames, a real person's photo among a carton and a post)",
+        ["branch", f"head in view <= 8 m (target {pct(TARGET_RECALL_HEAD)})",
+         f"legs only 2-4 m (target {pct(TARGET_RECALL_LEGS)})", "8-10 m", "precision", "stop, person <= 8 m"],
+        [[BRANCH[r.name], tally(r.head), tally(r.legs), tally(r.far),
+          pct(r.labels_true / r.labels_all) if r.labels_all else "-", tally(r.stops_near)] for r in results],
+    )
+    table(
+        "Walk-ups (7 m -> 2 m at 1.8 m/s, 10 fps): the track keeps the label when only legs show",
+        ["branch", "head in view <= 8 m", f"legs only 2-4 m (target {pct(TARGET_RECALL_LEGS)})"],
+        [[BRANCH[r.name], tally(r.walk_head), tally(r.walk_legs)] for r in results],
+    )
+    table(
+        f"Stop latency: a person steps into view 5 m ahead (target {TARGET_STOP_MS:.0f} ms at 10 fps)",
+        ["branch", "median ms", "max ms", "never stopped"],
+        [[BRANCH[r.name], f"{med([x for x in r.stop_latency_ms if math.isfinite(x)]):.0f}",
+          f"{max([x for x in r.stop_latency_ms if math.isfinite(x)], default=float('nan')):.0f}",
+          str(sum(not math.isfinite(x) for x in r.stop_latency_ms))] for r in results],
+    )
+    table(
+        "Obstacle-only scenes (cartons, posts, bins, stones, walls; target: zero stops)",
+        ["branch", "frames with a stop", "false pedestrian labels"],
+        [[BRANCH[r.name], f"{r.false_stops.hits}/{r.false_stops.total}", str(r.false_labels)] for r in results],
+    )
+    table(
+        "Real photographs directly, whole frame (HOG/cascade upscaled 2x) (basketball1, vtest frame 300, astronaut;"
+        " negatives: coffee, cat, rocket, grass)",
+        ["branch", "people found", "precision", "boxes on negatives", "ms per photo"],
+        photo_table(names),
+    )
+    pedestrian_frames = [c.frames[0] for c in cases if c.kind == "single"][:20]
+    sgbm = sgbm_alone_ms(pedestrian_frames)
+    table(
+        "Speed at 640x400 (medians over all frames; the SSD runs beside the stereo in a worker thread)",
+        ["branch", "detector ms", "pipeline ms", "pipeline fps", f"fps / SGBM-alone fps (SGBM {sgbm:.0f} ms)",
+         f"target {TARGET_FPS:.0f} fps"],
+        [[BRANCH[r.name], f"{med(r.detector_ms):.1f}", f"{med(r.latency_ms):.1f}", f"{1e3 / med(r.latency_ms):.1f}",
+          f"{sgbm / med(r.latency_ms):.2f}", "yes" if 1e3 / med(r.latency_ms) >= TARGET_FPS else "no"]
+         for r in results],
+    )
+    out(f"\ntotal {time.perf_counter() - t0:.0f} s on {n_frames} frames per branch")
+    return 0
+
+
+def main(args: argparse.Namespace) -> int:
+    names = [d for d in getattr(args, "detectors", None) or DETECTORS]
+    return run(bool(getattr(args, "quick", False)), names)
+
+
+if __name__ == "__main__":
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    ap.add_argument("--detectors", nargs="*", choices=DETECTORS)
+    logging.basicConfig(level=logging.WARNING, stream=sys.stderr)
+    sys.exit(main(ap.parse_args()))
