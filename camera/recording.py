@@ -52,6 +52,7 @@ class RecordingWriter:
         self.calibration = calibration
         self.fsync = fsync
         self.count = 0
+        self._last_ts: int | None = None
         if self.root.exists():
             if not self.root.is_dir():
                 raise RecordingError(f"{self.root}: exists and is not a folder")
@@ -100,6 +101,11 @@ class RecordingWriter:
         if frame.right is None:
             raise RecordingError(f"{self.root}: frame {frame.index} has no right image (depth-only frames cannot be recorded)")
         name = frame_name(self.count)
+        ts = int(frame.timestamp_ns)
+        if self._last_ts is not None and ts <= self._last_ts:
+            raise RecordingError(
+                f"{self.root / FRAMES_CSV}: frame {self.count}: timestamp_ns must increase ({ts} after {self._last_ts})"
+            )
         self._check(f"left/{name}", frame.left)
         self._check(f"right/{name}", frame.right)
         self._write_png(f"left/{name}", frame.left)
@@ -109,13 +115,14 @@ class RecordingWriter:
             self._check(f"color/{name}", frame.color)
             self._write_png(f"color/{name}", frame.color)
         try:
-            self._csv.write(f"{self.count},{int(frame.timestamp_ns)}\n")
+            self._csv.write(f"{self.count},{ts}\n")
             self._csv.flush()
             if self.fsync:
                 os.fsync(self._csv.fileno())
         except OSError as exc:
             raise RecordingError(f"{self.root / FRAMES_CSV}: cannot write ({exc.strerror or exc})") from exc
         self.count += 1
+        self._last_ts = ts
         return name
 
     def close(self) -> None:

@@ -69,6 +69,12 @@ def test_writer_refuses_non_empty_folder_and_bad_frames(tmp_path):
     f.left = f.left.astype(np.uint16)
     with pytest.raises(RecordingError, match="must be 8-bit"):
         writer.write(f)
+    good = _frames(1)[0]
+    writer.write(good)
+    with pytest.raises(RecordingError, match="frame 1: timestamp_ns must increase"):
+        writer.write(good)  # the same capture twice would make frames.csv unreadable
+    writer.close()
+    assert len(ReplaySource(tmp_path / "new")) == 1
 
 
 def test_interrupted_recording_stays_readable(tmp_path):
