@@ -180,6 +180,22 @@ def test_stop_and_auto_resume_against_the_mock_controller(
         "mode AUTO -> HOLD (DO_SET_MODE)", "mode HOLD -> AUTO (DO_SET_MODE)"]
 
 
+def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> None:
+    """No hook: the rendered pedestrian, the bundled SSD model and the stop logic decide."""
+    recording = tmp_path / "stop"
+    write_small_recording(recording, "stop", frames=6)
+    cfg = _config(modem.port_b, recording)
+    cfg.pedestrians.detector = "ssd"
+    with MockController(modem.port_a) as ctl:
+        run = Running(Daemon(cfg))
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 8.0)
+        assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].stop_reason & encode.REASON_PEDESTRIAN, 1.0)
+        assert ctl.wait_for(lambda s: s.last["MOWER_OBSTACLE"].obstacle_class == encode.CLASS_PEDESTRIAN, 1.0)
+        assert ctl.state.commands and ctl.state.commands[0][1] == ctl.codec.dialect.MAV_CMD_DO_SET_MODE
+        assert run.stop() == 0
+    assert run.daemon.commander.stop_acknowledged
+
+
 def test_stop_is_repeated_at_5_hz_until_acknowledged(
     demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:

@@ -182,3 +182,27 @@ def test_garbage_from_the_peer_is_counted_and_skipped(tmp_path: Path) -> None:
             assert wait_until(lambda: len(got) == 2)
         assert codec.stats.garbage_bytes == 2 * len(junk)
         assert [m.get_type() for m in got] == ["HEARTBEAT", "HEARTBEAT"]
+
+
+def test_pyserial_socket_url_carries_mavlink_both_ways() -> None:
+    import socket
+
+    server = socket.create_server(("127.0.0.1", 0))
+    port = server.getsockname()[1]
+    got: list = []
+    codec = Codec(1, 196)
+    conn = Connection(open_link(f"socket://127.0.0.1:{port}"), codec, on_message=got.append)
+    with conn:
+        server.settimeout(3.0)
+        peer, _ = server.accept()
+        assert conn.wait_connected(3.0)
+        other = Codec(1, 1)
+        peer.sendall(other.pack(encode.heartbeat(other.mav)))
+        conn.send_priority("status", encode.status_message(codec.mav, encode.PerceptionStatus(frames=5)))
+        peer.settimeout(3.0)
+        received = other.parse(peer.recv(4096))
+        assert wait_until(lambda: len(got) == 1)
+        peer.close()
+    server.close()
+    assert [m.get_type() for m in received] == ["MOWER_PERCEPTION_STATUS"] and received[0].frames == 5
+    assert got[0].get_type() == "HEARTBEAT"
