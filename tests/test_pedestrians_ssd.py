@@ -78,3 +78,63 @@ def test_corrupt_model_is_a_one_line_model_error(tmp_path: Path) -> None:
     with pytest.raises(ModelError) as err:
         SSDDetector(bad)
     assert str(bad) in str(err.value) and "\n" not in str(err.value)
+
+
+def _torchvision_style(src: Path, dst: Path) -> None:
+    """The bundled model re-wired to torchvision's outputs: boxes (x0, y0, x1, y1 in input pixels), labels,
+    scores; the same network, so its detections must match the TF layout's."""
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper
+
+    m = onnx.load(str(src))
+    g = m.graph
+    del g.output[:]
+    g.initializer.extend([
+        helper.make_tensor("tv_perm", TensorProto.INT64, [4], [1, 0, 3, 2]),
+        helper.make_tensor("tv_scale", TensorProto.FLOAT, [4], [300.0, 300.0, 300.0, 300.0]),
+        helper.make_tensor("tv_zero", TensorProto.INT64, [1], [0]),
+    ])
+    g.node.extend([
+        helper.make_node("Squeeze", ["detection_boxes:0", "tv_zero"], ["tv_b0"]),
+        helper.make_node("Gather", ["tv_b0", "tv_perm"], ["tv_b1"], axis=1),
+        helper.make_node("Mul", ["tv_b1", "tv_scale"], ["boxes"]),
+        helper.make_node("Squeeze", ["detection_classes:0", "tv_zero"], ["tv_c0"]),
+        helper.make_node("Cast", ["tv_c0"], ["labels"], to=TensorProto.INT64),
+        helper.make_node("Squeeze", ["detection_scores:0", "tv_zero"], ["scores"]),
+    ])
+    g.output.extend([
+        helper.make_tensor_value_info("boxes", TensorProto.FLOAT, None),
+        helper.make_tensor_value_info("labels", TensorProto.INT64, None),
+        helper.make_tensor_value_info("scores", TensorProto.FLOAT, None),
+    ])
+    onnx.save(m, str(dst))
+
+
+def test_torchvision_style_outputs_give_the_same_people(tmp_path: Path) -> None:
+    tv_path = tmp_path / "tv.onnx"
+    _torchvision_style(BUNDLED_MODEL, tv_path)
+    ssd = SSDDetector(BUNDLED_MODEL, score_threshold=0.5, tiles=2)
+    tv = SSDDetector(tv_path, score_threshold=0.5, tiles=2)
+    assert tv.layout == "torchvision"
+    for img in (load("basketball1.png", cv2.IMREAD_GRAYSCALE), load("vtest_frame300.jpg")):
+        a = sorted(b.bbox for b in ssd.detect(img))
+        b = sorted(b.bbox for b in tv.detect(img))
+        assert len(a) == len(b) and a
+        # the same boxes, up to the pixel rounding of the pixel-space conversion
+        assert all(max(abs(p - q) for p, q in zip(x, y, strict=True)) <= 2 for x, y in zip(a, b, strict=True))
+
+
+def test_a_model_with_other_outputs_is_a_model_error(tmp_path: Path) -> None:
+    onnx = pytest.importorskip("onnx")
+    from onnx import TensorProto, helper
+
+    graph = helper.make_graph(
+        [helper.make_node("Identity", ["image"], ["logits"])], "other",
+        [helper.make_tensor_value_info("image", TensorProto.UINT8, [1, 300, 300, 3])],
+        [helper.make_tensor_value_info("logits", TensorProto.UINT8, [1, 300, 300, 3])],
+    )
+    path = tmp_path / "classifier.onnx"
+    onnx.save(helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)]), str(path))
+    with pytest.raises(ModelError) as err:
+        SSDDetector(path)
+    assert str(path) in str(err.value) and "logits" in str(err.value)

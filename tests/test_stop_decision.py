@@ -3,9 +3,12 @@
 from __future__ import annotations
 
 import pytest
+from people_data import person_cutouts
 
-from mowerd.config import StopConfig
+from camera.synthetic import Billboard, Box, Scene, oakd_calibration, render
+from mowerd.config import Config, StopConfig
 from mowerd.errors import ConfigError
+from perception.pipeline import Perception
 from perception.stop_decision import StopDecision
 
 FRAME_NS = 100_000_000  # 10 fps
@@ -83,3 +86,17 @@ def test_time_going_backwards_keeps_the_stop() -> None:
 def test_invalid_hysteresis_is_a_config_error(kw: dict[str, float], field: str) -> None:
     with pytest.raises(ConfigError, match=field):
         StopDecision(StopConfig(**kw))  # type: ignore[arg-type]
+
+
+def test_the_pipeline_stops_on_the_first_frame_that_shows_a_person() -> None:
+    """Rendered stereo at 10 fps: a carton, then a real person's photo appears 5 m ahead at frame 3."""
+    calib = oakd_calibration(640, 400)
+    perception = Perception(Config(), calib)
+    carton = Box.at_distance(3.5, -1.0, 0.59, 0.40, 0.56, texture="cardboard", name="carton")
+    person = Billboard(5.0, 0.4, 0.62, 1.75, texture=person_cutouts()[2], pedestrian=True, name="person")
+    stops = []
+    for i in range(5):
+        objects = [carton, person] if i >= 3 else [carton]
+        frame = render(Scene(objects, seed=i), calib, supersample=1, index=i, timestamp_ns=i * FRAME_NS)
+        stops.append(perception.process(frame).stop)
+    assert stops == [False, False, False, True, True]
