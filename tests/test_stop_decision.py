@@ -96,7 +96,7 @@ def test_the_pipeline_stops_on_the_first_frame_that_shows_a_person() -> None:
     person = Billboard(5.0, 0.4, 0.62, 1.75, texture=person_cutouts()[2], pedestrian=True, name="person")
     stops = []
     for i in range(5):
-        objects = [carton, person] if i >= 3 else [carton]
+        objects: list[Box | Billboard] = [carton, person] if i >= 3 else [carton]
         frame = render(Scene(objects, seed=i), calib, supersample=1, index=i, timestamp_ns=i * FRAME_NS)
         stops.append(perception.process(frame).stop)
     assert stops == [False, False, False, True, True]
