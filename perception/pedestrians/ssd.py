@@ -43,6 +43,30 @@ def _base_name(name: str) -> str:
     return name.split(":", 1)[0]
 
 
+#: one onnxruntime session per (model file, threads), shared by every detector of the process: loading
+#: the model takes ~0.3 s, and InferenceSession.run is thread-safe
+_SESSIONS: dict[tuple[str, int, float], Any] = {}
+
+
+def _session(path: Path, threads: int) -> Any:
+    key = (str(path.resolve()), threads, path.stat().st_mtime)
+    if key in _SESSIONS:
+        return _SESSIONS[key]
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    if threads > 0:
+        opts.intra_op_num_threads = threads
+    opts.log_severity_level = 3
+    try:
+        session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types for a bad file
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise ModelError(f"pedestrian model {path}: cannot be loaded by onnxruntime ({first})") from exc
+    _SESSIONS[key] = session
+    return session
+
+
 class SSDDetector(PersonDetector):
     name = "ssd"
 
@@ -64,17 +88,7 @@ class SSDDetector(PersonDetector):
         self.nms_iou = float(nms_iou)
         if not path.is_file():
             raise ModelError(f"pedestrian model {path}: no such file")
-        import onnxruntime as ort
-
-        opts = ort.SessionOptions()
-        if threads > 0:
-            opts.intra_op_num_threads = int(threads)
-        opts.log_severity_level = 3
-        try:
-            self.session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
-        except Exception as exc:  # onnxruntime raises its own exception types for a bad file
-            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-            raise ModelError(f"pedestrian model {path}: cannot be loaded by onnxruntime ({first})") from exc
+        self.session = _session(path, int(threads))
 
         inputs = self.session.get_inputs()
         if len(inputs) != 1:
