@@ -45,5 +45,31 @@ bench: venv
 	$(BIN)/mowerd bench speed
 	$(BIN)/mowerd bench pedestrians
 
+# Install as a systemd service (as root, on the mower): a venv in $(PREFIX), the mowerd system user
+# (groups dialout + plugdev), the unit, the OAK udev rule and $(CONFIG_DIR)/mowerd.toml (an existing one
+# is kept). Steps and checks: systemd/README.md.
+PREFIX      ?= /opt/mowerd
+SYSTEMD_DIR ?= /etc/systemd/system
+UDEV_DIR    ?= /etc/udev/rules.d
+CONFIG_DIR  ?= /etc/mowerd
+
+install-service: venv
+	id -u mowerd >/dev/null 2>&1 || useradd --system --user-group --home-dir /var/lib/mowerd --shell /usr/sbin/nologin mowerd
+	getent group plugdev >/dev/null || groupadd --system plugdev
+	usermod -a -G dialout,plugdev mowerd
+	test -x $(PREFIX)/.venv/bin/python || $(PYTHON) -m venv $(PREFIX)/.venv
+	$(PREFIX)/.venv/bin/python -m pip install -q --upgrade pip
+	$(PREFIX)/.venv/bin/python -m pip install -q .
+	sed 's#/opt/mowerd#$(PREFIX)#g' systemd/mowerd.service > $(SYSTEMD_DIR)/mowerd.service
+	install -m 0644 systemd/99-oak-d.rules $(UDEV_DIR)/99-oak-d.rules
+	install -d -m 0755 $(CONFIG_DIR)
+	test -e $(CONFIG_DIR)/mowerd.toml || install -m 0640 -g mowerd systemd/mowerd.toml.example $(CONFIG_DIR)/mowerd.toml
+	$(PREFIX)/.venv/bin/mowerd config check $(CONFIG_DIR)/mowerd.toml
+	systemd-analyze verify $(SYSTEMD_DIR)/mowerd.service
+	-udevadm control --reload-rules && udevadm trigger --subsystem-match=usb --attr-match=idVendor=03e7
+	systemctl daemon-reload
+	systemctl enable mowerd.service
+	@echo "installed: start with 'systemctl start mowerd', follow with 'journalctl -u mowerd -f'"
+
 clean:
 	rm -rf $(VENV) build var .pytest_cache .mypy_cache .ruff_cache
