@@ -80,6 +80,11 @@ DIFFUSE = 0.6
 #: sky colours (BGR, [0, 1]) at the horizon and straight up; a smooth gradient with no texture
 SKY_HORIZON_BGR = (0.93, 0.90, 0.86)
 SKY_ZENITH_BGR = (0.90, 0.72, 0.55)
+#: the lawn texture's orientation and origin in the ground frame (an arbitrary, non-axis angle)
+GRASS_ANGLE_DEG = 27.0
+GRASS_COS = math.cos(math.radians(GRASS_ANGLE_DEG))
+GRASS_SIN = math.sin(math.radians(GRASS_ANGLE_DEG))
+GRASS_OFFSET_TEXELS = (377.0, 211.0)
 #: fraction of a pedestrian billboard's height counted as the head (for TruthObstacle.head_visible)
 HEAD_FRACTION = 0.13
 
@@ -426,8 +431,12 @@ def _shade(
         texel_m = tex.tile_m / tw
         cos_inc = np.abs(dd @ ground.normal.astype(np.float32))
         foot = tt * pixel_angle / np.sqrt(np.maximum(cos_inc, 0.02)) / texel_m
-        u = pts[:, 0] / texel_m
-        v = (pts[:, 1] + scene.camera_forward_m) / (tex.tile_m / th)
+        # lawn coordinates turned and shifted against the view axes, so the (mirrored) tiles do not
+        # line up with the heading or put a mirror seam straight ahead
+        gx = pts[:, 0]
+        gy = pts[:, 1] + scene.camera_forward_m
+        u = (GRASS_COS * gx - GRASS_SIN * gy) / texel_m + GRASS_OFFSET_TEXELS[0]
+        v = (GRASS_SIN * gx + GRASS_COS * gy) / (tex.tile_m / th) + GRASS_OFFSET_TEXELS[1]
         col = tex.sample(u, v, foot, color)
         tint = np.array(scene.grass_tint_bgr, np.float32)
         col = col * (tint if color else float(tint @ textures.GRAY_WEIGHTS_BGR))
@@ -644,6 +653,37 @@ def _stop(i: int, fps: float, seed: int) -> Scene:
     return Scene([person], mount=Mount(0.35, 5.0, 0.0), seed=seed * 100003 + i, color=True)
 
 
+def _pitch_error(delta_deg: float) -> Callable[[int, float, int], Scene]:
+    """An empty lawn seen by a camera pitched ``delta_deg`` more than the calibration says."""
+    true_mount = Mount(DEFAULT_MOUNT.height_m, DEFAULT_MOUNT.pitch_deg + delta_deg, DEFAULT_MOUNT.roll_deg)
+
+    def build(i: int, fps: float, seed: int) -> Scene:
+        return Scene((), mount=true_mount, seed=seed * 100003 + i, camera_forward_m=DEMO_SPEED_MPS * i / fps)
+
+    return build
+
+
+#: mowable clutter: grass tufts 3-4 cm high and twigs 1.5 cm thick (below the default 5 cm band)
+CLUTTER_TUFT_HEIGHT_M = 0.035
+CLUTTER_TWIG_THICKNESS_M = 0.015
+
+
+def _clutter(i: int, fps: float, seed: int) -> Scene:
+    rng = np.random.default_rng(seed + 7)
+    objects: list[SceneObject] = []
+    for k in range(10):
+        fwd, lat = float(rng.uniform(1.2, 6.0)), float(rng.uniform(-1.5, 1.5))
+        size = float(rng.uniform(0.08, 0.2))
+        objects.append(Stone(fwd, lat, size, size, CLUTTER_TUFT_HEIGHT_M, texture="dry_grass", name=f"tuft {k}"))
+    for k in range(4):
+        fwd, lat = float(rng.uniform(1.2, 5.0)), float(rng.uniform(-1.2, 1.2))
+        length = float(rng.uniform(0.2, 0.5))
+        w, d = (length, CLUTTER_TWIG_THICKNESS_M) if k % 2 else (CLUTTER_TWIG_THICKNESS_M, length)
+        objects.append(Box(fwd, lat, w, d, CLUTTER_TWIG_THICKNESS_M, texture="cardboard", name=f"twig {k}"))
+    objects.append(Stone(3.0, 0.4, 0.28, 0.25, 0.20, name="stone"))  # the one real obstacle
+    return Scene(objects, mount=DEFAULT_MOUNT, seed=seed * 100003 + i, camera_forward_m=DEMO_SPEED_MPS * i / fps)
+
+
 SCENARIOS: dict[str, Scenario] = {
     "demo": Scenario("demo", "a cardboard box, a 20 cm stone, a trash can and a wall; the mower drives forward",
                      _demo),
@@ -652,6 +692,11 @@ SCENARIOS: dict[str, Scenario] = {
     "slope10": Scenario("slope10", "an empty lawn rising 10 degrees ahead", _slope(10.0)),
     "stop": Scenario("stop", "a pedestrian walks in from the right, 5.5 m ahead (colour frames)", _stop,
                      mount=Mount(0.35, 5.0, 0.0)),
+    "pitch_err+2": Scenario("pitch_err+2", "an empty lawn, the camera pitched 2 degrees more than calibrated",
+                            _pitch_error(2.0)),
+    "pitch_err-2": Scenario("pitch_err-2", "an empty lawn, the camera pitched 2 degrees less than calibrated",
+                            _pitch_error(-2.0)),
+    "clutter": Scenario("clutter", "grass tufts and twigs (mowable, 1.5-3.5 cm) around one 20 cm stone", _clutter),
 }
 
 
