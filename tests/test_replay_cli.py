@@ -184,13 +184,33 @@ def test_json_replay_against_ground_truth(make_recording, tmp_path):
     assert np.median(rel) < 0.02
 
 
-def test_empty_lawns_give_no_obstacles(empty_recording, make_recording):
-    sloped, _ = make_recording("slope5", frames=2)
-    for rec in (empty_recording, sloped):
-        r = replay(str(rec), "--json")
-        assert r.returncode == 0, r.stderr
-        objs = [json.loads(line) for line in r.stdout.splitlines()]
-        assert objs and all(o["obstacles"] == [] and o["nearest_m"] is None for o in objs), r.stdout
+def test_empty_flat_lawn_gives_no_obstacles(empty_recording):
+    r = replay(str(empty_recording), "--json")
+    assert r.returncode == 0, r.stderr
+    objs = [json.loads(line) for line in r.stdout.splitlines()]
+    assert len(objs) == 3 and all(o["obstacles"] == [] and o["nearest_m"] is None for o in objs), r.stdout
+
+
+@pytest.mark.parametrize("scenario", ["slope10", "pitch_err+2", "pitch_err-2"])
+def test_sloped_lawn_and_pitch_error_give_no_obstacles(make_recording, scenario):
+    rec, _ = make_recording(scenario, frames=2)
+    r = replay(str(rec), "--json")
+    assert r.returncode == 0, r.stderr
+    objs = [json.loads(line) for line in r.stdout.splitlines()]
+    assert len(objs) == 2 and all(o["obstacles"] == [] and o["nearest_m"] is None for o in objs), r.stdout
+
+
+def test_mowable_clutter_is_ignored_but_the_stone_is_not(make_recording):
+    rec, truths = make_recording("clutter", frames=2)
+    r = replay(str(rec), "--json")
+    assert r.returncode == 0, r.stderr
+    for line, truth in zip(r.stdout.splitlines(), truths, strict=True):
+        obj = json.loads(line)
+        (stone,) = [t for t in truth.obstacles if t.name == "stone"]
+        assert len(obj["obstacles"]) == 1, obj  # no tuft or twig
+        o = _match(stone, obj["obstacles"])
+        assert o["distance_m"] == pytest.approx(stone.distance_m, rel=0.03)
+        assert o["height_m"] == pytest.approx(stone.height_m, abs=0.05)
 
 
 def test_readable_output_one_line_per_frame(demo_recording):
