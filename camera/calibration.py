@@ -14,7 +14,9 @@ the images are rectified on load, see ``camera.rectify``)::
 
 ``load_calibration`` returns a ``Calibration`` whose ``fx .. baseline_m`` are
 those of the rectified left camera in both cases; for the unrectified variant
-``raw`` holds the original parameters (``Calibration.rectified`` is False).
+``raw`` holds the original parameters (``Calibration.rectified`` is False) and
+``mount`` is the physical (raw) left camera's; ``camera.rectify.Rectifier``'s
+``rectified_calibration`` turns it into the rectified camera's mount.
 """
 
 from __future__ import annotations

@@ -54,3 +54,18 @@ def ground_points_to_camera(points_ground: np.ndarray, mount: Mount) -> np.ndarr
     p = np.array(points_ground, dtype=np.float64, copy=True)
     p[..., 2] -= mount.height_m
     return p @ r
+
+
+def mount_from_rotation(rot: np.ndarray, height_m: float) -> tuple[Mount, float]:
+    """The (pitch, roll) mount closest to a camera-to-ground rotation, and the yaw it leaves out.
+
+    Inverse of ``camera_to_ground`` for zero yaw; the yaw (degrees, positive = the optical axis
+    turned right) is returned so callers can tell how much of the rotation a Mount cannot hold.
+    """
+    z_c = rot[:, 2]
+    x_r = rot[:, 0]
+    pitch = math.asin(max(-1.0, min(1.0, -float(z_c[2]))))
+    cos_p = math.cos(pitch)
+    roll = math.asin(max(-1.0, min(1.0, -float(x_r[2]) / cos_p))) if cos_p > 1e-9 else 0.0
+    yaw = math.atan2(float(z_c[0]), float(z_c[1]))
+    return Mount(height_m, math.degrees(pitch), math.degrees(roll)), math.degrees(yaw)

@@ -9,15 +9,21 @@ then uses.
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
-from camera.frames import Calibration, RawStereoCalibration
+from camera.frames import Calibration, Mount, RawStereoCalibration
+from camera.mount_geometry import camera_to_ground, mount_from_rotation
+
+log = logging.getLogger(__name__)
 
 #: 0 keeps only valid pixels (no black borders that would look like texture-less regions)
 RECTIFY_ALPHA = 0.0
+#: a rectifying yaw beyond this (a badly aligned pair) is worth a warning: bearings shift by it
+YAW_WARN_DEG = 1.0
 
 
 @dataclass(frozen=True)
@@ -67,6 +73,19 @@ def stereo_rectify(raw: RawStereoCalibration, size: tuple[int, int]) -> StereoRe
     return rect
 
 
+def rectified_mount(mount: Mount, r1: np.ndarray) -> Mount:
+    """The mount of the rectified left camera, given the raw left camera's mount.
+
+    Rectification only rotates the left camera (``p_rect = R1 p_raw``), so its pitch and roll
+    change by R1's share; the small yaw it may add cannot be held by a Mount and is logged.
+    """
+    rot = camera_to_ground(mount) @ np.asarray(r1, np.float64).T
+    out, yaw = mount_from_rotation(rot, mount.height_m)
+    if abs(yaw) > YAW_WARN_DEG:
+        log.warning("rectification turns the left camera %.2f degrees in yaw; bearings shift by as much", yaw)
+    return out
+
+
 class Rectifier:
     """Remaps raw left/right images to the rectified pair described by ``rectified_calibration``."""
 
@@ -85,7 +104,8 @@ class Rectifier:
         self.rectification = rect
         #: what the rectified frames are: the rectified left camera, raw = None
         self.rectified_calibration = Calibration(
-            calib.width, calib.height, rect.fx, rect.fy, rect.cx, rect.cy, rect.baseline_m, calib.mount
+            calib.width, calib.height, rect.fx, rect.fy, rect.cx, rect.cy, rect.baseline_m,
+            rectified_mount(calib.mount, rect.R1),
         )
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,6 +13,7 @@ import pytest
 
 from camera.calibration import calibration_to_json, load_calibration, save_calibration
 from camera.frames import Calibration, Mount, RawStereoCalibration
+from camera.mount_geometry import camera_to_ground, mount_from_rotation
 from camera.recording import RecordingWriter
 from camera.rectify import Rectifier, stereo_rectify
 from camera.replay import ReplaySource
@@ -202,10 +203,16 @@ def test_rectifier_recovers_a_distorted_rotated_pair(tmp_path):
     raw_left = _unrectify(ideal.left, raw.left_K, raw.left_D, rect.R1, rect.P1)
     raw_right = _unrectify(ideal.right, raw.right_K, raw.right_D, rect.R2, rect.P2)
 
-    cal = Calibration(640, 400, rect.fx, rect.fy, rect.cx, rect.cy, rect.baseline_m, mount, raw)
+    # the raw left camera is the rectified one turned back by R1: its mount differs a little
+    raw_mount, _yaw = mount_from_rotation(camera_to_ground(mount) @ rect.R1, mount.height_m)
+    assert abs(raw_mount.pitch_deg - mount.pitch_deg) > 0.1
+    cal = Calibration(640, 400, rect.fx, rect.fy, rect.cx, rect.cy, rect.baseline_m, raw_mount, raw)
     rectifier = Rectifier(cal)
     left, right = rectifier.rectify(raw_left, raw_right)
     assert rectifier.rectified_calibration.rectified
+    got_mount = rectifier.rectified_calibration.mount
+    assert got_mount.pitch_deg == pytest.approx(mount.pitch_deg, abs=0.05)
+    assert got_mount.roll_deg == pytest.approx(mount.roll_deg, abs=0.05)
     inner = (slice(40, 360), slice(60, 580))
     blur = lambda img: cv2.GaussianBlur(img.astype(np.float32), (0, 0), 1.0)[inner]  # noqa: E731
     for got, want, before in ((left, ideal.left, raw_left), (right, ideal.right, raw_right)):
