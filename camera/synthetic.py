@@ -619,8 +619,10 @@ class Scenario:
 
 #: the demo mower drives at 0.4 m/s (a typical robotic-mower speed)
 DEMO_SPEED_MPS = 0.4
-#: the "stop" pedestrian walks across at 1.2 m/s
+#: the "stop" pedestrian walks across at 1.2 m/s, starting just outside the right edge of the view
+#: (36 degrees half field of view at 5.5 m: 4.0 m) and crossing the heading after ~3.8 s
 WALK_SPEED_MPS = 1.2
+STOP_START_LATERAL_M = 4.6
 
 
 def _demo(i: int, fps: float, seed: int) -> Scene:
@@ -648,7 +650,7 @@ def _slope(deg: float) -> Callable[[int, float, int], Scene]:
 
 
 def _stop(i: int, fps: float, seed: int) -> Scene:
-    lateral = 3.2 - WALK_SPEED_MPS * i / fps  # walks in from the right
+    lateral = STOP_START_LATERAL_M - WALK_SPEED_MPS * i / fps  # walks in from the right
     person = Billboard(5.5, lateral, 0.70, 1.75, texture="person", pedestrian=True, name="pedestrian")
     return Scene([person], mount=Mount(0.35, 5.0, 0.0), seed=seed * 100003 + i, color=True)
 
@@ -691,7 +693,7 @@ SCENARIOS: dict[str, Scenario] = {
     "slope5": Scenario("slope5", "an empty lawn rising 5 degrees ahead", _slope(5.0)),
     "slope10": Scenario("slope10", "an empty lawn rising 10 degrees ahead", _slope(10.0)),
     "stop": Scenario("stop", "a pedestrian walks in from the right, 5.5 m ahead (colour frames)", _stop,
-                     mount=Mount(0.35, 5.0, 0.0)),
+                     mount=Mount(0.35, 5.0, 0.0), default_frames=45),
     "pitch_err+2": Scenario("pitch_err+2", "an empty lawn, the camera pitched 2 degrees more than calibrated",
                             _pitch_error(2.0)),
     "pitch_err-2": Scenario("pitch_err-2", "an empty lawn, the camera pitched 2 degrees less than calibrated",

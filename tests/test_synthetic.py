@@ -241,3 +241,16 @@ def test_synthetic_source_loop_and_pace():
     assert [f.index for f in frames] == [0, 1, 2, 3, 4]
     assert [f.timestamp_ns for f in frames] == [i * 250_000_000 for i in range(5)]
     assert slept == pytest.approx([0.25] * 4)
+
+
+def test_stop_scenario_pedestrian_walks_into_view():
+    src = SyntheticSource("stop", width=320, height=200, supersample=1)
+    seen = [[o for o in f.truth.obstacles if o.pedestrian] for f in src]
+    assert len(seen) == 45
+    assert seen[0] == []  # starts outside the view
+    first = next(i for i, s in enumerate(seen) if s)
+    assert 0 < first < 10
+    bearings = [s[0].bearing_deg for s in seen[first:]]
+    assert all(b2 < b1 for b1, b2 in zip(bearings, bearings[1:], strict=False))  # walks right to left
+    assert bearings[-1] < 0 < bearings[0]
+    assert all(s[0].distance_m == pytest.approx(5.5, abs=0.01) for s in seen[first:] if abs(s[0].bearing_deg) < 3)
