@@ -60,6 +60,9 @@ _CAMERA_RETRY_S = 1.0
 #: how long the final status may take to leave at shutdown (the exit must happen within 2 s)
 _FLUSH_S = 0.5
 
+#: systemd's STATUS= (systemctl status) is refreshed this often with the frame rate, besides every state change
+_NOTIFY_STATUS_REFRESH_S = 5.0
+
 #: a perception step: frame -> result (``perception.pipeline.Perception.process``)
 Processor = Callable[[StereoFrame], FrameResult]
 
@@ -143,6 +146,7 @@ class Daemon:
         self._last_nearest: float | None = None
         self._last_count = 0
         self._last_state_name = ""
+        self._last_notify_status_t = 0.0
         self._received: dict[str, int] = {}
 
     # ------------------------------------------------------------------ state
@@ -238,13 +242,17 @@ class Daemon:
 
     def _report_state(self, status: encode.PerceptionStatus) -> None:
         name = status.state_name + (" stop" if status.stop else "")
-        if name != self._last_state_name:
+        changed = name != self._last_state_name
+        if changed:
             self._last_state_name = name
             (log.warning if status.stop else log.info)(
                 "perception %s (reasons 0x%02x, %d frames, %d errors)", name, status.stop_reason, status.frames,
                 status.errors,
             )
-            self.notifier.status(f"{name}; {status.frames} frames, {status.errors} errors")
+        now = time.monotonic()
+        if changed or now - self._last_notify_status_t >= _NOTIFY_STATUS_REFRESH_S:
+            self._last_notify_status_t = now
+            self.notifier.status(f"{name}; {status.fps:.1f} fps, {status.frames} frames, {status.errors} errors")
 
     # ------------------------------------------------------------------ perception
 
