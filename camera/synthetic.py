@@ -181,6 +181,9 @@ class Scene:
     seed: int = 0
     #: render BGR images instead of grayscale
     color: bool = False
+    #: also render the left view in colour into ``StereoFrame.color`` (an OAK-D: mono stereo pair
+    #: plus a colour camera, here aligned with the left view); the stereo pair stays as ``color`` says
+    color_frame: bool = False
     #: overall brightness gain
     exposure: float = 1.0
     #: the mower's travel along its heading since the start (objects come closer, grass scrolls)
@@ -402,9 +405,9 @@ def _shade(
     ground: _Ground,
     objs: list[_Prepared],
     pixel_angle: float,
+    color: bool,
 ) -> np.ndarray:
-    """Colour of every sub-sample, (H*s, W*s, C) float32 in [0, ~1]."""
-    color = scene.color
+    """Colour (BGR, or gray when not ``color``) of every sub-sample, (H*s, W*s, C) float32 in [0, ~1]."""
     ch = 3 if color else 1
     hgt, wid = cast.t.shape
     out = np.empty((hgt, wid, ch), dtype=np.float32)
@@ -546,18 +549,29 @@ def render(
     rng = np.random.default_rng(scene.seed)
     images = []
     left_cast: _Cast | None = None
-    for origin in (left_o, right_o):
+    color_image: np.ndarray | None = None
+
+    def to8(img: np.ndarray) -> np.ndarray:
+        if scene.noise_sigma > 0:
+            img = img + rng.normal(0.0, scene.noise_sigma, img.shape).astype(np.float32)
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+
+    for view, origin in enumerate((left_o, right_o)):
         cast = _cast(origin, dirs, ground, objs, rot, calib, s)
         if left_cast is None:
             left_cast = cast
-        col = _shade(cast, origin, dirs, scene, ground, objs, pixel_angle)
+        want_color = scene.color or (view == 0 and scene.color_frame)
+        col = _shade(cast, origin, dirs, scene, ground, objs, pixel_angle, want_color)
         h, w = calib.height, calib.width
         img = col.reshape(h, s, w, s, col.shape[2]).mean(axis=(1, 3)) * (255.0 * scene.exposure)
-        if scene.noise_sigma > 0:
-            img = img + rng.normal(0.0, scene.noise_sigma, img.shape).astype(np.float32)
-        img8 = np.clip(np.rint(img), 0, 255).astype(np.uint8)
+        if want_color and not scene.color:
+            color_image = to8(img)
+            img = (img @ textures.GRAY_WEIGHTS_BGR)[..., None]
+        img8 = to8(img)
         images.append(img8 if scene.color else img8[..., 0])
     assert left_cast is not None
+    if scene.color and scene.color_frame:
+        color_image = images[0]
 
     # exact depth at pixel centres of the left view
     centre_dirs = _ray_grid(calib, mount, 1)
@@ -596,6 +610,7 @@ def render(
         left=images[0],
         right=images[1],
         calibration=calib,
+        color=color_image,
         truth=SceneTruth(obstacles=truths, depth_m=zdepth.astype(np.float32)),
     )
 

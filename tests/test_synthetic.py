@@ -254,3 +254,15 @@ def test_stop_scenario_pedestrian_walks_into_view():
     assert all(b2 < b1 for b1, b2 in zip(bearings, bearings[1:], strict=False))  # walks right to left
     assert bearings[-1] < 0 < bearings[0]
     assert all(s[0].distance_m == pytest.approx(5.5, abs=0.01) for s in seen[first:] if abs(s[0].bearing_deg) < 3)
+
+
+def test_color_frame_beside_a_mono_pair():
+    """An OAK-D-like frame: gray stereo pair plus a colour image of the left view."""
+    cal = oakd_calibration(**SMALL)
+    scene = Scene([Box.at_distance(2.0, 0.0, 0.6, 0.4, 0.5, texture="brick")], noise_sigma=0.0, color_frame=True)
+    f = render(scene, cal)
+    assert f.left.ndim == 2 and f.right.ndim == 2 and f.color.shape == (200, 320, 3)
+    gray = cv2.cvtColor(f.color, cv2.COLOR_BGR2GRAY).astype(int)
+    assert np.abs(gray - f.left).max() <= 1  # the same view, in colour
+    plain = render(dataclasses.replace(scene, color_frame=False), cal)
+    assert plain.color is None and np.array_equal(plain.right, f.right)
