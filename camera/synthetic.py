@@ -35,6 +35,11 @@ Ground truth per visible object (``TruthObstacle``), in the mower's ground frame
 * ``bbox`` - (x, y, w, h) of the pixels of the left image where the object is
   visible (any sub-sample), after occlusion.
 
+Only objects with at least one visible sub-sample are in the truth.  On a
+sloped lawn an object's base sits at the ground height under its centre.
+Mowable clutter (``clutter`` scenario: tufts, twigs) is in the truth too,
+named ``tuft N`` / ``twig N``, with its (small) height.
+
 Also usable as a frame source: ``open_source("synthetic:demo?frames=30&seed=1&fps=10")``,
 and as ``mowerd make-recording DIR --scene NAME --frames N --seed S``.
 """
@@ -48,7 +53,7 @@ import math
 import time
 import urllib.parse
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -836,7 +841,3 @@ def main(args: argparse.Namespace) -> int:
     log.info("wrote %d frames of scene '%s' to %s", n, args.scene, args.out)
     return 0
 
-
-def with_objects(scene: Scene, objects: Sequence[SceneObject]) -> Scene:
-    """A copy of ``scene`` with other objects."""
-    return replace(scene, objects=tuple(objects))
