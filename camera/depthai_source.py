@@ -130,9 +130,21 @@ class DepthAISource(FrameSource):
 
     @property
     def calibration(self) -> Calibration:  # type: ignore[override]
-        """The device's calibration (known once a camera was connected)."""
+        """The connected device's calibration; before the first connection the nominal OAK-D one.
+
+        The nominal calibration (``camera.synthetic.oakd_calibration`` at the configured size and
+        mount) lets the daemon build its perception ahead of the camera; every frame carries the
+        device's own calibration, which is what the perception and ``mowerd record`` use.
+        """
         if self._calibration is None:
-            raise CameraLostError(f"{self.name}: not connected yet, no calibration")
+            from camera.synthetic import oakd_calibration
+
+            return oakd_calibration(self.cam.device_width_px, self.cam.device_height_px, self.mount)
+        return self._calibration
+
+    @property
+    def device_calibration(self) -> Calibration | None:
+        """The calibration read from the device, ``None`` until a camera was connected."""
         return self._calibration
 
     @property
@@ -201,6 +213,8 @@ class DepthAISource(FrameSource):
         self._next_attempt = now + self._backoff_s
         retry_in = self._backoff_s
         self._backoff_s = min(self._backoff_s * 2.0, self.cam.reconnect_max_s)
+        if message != self._last_error:  # one clear line per new reason, not one per retry
+            log.warning("%s; retrying every %.1f-%.1f s", message, self.cam.reconnect_min_s, self.cam.reconnect_max_s)
         self._last_error = message
         return CameraLostError(f"{message}; retrying in {retry_in:.1f} s")
 
@@ -209,7 +223,6 @@ class DepthAISource(FrameSource):
         if conn is not None:
             conn.close()
         self._last_frame_t = None
-        log.warning("%s", message)
         return self._lost(message)
 
     def _wait_until(self, deadline: float | None) -> None:
@@ -244,6 +257,7 @@ class DepthAISource(FrameSource):
             self._conn = result
             self._calibration = result.calibration
             self._backoff_s = self.cam.reconnect_min_s
+            self._last_error = "connected"  # so the next loss is logged, even for the same reason
             self._last_frame_t = self._clock()
             self._silence_limit_s = max(self.cam.frame_timeout_s, _FIRST_FRAME_TIMEOUT_S)
             self.connects += 1
@@ -258,7 +272,6 @@ class DepthAISource(FrameSource):
         if isinstance(result, ConfigError):
             raise result  # a bad [camera] setting does not heal by retrying
         message = f"{self.name}: cannot start ({type(result).__name__}: {result})"
-        log.warning("%s", message)
         raise self._lost(message) from result
 
     # ------------------------------------------------------------------ frames

@@ -175,7 +175,7 @@ def test_frame_conversion_and_device_calibration() -> None:
     assert c.fx == pytest.approx(882.5 * W / 1280) and c.cx == pytest.approx(641.0 * W / 1280)
     assert c.baseline_m == pytest.approx(0.075)
     assert c.mount == Mount(0.4, 10.0, -1.0) and c.rectified
-    assert src.calibration == c
+    assert src.calibration == c and src.device_calibration == c
     world.emit(*images(3), ts_ns=223_456_789_000)
     second = read_frame(src)
     assert second is not None and second.index == 1
@@ -224,8 +224,9 @@ def test_no_device_raises_camera_lost_and_never_blocks_long() -> None:
     assert elapsed < 10 * 0.1 + 0.5  # each read returns within its timeout
     assert any("no OAK device found" in m for m in messages)
     assert world.opened == []  # dai.Device() (11 s without a device) was never called
-    with pytest.raises(CameraLostError, match="not connected yet"):
-        _ = src.calibration
+    assert src.device_calibration is None
+    nominal = src.calibration  # before any connection: the nominal OAK-D geometry, for building ahead
+    assert (nominal.width, nominal.height, nominal.baseline_m) == (W, H, 0.075)
     src.close()
 
 
@@ -365,3 +366,16 @@ def test_real_device_delivers_depth_frames() -> None:
         assert all(b.timestamp_ns > a.timestamp_ns for a, b in zip(frames, frames[1:], strict=False))
     finally:
         src.close()
+
+
+def test_one_log_line_per_reason_not_per_retry(caplog: pytest.LogCaptureFixture) -> None:
+    world = World(plugged=[])
+    src = DepthAISource(config(reconnect_min_s=0.02, reconnect_max_s=0.02), dai=world.dai)
+    t_end = time.monotonic() + 0.6
+    while time.monotonic() < t_end:
+        with pytest.raises(CameraLostError):
+            src.read(timeout_s=0.02)
+    assert len(world.list_times) >= 5
+    lines = [r.getMessage() for r in caplog.records if "no OAK device found" in r.getMessage()]
+    assert len(lines) == 1 and "retrying every" in lines[0]
+    src.close()
