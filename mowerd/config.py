@@ -261,9 +261,14 @@ class LinkConfig:
 
 @dataclass
 class ServiceConfig:
+    #: DEBUG, INFO, WARNING or ERROR (the journal keeps INFO: state changes, reconnects, not per-frame lines)
     log_level: str = "INFO"
     #: the perception is "late" when a frame takes longer than this; the mower stops
     max_latency_ms: float = 300.0
+
+    def __post_init__(self) -> None:
+        if self.log_level.upper() not in ("DEBUG", "INFO", "WARNING", "ERROR"):
+            raise ValueError(f"log_level: expected DEBUG, INFO, WARNING or ERROR, got {self.log_level!r}")
 
 
 @dataclass
