@@ -342,6 +342,11 @@ def overrides_from_args(args: argparse.Namespace, mapping: Mapping[str, str] | N
     return result
 
 
+def apply_log_level(config: Config) -> None:
+    """Set the root logger to ``service.log_level`` (file, environment or ``--log-level``, whichever won)."""
+    logging.getLogger().setLevel(config.service.log_level.upper())
+
+
 # --------------------------------------------------------------------------- config show / check
 
 

@@ -154,12 +154,14 @@ class Recorder:
 
 
 def _config_for(args: argparse.Namespace) -> Config:
-    from mowerd.config_loader import load_config, overrides_from_args
+    from mowerd.config_loader import apply_log_level, load_config, overrides_from_args
 
     overrides = overrides_from_args(args, {"log_level": "service.log_level"})
     overrides["camera.source"] = args.camera
     overrides["camera.drop_stale_frames"] = False  # a recording keeps every frame the host receives
-    return load_config(getattr(args, "config", None), overrides)
+    config = load_config(getattr(args, "config", None), overrides)
+    apply_log_level(config)
+    return config
 
 
 def main(args: argparse.Namespace) -> int:

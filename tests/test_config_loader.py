@@ -84,6 +84,7 @@ def test_explicit_path_must_exist(tmp_path: Path) -> None:
         ("[link]\nbauds = 9600\n", "[link] unknown key 'bauds'"),
         ("[lnk]\nbaud = 9600\n", "unknown section [lnk]"),
         ("baud = 9600\n", "unknown top-level key 'baud'"),
+        ('[service]\nlog_level = "LOUD"\n', "[service] log_level: expected DEBUG, INFO, WARNING or ERROR, got 'LOUD'"),
     ],
 )
 def test_bad_file_names_file_and_key(tmp_path: Path, text: str, message: str) -> None:
@@ -192,3 +193,17 @@ def test_cli_config_show_with_file_and_env(tmp_path: Path) -> None:
     assert f"baud = 57600  # from {path}" in r.stdout
     assert 'source = "synthetic:demo"  # from MOWERD_CAMERA_SOURCE' in r.stdout
     assert tomllib.loads(r.stdout)["link"]["baud"] == 57600
+
+
+def test_log_level_from_the_environment_applies(tmp_path: Path) -> None:
+    import logging
+
+    from mowerd.config_loader import apply_log_level
+
+    root = logging.getLogger()
+    before = root.level
+    try:
+        apply_log_level(load_config(environ={"MOWERD_SERVICE_LOG_LEVEL": "warning"}, default_path=NO_DEFAULT))
+        assert root.level == logging.WARNING
+    finally:
+        root.setLevel(before)
