@@ -86,10 +86,13 @@ class DepthConfig:
     #: refine each obstacle's disparity by direct photometric alignment of its face (plane model
     #: d = a u + b v + c, Gauss-Newton); removes SGBM's pixel-locking bias (see bench/accuracy.py)
     refine_faces: bool = True
+    #: the face's disparity model: "upright" (a vertical face of any yaw, 2 parameters: obstacles on a
+    #: lawn stand up, and the model cannot tilt to absorb the ground at their foot) or "plane" (free, 3)
+    face_model: str = "upright"
     #: Gauss-Newton iterations of the face refinement (it converges in 3-5)
     refine_iterations: int = 8
     #: the face refinement blurs both images with this Gaussian sigma (px) to widen its convergence basin
-    refine_blur_px: float = 1.0
+    refine_blur_px: float = 0.5
 
 
 @dataclass

@@ -70,6 +70,8 @@ class StereoDepth:
     def __init__(self, config: DepthConfig, calib: Calibration) -> None:
         if config.sgbm_mode not in _MODES:
             raise ConfigError(f"depth.sgbm_mode: '{config.sgbm_mode}' is not one of {', '.join(_MODES)}")
+        if config.face_model not in ("upright", "plane"):
+            raise ConfigError(f"depth.face_model: '{config.face_model}' is not one of upright, plane")
         if config.block_size_px < 3 or config.block_size_px % 2 == 0:
             raise ConfigError(f"depth.block_size_px: must be odd and >= 3, got {config.block_size_px}")
         self.config = config
@@ -122,13 +124,51 @@ class StereoDepth:
         return DepthMap(disparity_from_depth(z, self.calib.fx, self.calib.baseline_m), z)
 
 
+class PlaneModel:
+    """Any plane: d(u, v) = a (u - u0) + b (v - v0) + c (3 parameters)."""
+
+    def __init__(self, u0: float, v0: float) -> None:
+        self.u0, self.v0 = u0, v0
+
+    def basis(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        u = np.asarray(u, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
+        return np.stack([u - self.u0, v - self.v0, np.ones_like(u)], axis=-1)
+
+
+class UprightModel:
+    """An upright (vertical) face of any yaw: 2 parameters, the obstacle prior on a lawn.
+
+    A vertical plane ``m . p = D`` with a horizontal normal ``m = cos(psi) fwd + sin(psi) right``
+    seen through the ray ``r(u, v) = ((u - cx) / fx, (v - cy) / fy, 1)`` has the disparity
+    ``d = fB (m . r) / D``, i.e. ``d = alpha (fwd . r) + beta (right . r)``: linear in two
+    parameters.  Unlike a free plane it cannot tilt to absorb the ground at the obstacle's foot or
+    the background smeared into its top, which on a small far face is worth a tenth of a pixel.
+    """
+
+    def __init__(self, calib: Calibration, forward: np.ndarray, right: np.ndarray) -> None:
+        self.calib = calib
+        self.forward = np.asarray(forward, dtype=np.float64)
+        self.right = np.asarray(right, dtype=np.float64)
+
+    def basis(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        c = self.calib
+        rx = (np.asarray(u, dtype=np.float64) - c.cx) / c.fx
+        ry = (np.asarray(v, dtype=np.float64) - c.cy) / c.fy
+        f, r = self.forward, self.right
+        return np.stack([f[0] * rx + f[1] * ry + f[2], r[0] * rx + r[1] * ry + r[2]], axis=-1)
+
+
+DisparityModel = PlaneModel | UprightModel
+
+
 @dataclass
 class FaceFit:
-    """A plane disparity model d(u, v) = a (u - u0) + b (v - v0) + c fitted to one face."""
+    """A disparity model ``d(u, v) = basis(u, v) @ coef`` fitted to one face."""
 
-    a: float
-    b: float
-    c: float
+    model: DisparityModel
+    coef: np.ndarray
+    #: centre of the fitted pixels
     u0: float
     v0: float
     #: photometric RMS residual (grey levels) and the number of pixels that agreed
@@ -136,27 +176,37 @@ class FaceFit:
     inliers: int
 
     def disparity(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return self.a * (u - self.u0) + self.b * (v - self.v0) + self.c
+        return np.asarray(self.model.basis(u, v) @ self.coef)
+
+    @property
+    def c(self) -> float:
+        """Disparity at the centre of the fitted pixels."""
+        return float(self.disparity(np.array([self.u0]), np.array([self.v0]))[0])
+
+
+def robust_lstsq(basis: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray] | None:
+    """Trimmed least squares ``basis @ coef ~ d``; returns (coefficients, inlier mask)."""
+    n, k = basis.shape
+    if n < max(10, 3 * k):
+        return None
+    keep = np.ones(n, dtype=bool)
+    coef = np.zeros(k)
+    for _ in range(rounds):
+        if keep.sum() < max(10, 3 * k):
+            return None
+        coef, *_ = np.linalg.lstsq(basis[keep], d[keep], rcond=None)
+        res = np.abs(basis @ coef - d)
+        mad = float(np.median(res[keep])) * 1.4826 + 0.05
+        keep = res < 3.0 * mad
+    return coef, keep
 
 
 def fit_disparity_plane(
     u: np.ndarray, v: np.ndarray, d: np.ndarray, rounds: int = 3
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Robust least-squares plane through SGBM disparities; returns (coefficients, inlier mask)."""
-    if u.size < 10:
-        return None
-    u0, v0 = float(u.mean()), float(v.mean())
-    a = np.stack([u - u0, v - v0, np.ones_like(u)], axis=1).astype(np.float64)
-    keep = np.ones(u.size, dtype=bool)
-    coef = np.zeros(3)
-    for _ in range(rounds):
-        if keep.sum() < 10:
-            return None
-        coef, *_ = np.linalg.lstsq(a[keep], d[keep], rcond=None)
-        res = np.abs(a @ coef - d)
-        mad = float(np.median(res[keep])) * 1.4826 + 0.05
-        keep = res < 3.0 * mad
-    return coef, keep
+    """Robust least-squares plane through SGBM disparities (centred on the pixels' mean)."""
+    model = PlaneModel(float(np.mean(u)), float(np.mean(v)))
+    return robust_lstsq(model.basis(u, v), np.asarray(d, dtype=np.float64), rounds)
 
 
 def refine_face_disparity(
@@ -166,72 +216,73 @@ def refine_face_disparity(
     v: np.ndarray,
     d_init: np.ndarray,
     config: DepthConfig,
+    model: DisparityModel | None = None,
 ) -> FaceFit | None:
-    """Sub-pixel disparity plane of a face from its pixels ``(u, v)`` and their SGBM disparities.
+    """Sub-pixel disparity of a face from its pixels ``(u, v)`` and their SGBM disparities.
 
-    Minimizes sum w * (L(u, v) - R(u - d(u, v), v) - beta)^2 over the plane parameters and a
+    Minimizes sum w * (L(u, v) - R(u - d(u, v), v) - beta)^2 over the model's parameters and a
     brightness offset ``beta`` with Gauss-Newton and Tukey weights (occluded or mismatched pixels
-    get weight 0).  Returns ``None`` when there are too few pixels or the fit diverges.
+    get weight 0), starting from a trimmed least-squares fit to ``d_init``.  ``model`` defaults to
+    a free plane.  Returns ``None`` when there are too few pixels or the fit diverges.
     """
-    fit = fit_disparity_plane(u.astype(np.float64), v.astype(np.float64), d_init.astype(np.float64))
-    if fit is None:
+    u = np.asarray(u, dtype=np.float64)
+    v = np.asarray(v, dtype=np.float64)
+    if model is None:
+        model = PlaneModel(float(u.mean()), float(v.mean()))
+    basis = model.basis(u, v)
+    init = robust_lstsq(basis, np.asarray(d_init, dtype=np.float64))
+    if init is None:
         return None
-    coef, keep = fit
-    u_all_c, v_all_c = float(u.mean()), float(v.mean())
-    u = u[keep].astype(np.float64)
-    v = v[keep].astype(np.float64)
+    coef, keep = init
+    u, v, basis = u[keep], v[keep], basis[keep]
     u0, v0 = float(u.mean()), float(v.mean())
-    a_, b_, c_ = (float(x) for x in coef)
-    c_ += a_ * (u0 - u_all_c) + b_ * (v0 - v_all_c)  # re-centre the plane on the inliers
-    params = np.array([a_, b_, c_, 0.0])
+    centre = model.basis(np.array([u0]), np.array([v0]))[0]
+    k = basis.shape[1]
+    params = np.append(coef, 0.0)
     x0, x1 = int(u.min()), int(u.max())
     y0, y1 = int(v.min()), int(v.max())
     h, w = left_gray.shape
-    dmax = float(np.max(params[0] * (u - u0) + params[1] * (v - v0) + params[2])) + 4.0
+    dmax = float(np.max(basis @ coef)) + 4.0
     rx0 = max(0, int(x0 - dmax - 4))
     rx1 = min(w, x1 + 4)
     ry0, ry1 = max(0, y0 - 2), min(h, y1 + 3)
+    lx0 = max(0, x0 - 4)
     sigma = config.refine_blur_px
-    ksize = (0, 0)
-    lpatch: np.ndarray = left_gray[ry0:ry1, max(0, x0 - 4) : min(w, x1 + 5)].astype(np.float32)
+    lpatch: np.ndarray = left_gray[ry0:ry1, lx0 : min(w, x1 + 5)].astype(np.float32)
     rpatch: np.ndarray = right_gray[ry0:ry1, rx0:rx1].astype(np.float32)
     if sigma > 0:
-        lpatch = np.asarray(cv2.GaussianBlur(lpatch, ksize, sigma))
-        rpatch = np.asarray(cv2.GaussianBlur(rpatch, ksize, sigma))
-    lx0 = max(0, x0 - 4)
+        lpatch = np.asarray(cv2.GaussianBlur(lpatch, (0, 0), sigma))
+        rpatch = np.asarray(cv2.GaussianBlur(rpatch, (0, 0), sigma))
     lval = lpatch[(v - ry0).astype(np.intp), (u - lx0).astype(np.intp)]
     rgrad = cv2.Sobel(rpatch, cv2.CV_32F, 1, 0, ksize=1) * np.float32(0.5)
-    du = u - u0
-    dv = v - v0
     mapy = (v - ry0).astype(np.float32).reshape(1, -1)
     rms = float("inf")
     weights = np.ones(u.size)
     for _ in range(max(1, config.refine_iterations)):
-        disp = params[0] * du + params[1] * dv + params[2]
+        disp = basis @ params[:k]
         mapx = (u - disp - rx0).astype(np.float32).reshape(1, -1)
         inside = (mapx[0] >= 0) & (mapx[0] <= rpatch.shape[1] - 1)
         rv = cv2.remap(rpatch, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64)
         gv = cv2.remap(rgrad, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64)
-        r = lval - rv - params[3]
+        r = lval - rv - params[k]
         scale = 1.4826 * float(np.median(np.abs(r[inside]))) + 1e-3 if inside.any() else 1.0
         t = r / (4.685 * scale)
         weights = np.where(inside & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
         # d r / d disp = +R_x(u - disp); d r / d beta = -1
-        jac = np.stack([gv * du, gv * dv, gv, -np.ones_like(gv)], axis=1)
+        jac = np.concatenate([gv[:, None] * basis, -np.ones((u.size, 1))], axis=1)
         jw = jac * weights[:, None]
-        hess = jac.T @ jw
-        grad = jw.T @ r
         try:
-            step = np.linalg.solve(hess + np.eye(4) * 1e-6, -grad)
+            step = np.linalg.solve(jac.T @ jw + np.eye(k + 1) * 1e-6, -(jw.T @ r))
         except np.linalg.LinAlgError:
             return None
-        if abs(step[2]) > 2.0:  # a jump of more than 2 px means the model lost the face
+        moved = float(centre @ step[:k])
+        if abs(moved) > 2.0:  # a jump of more than 2 px means the model lost the face
             return None
         params += step
         rms = float(np.sqrt(np.sum(weights * r * r) / max(1.0, float(weights.sum()))))
-        if abs(step[2]) < 1e-3:
+        if abs(moved) < 1e-3:
             break
     n_in = int((weights > 0).sum())
     if n_in < max(10, u.size // 4):
         return None
-    return FaceFit(float(params[0]), float(params[1]), float(params[2]), u0, v0, rms, n_in)
+    return FaceFit(model, params[:k].copy(), u0, v0, rms, n_in)

@@ -17,21 +17,24 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
-from perception.depth import DepthMap, FaceFit, fit_disparity_plane, refine_face_disparity
+from perception.depth import DepthMap, FaceFit, UprightModel, fit_disparity_plane, refine_face_disparity
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg
 from perception.result import Obstacle
 
 log = logging.getLogger(__name__)
 
-#: the face refinement ignores this many pixels along the component's border, where SGBM
-#: smears the background into the face (~3 px with a 5 px window) and the right view is occluded
-_FACE_ERODE_PX = 4
+#: the face refinement ignores this many pixels (beyond the matching window) along the component's
+#: border, where SGBM smears the face into its background by up to a window and the right view is
+#: occluded; on a weakly textured face those pixels are not rejected as outliers and bias the fit
+_FACE_ERODE_EXTRA_PX = 2
 #: the silhouette test looks this far beyond the component's bbox (a face is never fattened inwards,
 #: but the component's bbox may be cut by the height band or the morphology)
 _SILHOUETTE_MARGIN_PX = 4
 #: a pixel belongs to the face only if the face explains it better than the background by this many
 #: grey levels (3x3 mean absolute error; sensor noise alone gives 2.3 +- 0.35): ties go to the background
 _SILHOUETTE_MARGIN_GREY = 1.0
+#: the silhouette's 3x3 error window fattens it by about its radius against a textureless background
+_SILHOUETTE_FAT_PX = 1
 
 
 @dataclass
@@ -105,29 +108,48 @@ def face_silhouette(
     (trusted for the left edge); occlusions spoil each test on the other side.
     """
     x0, y0, x1, y1 = region
-    vv, uu = np.mgrid[y0:y1, x0:x1].astype(np.float32)
-    uu64, vv64 = uu.astype(np.float64), vv.astype(np.float64)
-    d_face = fit.disparity(uu64, vv64).astype(np.float32)
-    d_bg = ground_disparity(uu64, vv64, plane, calib, floor_px).astype(np.float32)
     lf, rf = left_gray.astype(np.float32), right_gray.astype(np.float32)
 
-    def error(ref: np.ndarray, other: np.ndarray, shift: np.ndarray) -> np.ndarray:
-        warped = cv2.remap(other, (uu + shift).astype(np.float32), vv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        return np.asarray(cv2.blur(np.abs(ref - warped), (3, 3)))
+    def verdict(ref: np.ndarray, other: np.ndarray, cx0: int, cx1: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+        """Face-better-than-background per pixel of ``ref[y0:y1, cx0:cx1]``, and the face disparity there."""
+        vv, uu = np.mgrid[y0:y1, cx0:cx1].astype(np.float64)
+        # the face's disparity at the matching left-view pixel (the plane varies slowly: one
+        # evaluation at the reference pixel, shifted by the centre disparity, is enough)
+        d_face = fit.disparity(uu + fit.c, vv) if sign > 0 else fit.disparity(uu, vv)
+        d_bg = ground_disparity(uu, vv, plane, calib, floor_px)
+        patch = ref[y0:y1, cx0:cx1]
+
+        def error(disp: np.ndarray) -> np.ndarray:
+            mx = (uu + sign * disp).astype(np.float32)
+            warped = cv2.remap(other, mx, vv.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            return np.asarray(cv2.blur(np.abs(patch - warped), (3, 3)))
+
+        return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(d_bg), d_face
 
     # left reference: background just left of a face is occluded in the right view, so this test
     # is trusted for the face's right edge only ...
-    lp = lf[y0:y1, x0:x1]
-    left_ref = error(lp, rf, -d_face) + _SILHOUETTE_MARGIN_GREY < error(lp, rf, -d_bg)
-    # ... and the right reference (pixel u of the right view, face at u + d) for its left edge;
-    # its verdicts are moved to left-view columns u + d_face
-    rp = rf[y0:y1, x0:x1]
-    right_ref = error(rp, lf, d_face) + _SILHOUETTE_MARGIN_GREY < error(rp, lf, d_bg)
-    shifted = np.zeros_like(right_ref)
-    cols = np.clip(np.rint(np.arange(x1 - x0)[None, :] + d_face).astype(np.intp), 0, x1 - x0 - 1)
+    left_ref, _ = verdict(lf, rf, x0, x1, -1.0)
+    # ... and the right reference (pixel u of the right view shows the face's left-view pixel
+    # u + d) for its left edge; the face sits d pixels further left in the right view
+    shift = int(np.ceil(max(fit.c, 0.0))) + 2
+    rx0 = max(0, x0 - shift)
+    right_ref, d_r = verdict(rf, lf, rx0, x1, 1.0)
+    shifted = np.zeros_like(left_ref)
+    cols = np.rint(np.arange(rx0, x1)[None, :] + d_r).astype(np.intp) - x0
     rows = np.broadcast_to(np.arange(y1 - y0)[:, None], cols.shape)
-    shifted[rows[right_ref], cols[right_ref]] = True
+    ok = right_ref & (cols >= 0) & (cols < x1 - x0)
+    shifted[rows[ok], cols[ok]] = True
     return np.asarray(left_ref), shifted
+
+
+def filled_hull(sub: np.ndarray) -> np.ndarray:
+    """uint8 mask of the filled convex hull of a boolean mask."""
+    out = np.zeros(sub.shape, dtype=np.uint8)
+    ys, xs = np.nonzero(sub)
+    if xs.size:
+        pts = np.stack([xs, ys], axis=1).astype(np.int32)
+        cv2.fillConvexPoly(out, cv2.convexHull(pts), 1)
+    return out
 
 
 def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio: float) -> list[np.ndarray]:
@@ -172,7 +194,8 @@ class ObstacleExtractor:
         self.calib = calib
         self._open = cv2.getStructuringElement(cv2.MORPH_RECT, (config.open_px, config.open_px))
         self._close = cv2.getStructuringElement(cv2.MORPH_RECT, (config.close_px, config.close_px))
-        self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * _FACE_ERODE_PX + 1, 2 * _FACE_ERODE_PX + 1))
+        k = depth.block_size_px + _FACE_ERODE_EXTRA_PX
+        self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * k + 1, 2 * k + 1))
 
     def mask(self, depth: DepthMap, points: np.ndarray, plane: GroundPlane) -> np.ndarray:
         m = obstacle_mask(depth, points, plane, self.ground_config, self.config)
@@ -236,18 +259,26 @@ class ObstacleExtractor:
         v = (vy + y).astype(np.float64)
         refined = False
         on_face = np.ones(d.shape, dtype=bool)
-        inner = cv2.erode(sub.astype(np.uint8), self._erode).astype(bool) & (disp > 0)
+        # (pixels beyond the crop are background: erode with a zero border)
+        hull = filled_hull(sub)  # weak texture leaves holes in the mask; the face has none
+        eroded = cv2.erode(hull, self._erode, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+        inner = eroded.astype(bool)
         iy, ix = np.nonzero(inner)
+        # weakly textured pixels have no SGBM disparity but still take part in the photometric fit
+        # (they carry little gradient, so little weight); they start from the component's median
+        d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], float(np.median(d)))
         plane_d: np.ndarray | None = None
         silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
+            fwd_axis, right_axis = plane.axes()
+            model = UprightModel(self.calib, fwd_axis, right_axis) if self.depth_config.face_model == "upright" else None
             fit = refine_face_disparity(
                 left_gray, right_gray, (ix + x).astype(np.float64), (iy + y).astype(np.float64),
-                disp[iy, ix].astype(np.float64), self.depth_config,
+                d_start.astype(np.float64), self.depth_config, model,
             )
             if fit is not None:
                 plane_d = fit.disparity(u, v)
-                silhouette = self._silhouette(left_gray, right_gray, fit, plane, sub, box)
+                silhouette = self._silhouette(left_gray, right_gray, fit, plane, hull > 0, box)
         if plane_d is None and ix.size >= 30:
             res = fit_disparity_plane(u, v, d)
             if res is not None:
@@ -255,13 +286,35 @@ class ObstacleExtractor:
                 plane_d = coef[0] * (u - u.mean()) + coef[1] * (v - v.mean()) + coef[2]
         if plane_d is not None:
             # pixels on the face take the face's disparity; the rest (other faces) keep SGBM's
-            on_face = np.abs(d - plane_d) < 0.5 + 0.05 * plane_d
+            # the distance comes from the inner pixels the plane was fitted on (not extrapolated)
+            on_face = inner[vy, vx] & (np.abs(d - plane_d) < 0.5 + 0.05 * plane_d)
             d = np.where(on_face & (plane_d > 0), plane_d, d)
             refined = True
         z = self.calib.fx * self.calib.baseline_m / d
         pts = back_project_pixels(u, v, z, self.calib)
         fwd, right, hh = plane.ground_coordinates(pts)
         return Measured(fwd, right, hh, refined, on_face, silhouette)
+
+    def _silhouette_masks(
+        self,
+        left_gray: np.ndarray,
+        right_gray: np.ndarray,
+        fit: FaceFit,
+        plane: GroundPlane,
+        sub: np.ndarray,
+        box: tuple[int, int, int, int],
+    ) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
+        """(region origin, left-reference mask, right-reference mask), both within the grown component."""
+        x, y, w, h = box
+        m = _SILHOUETTE_MARGIN_PX
+        hh_img, ww_img = left_gray.shape
+        x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
+        floor = self.calib.fx * self.calib.baseline_m / self.depth_config.max_range_m
+        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, plane, self.calib, (x0, y0, x1, y1), floor)
+        comp = np.zeros(sil_l.shape, dtype=np.uint8)
+        comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
+        grown = comp > 0  # SGBM fattens outwards: the true face lies within the component
+        return (x0, y0), sil_l & grown, sil_r & grown
 
     def _silhouette(
         self,
@@ -272,18 +325,10 @@ class ObstacleExtractor:
         sub: np.ndarray,
         box: tuple[int, int, int, int],
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        x, y, w, h = box
-        m = _SILHOUETTE_MARGIN_PX
-        hh_img, ww_img = left_gray.shape
-        x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
-        floor = self.calib.fx * self.calib.baseline_m / self.depth_config.max_range_m
-        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, plane, self.calib, (x0, y0, x1, y1), floor)
-        comp = np.zeros(sil_l.shape, dtype=np.uint8)
-        comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
-        grown = np.asarray(cv2.dilate(comp, self._erode)) > 0
+        (x0, y0), sil_l, sil_r = self._silhouette_masks(left_gray, right_gray, fit, plane, sub, box)
         out = []
         for sil in (sil_l, sil_r):
-            sy, sx = np.nonzero(sil & grown)
+            sy, sx = np.nonzero(sil)
             if sx.size < self.config.min_pixels:
                 return None
             su, sv = (sx + x0).astype(np.float64), (sy + y0).astype(np.float64)
@@ -326,18 +371,23 @@ class ObstacleExtractor:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette
             lo = float(np.percentile(left_edge_pts, p))
             hi = float(np.percentile(right_edge_pts, 100.0 - p))
+            fat_px = _SILHOUETTE_FAT_PX
         else:
             ext_height = pts.height_m
             lo, hi = (float(v) for v in np.percentile(pts.right_m, [p, 100.0 - p]))
-        # percentiles of a uniform spread cut p % off each side; one pixel's footprint covers the
-        # half pixels beyond the outermost pixel centres
+            fat_px = self.depth_config.block_size_px // 2
+        # percentiles of a uniform spread cut p % off each side; the outermost pixel centres lie half
+        # a pixel inside the edges, and the mask is fattened by fat_px on each side
         pixel_m = z_med / self.calib.fx
-        width = float(hi - lo) / (1.0 - 2.0 * p / 100.0) + pixel_m
+        width = float(hi - lo) / (1.0 - 2.0 * p / 100.0) + (1.0 - 2.0 * fat_px) * pixel_m
         h_lo, h_hi = np.percentile(ext_height, [p, 100.0 - p])
-        height = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0)) + 0.5 * z_med / self.calib.fy
-        bearings = bearing_deg(pts.forward_m, pts.right_m)
-        b_lo, b_hi = np.percentile(bearings, [p, 100.0 - p])
-        centre = float(bearing_deg(float(np.median(pts.forward_m)), float(0.5 * (lo + hi))))
+        top = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0))
+        height = top + (0.5 - fat_px) * z_med / self.calib.fy
+        mid = 0.5 * (lo + hi)
+        fwd_face = float(np.median(pts.forward_m[face]))
+        centre = float(bearing_deg(fwd_face, mid))
+        b_lo = float(bearing_deg(fwd_face, mid - 0.5 * width))
+        b_hi = float(bearing_deg(fwd_face, mid + 0.5 * width))
         valid_frac = float(pts.forward_m.size) / float(max(1, sub.sum()))
         confidence = min(1.0, valid_frac) * min(1.0, pts.forward_m.size / (4.0 * c.min_pixels))
         if not pts.refined:
@@ -350,7 +400,7 @@ class ObstacleExtractor:
             height_m=max(0.0, height),
             bbox=box,
             confidence=confidence,
-            bearing_min_deg=float(b_lo),
-            bearing_max_deg=float(b_hi),
-            lateral_m=float(0.5 * (lo + hi)),
+            bearing_min_deg=b_lo,
+            bearing_max_deg=b_hi,
+            lateral_m=float(mid),
         )

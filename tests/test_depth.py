@@ -66,7 +66,7 @@ def test_face_refinement_removes_pixel_locking(true_d: float) -> None:
     err = abs(fit.c - true_d)
     assert err < 0.03, f"refined {fit.c:.4f} for {true_d}"
     assert err <= sgbm_err + 0.005
-    assert abs(fit.a) < 0.002 and abs(fit.b) < 0.002  # a fronto-parallel plane
+    assert abs(fit.coef[0]) < 0.002 and abs(fit.coef[1]) < 0.002  # a fronto-parallel plane (PlaneModel)
 
 
 def test_textureless_regions_get_no_depth() -> None:
