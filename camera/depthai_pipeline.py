@@ -119,6 +119,7 @@ def build_pipeline(dai: Any, device: Any, cfg: CameraConfig) -> StereoPipeline:
     if cfg.color:
         color_cam = pipeline.create(dai.node.Camera).build(dai.CameraBoardSocket.CAM_A)
         align = pipeline.create(dai.node.ImageAlign)
+        align.setOutputSize(size[0], size[1])  # colour pixel (u, v) = depth pixel (u, v)
         color_cam.requestOutput(size, type=dai.ImgFrame.Type.BGR888i, fps=fps).link(align.input)
         stereo.depth.link(align.inputAlignTo)
         align.outputAligned.link(sync.inputs[COLOR])

@@ -39,6 +39,7 @@ API_PATHS = [
     "StereoDepthConfig.AlgorithmControl.DepthAlign.RECTIFIED_LEFT",
     "node.Sync", "node.Sync.setSyncThreshold", "node.Sync.inputs", "node.Sync.out",
     "node.ImageAlign", "node.ImageAlign.input", "node.ImageAlign.inputAlignTo", "node.ImageAlign.outputAligned",
+    "node.ImageAlign.setOutputSize",
     "Node.Output.link", "Node.Output.createOutputQueue",
     "MessageQueue.get", "MessageQueue.tryGet", "MessageGroup.__getitem__",
     "ImgFrame.getCvFrame", "ImgFrame.getFrame", "ImgFrame.getTimestamp", "ImgFrame.Type.BGR888i",
@@ -238,6 +239,10 @@ class ImageAlignNode(Node):
         self.input = Input(self, "input")
         self.inputAlignTo = Input(self, "inputAlignTo")
         self.outputAligned = Output(self, "outputAligned")
+
+    def setOutputSize(self, w: int, h: int) -> ImageAlignNode:  # noqa: N802
+        self.calls["size"] = (w, h)
+        return self
 
 
 class Pipeline:

@@ -146,6 +146,7 @@ def test_pipeline_wiring_with_aligned_colour() -> None:
     assert cams[2].outputs[0].links == [align.input]
     assert align.inputAlignTo in stereo.depth.links
     assert align.outputAligned.links == [sync.inputs["color"]]
+    assert align.calls["size"] == (W, H)
     left, right, depth = images(1)
     color = np.zeros((H, W, 3), np.uint8)
     color[..., 2] = 200
