@@ -224,3 +224,23 @@ def test_readable_output_one_line_per_frame(demo_recording):
         json.loads(lines[0])
     first = float(lines[0].split("nearest")[1].split("m:")[0])
     assert math.isfinite(first) and 1.0 < first < 10.0
+
+
+
+def test_demo_recording_is_generated_atomically_then_reused(tmp_path, caplog):
+    from mowerd.demo import ensure_recording
+
+    rec = tmp_path / "var" / "demo-recording"
+    with caplog.at_level("INFO", logger="mowerd.demo"):
+        assert ensure_recording(rec, frames=2) == rec
+    assert "rendering 2 frames" in caplog.text
+    assert sorted(p.name for p in rec.iterdir()) == ["calibration.json", "frames.csv", "left", "right"]
+    assert not [p for p in rec.parent.iterdir() if p.name.startswith(".")]  # no temporary left behind
+    stamp = (rec / "left" / "000000.png").stat().st_mtime_ns
+    caplog.clear()
+    with caplog.at_level("INFO", logger="mowerd.demo"):
+        ensure_recording(rec, frames=2)
+    assert "reusing the recording" in caplog.text
+    assert (rec / "left" / "000000.png").stat().st_mtime_ns == stamp
+    r = replay(str(rec), "--json")
+    assert r.returncode == 0 and len(r.stdout.splitlines()) == 2
