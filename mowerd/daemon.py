@@ -419,9 +419,10 @@ def _source_spec(spec: str, loop: bool, fps: float | None) -> str:
 
 def main(args: argparse.Namespace) -> int:
     """``mowerd run [--config FILE] [--camera SOURCE] [--serial PORT] [--baud N] [--fps N] [--loop] [--json]``."""
-    from mowerd.config_loader import load_config, overrides_from_args
+    from mowerd.config_loader import apply_log_level, load_config, overrides_from_args
 
     config = load_config(getattr(args, "config", None), overrides_from_args(args))
+    apply_log_level(config)  # service.log_level from the file or MOWERD_SERVICE_LOG_LEVEL, or --log-level
     if config.link.status_rate_hz < 2.0:
         raise ConfigError(f"link.status_rate_hz: {config.link.status_rate_hz} is below the required 2 Hz")
     spec = _source_spec(config.camera.source, bool(args.loop), args.fps)
