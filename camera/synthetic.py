@@ -191,6 +191,8 @@ class Scene:
     color_frame: bool = False
     #: overall brightness gain
     exposure: float = 1.0
+    #: extra gain of the right camera (real pairs differ by a few percent in exposure)
+    right_gain: float = 1.0
     #: the mower's travel along its heading since the start (objects come closer, grass scrolls)
     camera_forward_m: float = 0.0
 
@@ -568,7 +570,8 @@ def render(
         want_color = scene.color or (view == 0 and scene.color_frame)
         col = _shade(cast, origin, dirs, scene, ground, objs, pixel_angle, want_color)
         h, w = calib.height, calib.width
-        img = col.reshape(h, s, w, s, col.shape[2]).mean(axis=(1, 3)) * (255.0 * scene.exposure)
+        gain = scene.exposure * (scene.right_gain if view == 1 else 1.0)
+        img = col.reshape(h, s, w, s, col.shape[2]).mean(axis=(1, 3)) * (255.0 * gain)
         if want_color and not scene.color:
             color_image = to8(img)
             img = (img @ textures.GRAY_WEIGHTS_BGR)[..., None]

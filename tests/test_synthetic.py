@@ -266,3 +266,12 @@ def test_color_frame_beside_a_mono_pair():
     assert np.abs(gray - f.left).max() <= 1  # the same view, in colour
     plain = render(dataclasses.replace(scene, color_frame=False), cal)
     assert plain.color is None and np.array_equal(plain.right, f.right)
+
+
+def test_right_gain_changes_only_the_right_view():
+    cal = oakd_calibration(**SMALL)
+    a = render(Scene(noise_sigma=0.0), cal)
+    b = render(Scene(noise_sigma=0.0, right_gain=1.1), cal)
+    assert np.array_equal(a.left, b.left)
+    ratio = b.right.astype(float).mean() / a.right.astype(float).mean()
+    assert ratio == pytest.approx(1.1, abs=0.01)
