@@ -260,6 +260,13 @@ class LinkConfig:
     #: an OBSTACLE_DISTANCE sector with less valid depth than this fraction of its pixels is sent as
     #: unknown (UINT16_MAX); 2 % keeps sectors whose lower image part sees the lawn
     sector_min_valid_fraction: float = 0.02
+    #: telemetry is handed to the port no faster than the baud rate carries it (8N1: baud/10 bytes/s),
+    #: keeping at most this much queued in the OS and adapter buffers, so a stop command does not wait
+    #: behind much telemetry (bench/link.py at 115200 baud: unpaced a stop waited 0.3-2 s, paced ~60 ms)
+    paced_backlog_ms: float = 20.0
+    #: MOWER_OBSTACLE messages per frame (the nearest ones); at 10 fps, 10 obstacles + OBSTACLE_DISTANCE
+    #: + DISTANCE_SENSOR + status use ~70 % of 115200 baud (bench/link.py), 30 would need 170 %
+    max_obstacle_messages: int = 10
 
 
 @dataclass
