@@ -6,6 +6,11 @@ sends, and closes it when it is lost.  The writer thread empties the
 ``OutboundQueue`` (priority lane first) while the port is open.  Neither ever
 blocks the caller: :meth:`send` and :meth:`send_priority` only enqueue.
 
+Telemetry is paced to the wire (``Link.bytes_per_s``): it is handed to the OS
+only while less than ``paced_backlog_s`` of earlier bytes are still in flight, so
+the kernel and adapter buffers never hold more than a few milliseconds of
+telemetry for a stop command to wait behind.
+
 On every (re)connection queued telemetry is discarded (it is stale) and
 ``on_connect`` is called, so the owner can send a fresh status at once.
 """
@@ -51,8 +56,12 @@ class Connection:
         max_backoff_s: float = 1.0,
         on_connect: Callable[[], None] | None = None,
         on_message: Callable[[Any], None] | None = None,
+        paced_backlog_s: float = 0.02,
     ) -> None:
         self.link = link
+        #: telemetry is written only while less than this much (seconds of wire time) is still in flight
+        self.paced_backlog_s = paced_backlog_s
+        self._wire_free_at = 0.0
         self.codec = codec
         self.queue = OutboundQueue(telemetry_queue_messages)
         self.initial_backoff_s = initial_backoff_s
@@ -94,7 +103,7 @@ class Connection:
         return self._connected.wait(timeout_s)
 
     def close(self, flush_timeout_s: float = 0.5) -> None:
-        """Send what is in the priority lane (for at most ``flush_timeout_s``), then close the port."""
+        """Send what is queued, priority first (for at most ``flush_timeout_s``), then close the port."""
         self._flush_deadline = time.monotonic() + flush_timeout_s
         self._closing.set()
         for t in self._threads:
@@ -171,14 +180,17 @@ class Connection:
     def _write_loop(self) -> None:
         while True:
             if self._closing.is_set():
-                if time.monotonic() > self._flush_deadline or self.queue.pending()[0] == 0:
+                if time.monotonic() > self._flush_deadline or self.queue.pending() == (0, 0):
                     return
             if not self._connected.wait(0.05):
                 continue
-            item = self.queue.get(0.05)
+            # pacing: while more than paced_backlog_s of bytes are still on their way out of the OS
+            # buffers, only a priority item may be written (it then waits behind that little only)
+            backlog = self._wire_free_at - time.monotonic()
+            telemetry_ok = backlog <= self.paced_backlog_s
+            wait = 0.05 if telemetry_ok else min(0.05, backlog - self.paced_backlog_s)
+            item = self.queue.get(wait, telemetry=telemetry_ok)
             if item is None:
-                continue
-            if self._closing.is_set() and item.lane != PRIORITY:
                 continue
             self._write(item)
 
@@ -197,3 +209,7 @@ class Connection:
             return
         self.stats.sent_messages += 1
         self.stats.sent_bytes += len(item.data)
+        rate = self.link.bytes_per_s
+        if rate:
+            now = time.monotonic()
+            self._wire_free_at = max(now, self._wire_free_at) + len(item.data) / rate

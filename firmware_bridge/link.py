@@ -50,6 +50,11 @@ class Link(ABC):
     def read(self, timeout_s: float) -> bytes:
         """Bytes received, waiting at most ``timeout_s`` for the first; ``b""`` when none arrived."""
 
+    @property
+    def bytes_per_s(self) -> float | None:
+        """What the wire carries (None = as fast as the writer goes); the writer paces telemetry to it."""
+        return None
+
     @abstractmethod
     def write(self, data: bytes) -> None:
         """Send all of ``data``; raises ``LinkLostError`` on a lost port, ``TimeoutError`` on back-pressure."""

@@ -14,12 +14,15 @@ import logging
 import os
 import select
 import threading
+import time
 import tty
 from pathlib import Path
 
 log = logging.getLogger(__name__)
 
 _CHUNK = 4096
+#: with a baud rate, bytes cross in small chunks so a byte waits only for those ahead of it
+_PACED_CHUNK = 32
 #: how long the cable waits for a side that does not read before it drops bytes
 _STALL_S = 1.0
 
@@ -56,9 +59,15 @@ class _Side:
 
 
 class NullModem:
-    """Two serial ports, ``port_a`` and ``port_b`` (symlink paths), wired to each other."""
+    """Two serial ports, ``port_a`` and ``port_b`` (symlink paths), wired to each other.
 
-    def __init__(self, directory: str | os.PathLike[str]) -> None:
+    Pseudo-terminals have no baud rate; with ``baud`` the cable carries bytes no
+    faster than a real 8N1 UART at that rate (``baud / 10`` bytes per second), so
+    a sender sees real back-pressure once the kernel's buffers are full.
+    """
+
+    def __init__(self, directory: str | os.PathLike[str], baud: int | None = None) -> None:
+        self._bytes_per_s = baud / 10.0 if baud else None
         d = Path(directory)
         d.mkdir(parents=True, exist_ok=True)
         self._sides = {"a": _Side(d / "ttyA"), "b": _Side(d / "ttyB")}
@@ -67,6 +76,7 @@ class NullModem:
         self._wake_r, self._wake_w = os.pipe()
         #: bytes carried a -> b and b -> a
         self.carried = {"a": 0, "b": 0}
+        self._wire_free = {"a": 0.0, "b": 0.0}
         self._thread = threading.Thread(target=self._run, name="null-modem", daemon=True)
         self._thread.start()
 
@@ -118,9 +128,17 @@ class NullModem:
                         continue
                     other = self._sides["b" if name == "a" else "a"]
                     try:
-                        data = os.read(fd, _CHUNK)
+                        data = os.read(fd, _CHUNK if self._bytes_per_s is None else _PACED_CHUNK)
                     except (BlockingIOError, OSError):
                         continue
+                    if self._bytes_per_s is not None:
+                        # the bytes' time on the wire, on an absolute schedule (a UART's clock does not
+                        # slow down with the bridge's own overhead)
+                        now = time.monotonic()
+                        due = max(now, self._wire_free[name]) + len(data) / self._bytes_per_s
+                        self._wire_free[name] = due
+                        if due > now:
+                            time.sleep(due - now)
                     if other.plugged and data:
                         self.carried[name] += _write_all(other.master, data)
 

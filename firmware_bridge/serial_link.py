@@ -46,6 +46,12 @@ class SerialLink(Link):
     def is_open(self) -> bool:
         return self._serial is not None
 
+    @property
+    def bytes_per_s(self) -> float | None:
+        # 8N1: a start bit, 8 data bits and a stop bit per byte.  A socket:// URL has no baud rate but
+        # is paced all the same (it usually bridges to a UART further on).
+        return self.baud / 10.0
+
     def _port(self) -> Any:
         if self._serial is None:
             raise LinkLostError(f"serial port {self.port}: not open")

@@ -5,6 +5,8 @@ to a bounded FIFO; when the port cannot keep up the oldest telemetry is
 dropped (and counted), never the newest.  Stop/resume commands and the
 perception status go to the priority lane, which the writer always empties
 first, so a stop command waits at most for the one packet being written.
+The writer paces telemetry to what the wire carries (see ``Connection``), so
+the bytes a stop command waits behind in OS buffers stay a few milliseconds.
 Priority items carry a key: a newer item with the same key replaces the
 pending one (a re-sent stop command supersedes the unsent copy, the newest
 status supersedes an older one), so the lane cannot grow while the port is
@@ -66,10 +68,11 @@ class OutboundQueue:
                 self._priority.move_to_end(item.key, last=False)
             self._cond.notify()
 
-    def get(self, timeout_s: float) -> Outgoing | None:
+    def get(self, timeout_s: float, telemetry: bool = True) -> Outgoing | None:
+        """The next item, priority first; with ``telemetry=False`` only a priority item is returned."""
         deadline = time.monotonic() + timeout_s
         with self._cond:
-            while not self._priority and not self._telemetry:
+            while not self._priority and not (telemetry and self._telemetry):
                 remaining = deadline - time.monotonic()
                 if remaining <= 0:
                     return None

@@ -126,6 +126,7 @@ class Daemon:
                 max_backoff_s=config.link.reconnect_max_backoff_s,
                 on_connect=self._on_connect,
                 on_message=self._on_message,
+                paced_backlog_s=config.link.paced_backlog_ms / 1000.0,
             )
         self.commander = StopCommander(self.mav, self._send_priority, config.stop, config.link)
         self.classified = config.pedestrians.detector != "none"
@@ -315,7 +316,7 @@ class Daemon:
         calib = self._processor_calibration
         self._send(encode.obstacle_distance(self.mav, result, calib, self.config.link))
         self._send(encode.distance_sensor(self.mav, result, calib, self.config.link, int((now - self._t0) * 1000)))
-        for msg in encode.obstacle_messages(self.mav, result, self.classified):
+        for msg in encode.obstacle_messages(self.mav, result, self.classified, self.config.link.max_obstacle_messages):
             self._send(msg)
         return result
 

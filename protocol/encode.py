@@ -154,9 +154,13 @@ def distance_sensor(
     )
 
 
-def obstacle_messages(codec_mav: Any, result: FrameResult, classified: bool) -> list[Any]:
-    """One MOWER_OBSTACLE per obstacle, nearest first (at most 255 per frame)."""
-    ordered = sorted(result.obstacles, key=lambda o: o.distance_m)[:255]
+def obstacle_messages(codec_mav: Any, result: FrameResult, classified: bool, limit: int = 255) -> list[Any]:
+    """One MOWER_OBSTACLE per obstacle, nearest first, at most ``limit`` (<= 255) per frame.
+
+    ``count`` is the number of messages of this frame (the nearest ``limit``
+    obstacles); DISTANCE_SENSOR and OBSTACLE_DISTANCE always cover all of them.
+    """
+    ordered = sorted(result.obstacles, key=lambda o: o.distance_m)[: max(0, min(limit, 255))]
     msgs = []
     for index, ob in enumerate(ordered):
         lo, hi = obstacle_span_deg(ob)

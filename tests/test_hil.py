@@ -183,7 +183,7 @@ def test_stop_and_auto_resume_against_the_mock_controller(
 def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> None:
     """No hook: the rendered pedestrian, the bundled SSD model and the stop logic decide."""
     recording = tmp_path / "stop"
-    write_small_recording(recording, "stop", frames=6)
+    write_small_recording(recording, "stop", frames=12)  # walks in from the right: in view from frame ~7
     cfg = _config(modem.port_b, recording)
     cfg.pedestrians.detector = "ssd"
     with MockController(modem.port_a) as ctl:
