@@ -59,7 +59,7 @@ _NONE = {"", "none", "null"}
 class LoadedConfig:
     """The effective configuration and where each value came from."""
 
-    config: Config
+    config: Any  # a Config (or the schema given to load_layered)
     #: "section.field" -> "default" | the TOML file's path | the environment variable's name | "command line"
     sources: dict[str, str] = field(default_factory=dict)
     #: the TOML file that was read, if any
@@ -72,9 +72,9 @@ class LoadedConfig:
 # --------------------------------------------------------------------------- schema
 
 
-def _sections() -> dict[str, type]:
-    hints = typing.get_type_hints(Config)
-    return {f.name: hints[f.name] for f in dataclasses.fields(Config)}
+def _sections(schema: type = Config) -> dict[str, type]:
+    hints = typing.get_type_hints(schema)
+    return {f.name: hints[f.name] for f in dataclasses.fields(schema)}
 
 
 def _section_fields(section_cls: type) -> dict[str, Any]:
@@ -95,11 +95,24 @@ def _split_optional(tp: Any) -> tuple[Any, bool]:
 
 
 _TYPE_WORDS = {bool: "a boolean", int: "an integer", float: "a number", str: "a string"}
+_PLURAL_WORDS = {bool: "booleans", int: "integers", float: "numbers", str: "strings"}
+
+
+def _list_item(tp: Any) -> Any | None:
+    """``list[int]`` -> int; anything else -> None."""
+    if typing.get_origin(tp) is list:
+        (item,) = typing.get_args(tp)
+        return item
+    return None
 
 
 def _describe(tp: Any) -> str:
     base, optional = _split_optional(tp)
-    word = _TYPE_WORDS.get(base, getattr(base, "__name__", str(base)))
+    item = _list_item(base)
+    if item is not None:
+        word = f"a list of {_PLURAL_WORDS.get(item, str(item))}"
+    else:
+        word = _TYPE_WORDS.get(base, getattr(base, "__name__", str(base)))
     return f"{word} (or unset)" if optional else word
 
 
@@ -108,6 +121,8 @@ def _show_value(value: object) -> str:
         return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_show_value(v) for v in value) + "]"
     return str(value)
 
 
@@ -122,6 +137,11 @@ def _coerce_typed(value: object, tp: Any) -> object:
         if optional:
             return None
         raise _BadValue
+    item = _list_item(base)
+    if item is not None:
+        if not isinstance(value, list | tuple):
+            raise _BadValue
+        return [_coerce_typed(v, item) for v in value]
     if base is bool:
         if isinstance(value, bool):
             return value
@@ -150,6 +170,9 @@ def _coerce_text(text: str, tp: Any) -> object:
     stripped = text.strip()
     if optional and stripped.lower() in _NONE:
         return None
+    item = _list_item(base)
+    if item is not None:  # comma-separated: MOWERD_X_Y="a, b"
+        return [_coerce_text(part.strip(), item) for part in stripped.split(",")] if stripped else []
     if base is str:
         return text
     if base is bool:
@@ -197,9 +220,10 @@ def _read_toml(path: str) -> dict[str, Any]:
 
 
 def _apply_file(
-    data: Mapping[str, Any], path: str, values: dict[str, dict[str, object]], sources: dict[str, str]
+    data: Mapping[str, Any], path: str, values: dict[str, dict[str, object]], sources: dict[str, str],
+    schema: type,
 ) -> None:
-    sections = _sections()
+    sections = _sections(schema)
     for section, table in data.items():
         if section not in sections:
             if not isinstance(table, dict):
@@ -226,9 +250,9 @@ def _apply_file(
 
 
 def _apply_environ(
-    environ: Mapping[str, str], values: dict[str, dict[str, object]], sources: dict[str, str]
+    environ: Mapping[str, str], values: dict[str, dict[str, object]], sources: dict[str, str], schema: type
 ) -> None:
-    sections = _sections()
+    sections = _sections(schema)
     for name in sorted(environ):
         if not name.startswith(ENV_PREFIX):
             continue
@@ -254,9 +278,9 @@ def _apply_environ(
 
 
 def _apply_overrides(
-    overrides: Mapping[str, object], values: dict[str, dict[str, object]], sources: dict[str, str]
+    overrides: Mapping[str, object], values: dict[str, dict[str, object]], sources: dict[str, str], schema: type
 ) -> None:
-    sections = _sections()
+    sections = _sections(schema)
     for dotted, raw in overrides.items():
         section, _, key = dotted.partition(".")
         if section not in sections:
@@ -277,8 +301,8 @@ def _apply_overrides(
         sources[dotted] = COMMAND_LINE
 
 
-def _build(values: dict[str, dict[str, object]], sources: dict[str, str]) -> Config:
-    sections = _sections()
+def _build(values: dict[str, dict[str, object]], sources: dict[str, str], schema: type) -> Any:
+    sections = _sections(schema)
     built: dict[str, object] = {}
     for section, cls in sections.items():
         try:
@@ -287,7 +311,7 @@ def _build(values: dict[str, dict[str, object]], sources: dict[str, str]) -> Con
             where = sorted({sources.get(f"{section}.{k}", DEFAULT) for k in values[section]} - {DEFAULT})
             prefix = f"{', '.join(where)}: " if where else ""
             raise ConfigError(f"{prefix}[{section}] {exc}") from exc
-    return Config(**built)  # type: ignore[arg-type]
+    return schema(**built)
 
 
 def load_layered(
@@ -296,16 +320,18 @@ def load_layered(
     environ: Mapping[str, str] | None = None,
     *,
     default_path: str = DEFAULT_CONFIG_PATH,
+    schema: type = Config,
 ) -> LoadedConfig:
     """Load the configuration with the provenance of every value.
 
     ``path`` must exist when given; without it ``default_path`` is read only if it
     exists.  ``environ`` defaults to ``os.environ``; ``overrides`` are keyed
-    ``"section.field"`` (the command line's flags, the last layer).
+    ``"section.field"`` (the command line's flags, the last layer).  ``schema`` is
+    the root dataclass (one field per section dataclass); ``Config`` unless testing.
     """
     if environ is None:
         environ = os.environ
-    values: dict[str, dict[str, object]] = {s: {} for s in _sections()}
+    values: dict[str, dict[str, object]] = {s: {} for s in _sections(schema)}
     sources: dict[str, str] = {}
     used_path: str | None = None
     if path is not None:
@@ -313,12 +339,12 @@ def load_layered(
     elif Path(default_path).is_file():
         used_path = default_path
     if used_path is not None:
-        _apply_file(_read_toml(used_path), used_path, values, sources)
+        _apply_file(_read_toml(used_path), used_path, values, sources, schema)
         log.debug("configuration file %s", used_path)
-    _apply_environ(environ, values, sources)
+    _apply_environ(environ, values, sources, schema)
     if overrides:
-        _apply_overrides(overrides, values, sources)
-    return LoadedConfig(config=_build(values, sources), sources=sources, path=used_path)
+        _apply_overrides(overrides, values, sources, schema)
+    return LoadedConfig(config=_build(values, sources, schema), sources=sources, path=used_path)
 
 
 def load_config(
@@ -357,7 +383,7 @@ def format_config(loaded: LoadedConfig) -> str:
     so the text is itself a valid configuration file giving the same values.
     """
     lines = [f"# mowerd effective configuration (file: {loaded.path or 'none'})"]
-    for section, cls in _sections().items():
+    for section, cls in _sections(type(loaded.config)).items():
         lines.append("")
         lines.append(f"[{section}]")
         obj = getattr(loaded.config, section)

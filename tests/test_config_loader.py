@@ -207,3 +207,31 @@ def test_log_level_from_the_environment_applies(tmp_path: Path) -> None:
         assert root.level == logging.WARNING
     finally:
         root.setLevel(before)
+
+
+@dataclasses.dataclass
+class _Lidar:
+    #: a section another engineer might add later, with every supported kind of field
+    enabled: bool = False
+    rate_hz: float = 10.0
+    ring_ids: list[int] = dataclasses.field(default_factory=lambda: [0, 1])
+    port: str | None = None
+
+
+def test_a_new_section_with_lists_and_optionals_works_unchanged(tmp_path: Path) -> None:
+    @dataclasses.dataclass
+    class Root:
+        lidar: _Lidar = dataclasses.field(default_factory=_Lidar)
+
+    path = write(tmp_path, "[lidar]\nenabled = true\nring_ids = [3, 4, 5]\n")
+    loaded = load_layered(path, environ={"MOWERD_LIDAR_PORT": "/dev/ttyUSB1"}, overrides={"lidar.rate_hz": "20"},
+                          schema=Root)
+    assert loaded.config == Root(_Lidar(True, 20.0, [3, 4, 5], "/dev/ttyUSB1"))
+    assert loaded.source_of("lidar.ring_ids") == path
+    text = format_config(loaded)
+    assert "ring_ids = [3, 4, 5]  # from " in text
+    assert load_layered(write(tmp_path, text, "again.toml"), environ={}, schema=Root).config == loaded.config
+    env = load_layered(environ={"MOWERD_LIDAR_RING_IDS": "7, 8"}, default_path=NO_DEFAULT, schema=Root)
+    assert env.config.lidar.ring_ids == [7, 8]
+    with pytest.raises(ConfigError, match=r'\[lidar\] ring_ids: expected a list of integers, got \[1, "x"\]'):
+        load_layered(write(tmp_path, '[lidar]\nring_ids = [1, "x"]\n', "bad.toml"), environ={}, schema=Root)
