@@ -26,6 +26,7 @@ on every state change and STOPPING at shutdown; ``on_frame`` sees each result.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import logging
 import signal
@@ -377,10 +378,12 @@ class Daemon:
             self._stopping.set()
             ticker.join(timeout=1.0)
             self.notifier.stopping("shutting down")
-            final = self.status()
-            final = encode.PerceptionStatus(
-                **{**final.__dict__, "stop": True, "stop_reason": final.stop_reason | encode.REASON_SHUTDOWN,
-                   "state": encode.STATE_DEGRADED if final.state == encode.STATE_OK else final.state}
+            last = self.status()
+            final = dataclasses.replace(
+                last,
+                stop=True,
+                stop_reason=last.stop_reason | encode.REASON_SHUTDOWN,
+                state=encode.STATE_DEGRADED if last.state == encode.STATE_OK else last.state,
             )
             if self.connection is not None:
                 self._send_status(final)

@@ -301,7 +301,7 @@ def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
 ) -> None:
     recording, _ = demo_recording
     cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.3)
-    camera = FlakyCamera(recording, lost_after=6, lost_for_s=1.5, bad_frame=3)
+    camera = FlakyCamera(recording, lost_after=6, lost_for_s=2.0, bad_frame=3)
     with MockController(modem.port_a) as ctl:
         run = Running(Daemon(cfg, source=camera))
         assert wait_until(lambda: camera.lost_since is not None, 5.0)
@@ -309,6 +309,12 @@ def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
         assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_CAMERA_LOST, 2.0)
         lost = ctl.state.last["MOWER_PERCEPTION_STATUS"]
         assert lost.stop == 1 and lost.stop_reason & encode.REASON_CAMERA_LOST
+        # no frames, yet the status keeps flowing at link.status_rate_hz (5 Hz)
+        n0, t0 = ctl.state.received["MOWER_PERCEPTION_STATUS"], time.monotonic()
+        time.sleep(0.6)
+        rate = (ctl.state.received["MOWER_PERCEPTION_STATUS"] - n0) / (time.monotonic() - t0)
+        assert rate >= 3.0, rate
+        assert ctl.state.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_CAMERA_LOST
         assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 1.0)
         # the camera comes back: state ok, the mower resumes
         assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_OK, 4.0)
