@@ -2,7 +2,11 @@
 
 We have no OAK here, so the fake stands in for the hardware only: a ``World``
 holds the plugged-in devices and their calibration, records the pipeline graph
-built on them, and lets a test emit frame groups, unplug and replug.
+built on them, and lets a test emit frame groups, unplug and replug.  The
+messages themselves are real: the host queue is a real ``dai.MessageQueue``
+(non-blocking, dropping the oldest), the groups real ``dai.MessageGroup`` of real
+``dai.ImgFrame`` (GRAY8 images, RAW16 depth, BGR888i colour), so frame conversion
+runs on what depthai really hands the host.
 ``API_PATHS`` lists every attribute the fake offers; ``test_depthai_source``
 checks each exists in the real ``depthai`` package, so the fake cannot drift
 from the real API unnoticed.
@@ -11,12 +15,11 @@ from the real API unnoticed.
 from __future__ import annotations
 
 import enum
-import threading
-from collections import deque
 from datetime import timedelta
 from types import SimpleNamespace
 from typing import Any
 
+import depthai as real_dai
 import numpy as np
 
 #: the real depthai attributes the fake imitates (dotted paths from the module)
@@ -76,63 +79,6 @@ class ImgType(enum.Enum):
     BGR888i = 1
 
 
-class QueueClosed(RuntimeError):
-    """Like dai.MessageQueue.QueueException: the queue was closed (device gone)."""
-
-
-class Img:
-    def __init__(self, arr: np.ndarray, ts_ns: int) -> None:
-        self.arr = arr
-        self.ts_ns = ts_ns
-
-    def getCvFrame(self) -> np.ndarray:  # noqa: N802 - the depthai name
-        return self.arr
-
-    def getFrame(self) -> np.ndarray:  # noqa: N802
-        return self.arr
-
-    def getTimestamp(self) -> timedelta:  # noqa: N802
-        return timedelta(microseconds=self.ts_ns // 1000)
-
-
-class Group(dict):
-    """Like dai.MessageGroup: ``group["left"]``."""
-
-
-class Queue:
-    def __init__(self, max_size: int, blocking: bool) -> None:
-        self.max_size = max_size
-        self.blocking = blocking
-        self.items: deque[Group] = deque()
-        self.closed = False
-        self.cond = threading.Condition()
-
-    def push(self, group: Group) -> None:
-        with self.cond:
-            self.items.append(group)
-            while len(self.items) > self.max_size:  # non-blocking: the device drops the oldest
-                self.items.popleft()
-            self.cond.notify_all()
-
-    def close(self) -> None:
-        with self.cond:
-            self.closed = True
-            self.cond.notify_all()
-
-    def get(self, timeout: timedelta) -> Group | None:
-        with self.cond:
-            self.cond.wait_for(lambda: self.items or self.closed, timeout.total_seconds())
-            if self.closed:
-                raise QueueClosed("queue closed: Couldn't read data from stream: 'sync' (X_LINK_ERROR)")
-            return self.items.popleft() if self.items else None
-
-    def tryGet(self) -> Group | None:  # noqa: N802
-        with self.cond:
-            if self.closed:
-                raise QueueClosed("queue closed")
-            return self.items.popleft() if self.items else None
-
-
 class Input:
     def __init__(self, node: Any, name: str) -> None:
         self.node = node
@@ -149,8 +95,8 @@ class Output:
     def link(self, inp: Input) -> None:
         self.links.append(inp)
 
-    def createOutputQueue(self, maxSize: int = 16, blocking: bool = False) -> Queue:  # noqa: N802,N803
-        q = Queue(maxSize, blocking)
+    def createOutputQueue(self, maxSize: int = 16, blocking: bool = False) -> Any:  # noqa: N802,N803
+        q = real_dai.MessageQueue("sync", maxSize, blocking)
         self.node.pipeline.queue = q
         return q
 
@@ -251,7 +197,7 @@ class Pipeline:
         self.world: World = device.world
         self.nodes: list[Node] = []
         self.running = False
-        self.queue: Queue | None = None
+        self.queue: Any = None
         self.world.pipelines.append(self)
 
     def create(self, cls: type[Node]) -> Any:
@@ -341,7 +287,7 @@ class World:
         self.opened: list[str] = []
         self.list_times: list[float] = []
         self.intrinsics_requests: list[Any] = []
-        self.queue: Queue | None = None
+        self.queue: Any = None
         self.fail_start = ""
         world = self
 
@@ -369,10 +315,17 @@ class World:
         self, left: np.ndarray, right: np.ndarray, depth_mm: np.ndarray, ts_ns: int, color: np.ndarray | None = None
     ) -> None:
         assert self.queue is not None, "no pipeline started"
-        g = Group(left=Img(left, ts_ns), right=Img(right, ts_ns), depth=Img(depth_mm, ts_ns))
-        if color is not None:
-            g["color"] = Img(color, ts_ns)
-        self.queue.push(g)
+        g = real_dai.MessageGroup()
+        kinds = {"left": real_dai.ImgFrame.Type.GRAY8, "right": real_dai.ImgFrame.Type.GRAY8,
+                 "depth": real_dai.ImgFrame.Type.RAW16, "color": real_dai.ImgFrame.Type.BGR888i}
+        for name, arr in (("left", left), ("right", right), ("depth", depth_mm), ("color", color)):
+            if arr is None:
+                continue
+            img = real_dai.ImgFrame()
+            img.setCvFrame(arr, kinds[name])
+            img.setTimestamp(timedelta(microseconds=ts_ns // 1000))
+            g[name] = img
+        self.queue.send(g)
 
     def unplug(self) -> None:
         self.plugged_ids.clear()

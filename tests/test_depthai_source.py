@@ -1,8 +1,10 @@
 """The DepthAI backend: pipeline wiring, frame conversion and loss handling, driven by an injected fake.
 
 The real depthai package cannot open a device here; ``depthai_fake`` stands
-in for the OAK only, and ``test_fake_matches_the_real_depthai_api`` keeps the
-fake honest against the installed depthai 3.x.  One test uses a real device
+in for the OAK only (device, pipeline graph, calibration EEPROM) while the frames
+travel as real ``dai.MessageGroup``/``dai.ImgFrame`` objects through a real
+``dai.MessageQueue``; ``test_fake_matches_the_real_depthai_api`` keeps the fake
+honest against the installed depthai 3.x.  One test uses a real device
 (``MOWERD_DEVICE=1``).
 """
 
@@ -126,7 +128,7 @@ def test_pipeline_wiring() -> None:
     assert stereo.rectifiedRight.links == [sync.inputs["right"]]
     assert stereo.depth.links == [sync.inputs["depth"]]
     assert sync.calls["threshold"] < timedelta(milliseconds=50)
-    assert world.queue is not None and world.queue.max_size == 3 and world.queue.blocking is False
+    assert world.queue is not None and world.queue.getMaxSize() == 3 and world.queue.getBlocking() is False
     assert p.running and p.of(ImageAlignNode) == []
     src.close()
     assert not p.running and world.devices[0].closed
