@@ -54,6 +54,9 @@ class CameraConfig:
     #: hammered; a USB reset, typically back within 2-5 s, is picked up within a few seconds)
     reconnect_min_s: float = 0.5
     reconnect_max_s: float = 8.0
+    #: `mowerd record` gives up (exit 2) when a live camera delivers no first frame within this;
+    #: an OAK boots and streams in 2-5 s, so 15 s means it is not there (later losses are waited for)
+    record_first_frame_timeout_s: float = 15.0
 
 
 @dataclass
