@@ -228,6 +228,8 @@ class DetectorResult:
     latency_ms: list[float] = field(default_factory=list)
     detector_ms: list[float] = field(default_factory=list)
     depth_ms: list[float] = field(default_factory=list)
+    #: frames on which the pipeline raised (they count as misses)
+    errors: list[str] = field(default_factory=list)
 
 
 def count_labels(res: DetectorResult, result: FrameResult, truth: TruthObstacle | None) -> None:
@@ -249,9 +251,14 @@ def evaluate(name: str, cases: Sequence[Case]) -> DetectorResult:
         first_visible: int | None = None
         stop_latency: float | None = None
         for frame in case.frames:
-            result = perception.process(frame)
-            res.latency_ms.append(result.latency_ms)
-            res.depth_ms.append(result.stage_ms.get("depth", 0.0))
+            try:
+                result = perception.process(frame)
+                res.latency_ms.append(result.latency_ms)
+                res.depth_ms.append(result.stage_ms.get("depth", 0.0))
+            except Exception as exc:  # a bug upstream (depth, obstacles): counted as a frame seeing nothing
+                res.errors.append(f"{case.kind} {case.label} frame {frame.index}: {type(exc).__name__}: "
+                                  f"{str(exc).strip().splitlines()[-1][:120]}")
+                result = FrameResult(frame.index, frame.timestamp_ns, [])
             truth = person_truth(frame)
             count_labels(res, result, truth)
             if case.kind == "empty":
@@ -425,6 +432,9 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
           f"{sgbm / med(r.latency_ms):.2f}", "yes" if 1e3 / med(r.latency_ms) >= TARGET_FPS else "no"]
          for r in results],
     )
+    for r in results:
+        if r.errors:
+            out(f"\n{BRANCH[r.name]}: the pipeline raised on {len(r.errors)} frames, e.g. {r.errors[0]}")
     out(f"\ntotal {time.perf_counter() - t0:.0f} s on {n_frames} frames per branch")
     return 0
 
