@@ -40,6 +40,9 @@ log = logging.getLogger(__name__)
 _IPV4 = re.compile(r"^\d{1,3}(\.\d{1,3}){3}$")
 #: a single blocking queue wait is cut into slices of at most this, so close() is served quickly
 _WAIT_SLICE_S = 0.25
+#: close() waits this long for a connection attempt in progress (listing devices takes ~0.5 s); the
+#: daemon must exit within 2 s of SIGTERM
+_CLOSE_JOIN_S = 1.0
 #: from pipeline start to the first frame (sensor start, auto-exposure) takes 1-2 s on an OAK-D;
 #: until then the silence limit is this instead of camera.frame_timeout_s
 _FIRST_FRAME_TIMEOUT_S = 5.0
@@ -204,7 +207,9 @@ class DepthAISource(FrameSource):
     def _start_attempt(self) -> None:
         self._attempt_done.clear()
         self._attempt_result = None
-        self._attempt = threading.Thread(target=self._attempt_worker, name="oak-connect", daemon=True)
+        # not a daemon thread: Python kills daemon threads at exit inside depthai's C++ calls, which aborts
+        # the process (std::terminate); a normal thread is waited for, and close() joins it
+        self._attempt = threading.Thread(target=self._attempt_worker, name="oak-connect")
         self._attempt.start()
 
     def _lost(self, message: str) -> CameraLostError:
@@ -250,7 +255,8 @@ class DepthAISource(FrameSource):
             self._start_attempt()
         timeout = None if deadline is None else max(0.0, deadline - self._clock())
         if not self._attempt_done.wait(timeout):
-            raise CameraLostError(f"{self.name}: connecting")
+            known = self._last_error not in ("not connected yet", "connected")
+            raise CameraLostError(f"{self._last_error}; connecting again" if known else f"{self.name}: connecting")
         self._attempt = None
         result = self._attempt_result
         if isinstance(result, _Connection):
@@ -319,5 +325,10 @@ class DepthAISource(FrameSource):
         with self._lock:
             self._closed = True
             conn, self._conn = self._conn, None
+            attempt = self._attempt
         if conn is not None:
             conn.close()
+        if attempt is not None and attempt.is_alive():
+            attempt.join(_CLOSE_JOIN_S)  # the worker closes a late connection itself
+            if attempt.is_alive():
+                log.warning("%s: a connection attempt is still running; exit waits for it", self.name)

@@ -13,8 +13,10 @@ bit-for-bit with ``mowerd replay DIR``.
 * A full disk (ENOSPC) stops the recording: the frames written so far stay
   readable (each ``frames.csv`` row is written only after its PNGs), and the
   command exits 2 with one line saying so.
-* A live camera lost mid-recording is waited for (the source reconnects);
-  the gap shows in ``frames.csv``.
+* A live camera that delivers no first frame within
+  ``camera.record_first_frame_timeout_s`` is an error (exit 2, the reason on one
+  line); one lost mid-recording is waited for (the source reconnects), the gap
+  shows in ``frames.csv``.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ from camera.frames import StereoFrame
 from camera.recording import RecordingWriter
 from camera.source import FrameSource, open_source
 from mowerd.config import Config
-from mowerd.errors import CameraLostError, RecordingError
+from mowerd.errors import CameraError, CameraLostError, RecordingError
 
 log = logging.getLogger(__name__)
 
@@ -68,12 +70,15 @@ class Recorder:
         out: Path,
         frames: int | None = None,
         seconds: float | None = None,
+        first_frame_timeout_s: float | None = None,
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.source = source
         self.out = out
         self.max_frames = frames
         self.max_seconds = seconds
+        #: a live source with no first frame within this is not there (None = wait forever)
+        self.first_frame_timeout_s = first_frame_timeout_s
         self.clock = clock
         self.writer: RecordingWriter | None = None
         self.count = 0
@@ -122,8 +127,19 @@ class Recorder:
     def run(self) -> int:
         """Record; returns the number of frames written."""
         lost = False
+        started = self.clock()
+        last_problem = "no frame"
         try:
             while not self._stop.is_set():
+                if (
+                    self._first_t is None
+                    and self.first_frame_timeout_s is not None
+                    and self.clock() - started > self.first_frame_timeout_s
+                ):
+                    raise CameraError(
+                        f"no frame from the camera within {self.first_frame_timeout_s:g} s ({last_problem}); "
+                        f"nothing recorded"
+                    )
                 if self.max_frames is not None and self.count >= self.max_frames:
                     break
                 if self.max_seconds is not None and self.source.is_live and self._limit_reached(None):
@@ -134,6 +150,7 @@ class Recorder:
                     if not lost:
                         log.warning("%s; waiting for the camera", exc)
                     lost = True
+                    last_problem = str(exc)
                     continue
                 if frame is None:
                     if self.source.is_live:
@@ -173,7 +190,10 @@ def main(args: argparse.Namespace) -> int:
     refuse_non_empty(out)
     config = _config_for(args)
     source = open_source(config.camera.source, config)
-    recorder = Recorder(source, out, frames=args.frames, seconds=args.seconds)
+    recorder = Recorder(
+        source, out, frames=args.frames, seconds=args.seconds,
+        first_frame_timeout_s=config.camera.record_first_frame_timeout_s if source.is_live else None,
+    )
 
     def on_signal(signum: int, _frame: FrameType | None) -> None:
         log.info("%s: stopping the recording", signal.Signals(signum).name)

@@ -58,5 +58,5 @@ def test_run_without_a_camera_reports_camera_lost_and_keeps_running(tmp_path: Pa
     assert proc.returncode == 0, err
     assert took < 2.0
     assert "no OAK device found" in err
-    assert "Traceback" not in err
+    assert "Traceback" not in err and "terminate called" not in err
     assert listener.messages("STOPPING=1")

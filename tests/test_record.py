@@ -159,3 +159,20 @@ def test_record_from_the_oak_backend_keeps_the_device_calibration(tmp_path: Path
     c = replayed[0].calibration
     assert c.fx == pytest.approx(882.5 * 64 / 1280) and c.baseline_m == pytest.approx(0.075)
     assert (c.mount.height_m, c.mount.pitch_deg) == (0.3, 6.0)
+
+
+def test_record_without_a_camera_fails_cleanly_after_the_first_frame_timeout(tmp_path: Path) -> None:
+    out = tmp_path / "rec"
+    env = {**os.environ, "MOWERD_CAMERA_RECORD_FIRST_FRAME_TIMEOUT_S": "2"}
+    if env.get("MOWERD_DEVICE") == "1":
+        pytest.skip("an OAK is attached")
+    t0 = time.monotonic()
+    r = subprocess.run([MOWERD, "record", "--camera", "depthai", "--out", str(out), "--frames", "3"],
+                       capture_output=True, text=True, timeout=60, env=env)
+    assert r.returncode == 2, r.stderr
+    assert time.monotonic() - t0 < 15
+    errors = [line for line in r.stderr.splitlines() if line.startswith("mowerd record: error:")]
+    assert len(errors) == 1 and "no frame from the camera within 2 s" in errors[0]
+    assert "no OAK device found" in errors[0]
+    assert "terminate called" not in r.stderr and "Traceback" not in r.stderr
+    assert not out.exists()
