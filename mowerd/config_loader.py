@@ -257,7 +257,8 @@ def _apply_environ(
         if not name.startswith(ENV_PREFIX):
             continue
         rest = name[len(ENV_PREFIX) :].lower()
-        section = next((s for s in sections if rest.startswith(s + "_")), None)
+        # the longest matching section name wins (a "stop" and a later "stop_x" section stay apart)
+        section = max((s for s in sections if rest.startswith(s + "_")), key=len, default=None)
         if section is None:
             continue  # e.g. MOWERD_DEVICE (the test marker): not a configuration variable
         key = rest[len(section) + 1 :]
