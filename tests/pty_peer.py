@@ -23,9 +23,9 @@ def wait_until(predicate: Any, timeout_s: float = 3.0) -> bool:
 class Peer:
     """The far end of the cable: plain pyserial + the generated parser, collecting what arrives."""
 
-    def __init__(self, port: str) -> None:
+    def __init__(self, port: str, signing_key: bytes | None = None) -> None:
         self.ser = serial.Serial(port, 115200, timeout=0.05)
-        self.codec = Codec(1, 1)
+        self.codec = Codec(1, 1, signing_key)
         self.msgs: list = []
         #: monotonic arrival time of each message
         self.times: list[float] = []

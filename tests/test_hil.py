@@ -35,10 +35,11 @@ from mowerd.config import Config
 from mowerd.daemon import Daemon
 from mowerd.errors import CameraLostError
 from protocol import encode
+from protocol.codec import Codec
 
 
 @pytest.fixture(scope="module")
-def demo_recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[SceneTruth]]:
+def small_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[SceneTruth]]:
     path = tmp_path_factory.mktemp("hil") / "demo"
     return path, write_small_recording(path, "demo", frames=6)
 
@@ -110,9 +111,9 @@ def _env(**extra: str) -> dict[str, str]:
 
 
 def test_mowerd_run_on_a_recording_against_a_plain_pymavlink_parser(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, truths = demo_recording
+    recording, truths = small_demo
     peer = Peer(modem.port_a)
     t0 = time.monotonic()
     proc = subprocess.run(
@@ -159,9 +160,9 @@ def test_mowerd_run_on_a_recording_against_a_plain_pymavlink_parser(
 
 
 def test_stop_and_auto_resume_against_the_mock_controller(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.5)
     pedestrian_frames = range(12, 16)
     with MockController(modem.port_a) as ctl:
@@ -197,9 +198,9 @@ def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> 
 
 
 def test_stop_is_repeated_at_5_hz_until_acknowledged(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     cfg = _config(modem.port_b, recording)
     with MockController(modem.port_a, ignore_first_commands=3) as ctl:
         run = Running(Daemon(cfg, stop_override=lambda r: True))
@@ -214,9 +215,9 @@ def test_stop_is_repeated_at_5_hz_until_acknowledged(
 
 
 def test_unplugged_cable_is_reopened_and_a_fresh_status_goes_first(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     peer = Peer(modem.port_a)
     run = Running(Daemon(_config(modem.port_b, recording)))
     assert wait_until(lambda: peer.of_type("OBSTACLE_DISTANCE"), 5.0)
@@ -237,10 +238,36 @@ def test_unplugged_cable_is_reopened_and_a_fresh_status_goes_first(
     assert run.daemon.connection.stats.losses == 1  # type: ignore[union-attr]
 
 
+def test_signed_link_signs_everything_and_ignores_an_unsigned_ack(small_demo: tuple[Path, list[SceneTruth]],
+                                                                  modem: NullModem, tmp_path: Path) -> None:
+    recording, _ = small_demo
+    key = os.urandom(32)
+    (tmp_path / "mavlink.key").write_bytes(key)
+    cfg = _config(modem.port_b, recording)
+    cfg.link.signing_key_file = str(tmp_path / "mavlink.key")
+    peer = Peer(modem.port_a, signing_key=key)
+    run = Running(Daemon(cfg, stop_override=lambda r: True))
+    assert wait_until(lambda: peer.of_type("COMMAND_LONG"), 5.0)
+    assert all(m._signed for m in list(peer.msgs))
+    d = peer.codec.dialect
+    # a forged (unsigned) acknowledgement must not end the stop command's repetition
+    forger = Codec(1, 1)  # same ids, no key
+    peer.write(forger.pack(forger.mav.command_ack_encode(d.MAV_CMD_DO_SET_MODE, 0, 0, 0, 1, 196)))
+    n = len(peer.of_type("COMMAND_LONG"))
+    assert wait_until(lambda: len(peer.of_type("COMMAND_LONG")) >= n + 2, 2.0)
+    assert not run.daemon.commander.stop_acknowledged
+    # the signed one does
+    peer.write(peer.codec.pack(peer.codec.mav.command_ack_encode(d.MAV_CMD_DO_SET_MODE, 0, 0, 0, 1, 196)))
+    assert wait_until(lambda: run.daemon.commander.stop_acknowledged, 2.0)
+    assert run.daemon.codec.stats.bad_packets >= 1
+    assert run.stop() == 0
+    peer.close()
+
+
 def test_random_bytes_from_the_controller_are_counted_and_skipped(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     peer = Peer(modem.port_a)
     run = Running(Daemon(_config(modem.port_b, recording)))
     assert wait_until(lambda: run.daemon.connection.connected, 3.0)  # type: ignore[union-attr]
@@ -297,9 +324,9 @@ class FlakyCamera(FrameSource):
 
 
 def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.3)
     camera = FlakyCamera(recording, lost_after=6, lost_for_s=2.0, bad_frame=3)
     with MockController(modem.port_a) as ctl:
@@ -323,8 +350,8 @@ def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
     assert not any("FAIL-SAFE" in e for e in ctl.snapshot()["events"][1:])  # statuses never stopped flowing
 
 
-def test_late_frames_stop_the_mower(demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem) -> None:
-    recording, _ = demo_recording
+def test_late_frames_stop_the_mower(small_demo: tuple[Path, list[SceneTruth]], modem: NullModem) -> None:
+    recording, _ = small_demo
     cfg = _config(modem.port_b, recording)
     cfg.service.max_latency_ms = 1.0  # no frame is that fast
     with MockController(modem.port_a) as ctl:
@@ -340,9 +367,9 @@ def test_late_frames_stop_the_mower(demo_recording: tuple[Path, list[SceneTruth]
 
 
 def test_a_port_that_never_existed_one_line_and_the_daemon_keeps_perceiving(
-    demo_recording: tuple[Path, list[SceneTruth]], tmp_path: Path
+    small_demo: tuple[Path, list[SceneTruth]], tmp_path: Path
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     port = tmp_path / "serial" / "by-id" / "usb-never-there"
     proc = subprocess.Popen(
         [sys.executable, "-m", "mowerd", "run", "--camera", f"replay:{recording}", "--serial", str(port),
@@ -361,9 +388,9 @@ def test_a_port_that_never_existed_one_line_and_the_daemon_keeps_perceiving(
 
 
 def test_sigterm_sends_a_final_status_and_exits_0_then_the_controller_fail_safe_trips(
-    demo_recording: tuple[Path, list[SceneTruth]], modem: NullModem
+    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
-    recording, _ = demo_recording
+    recording, _ = small_demo
     with MockController(modem.port_a, perception_timeout_ms=500) as ctl:
         proc = subprocess.Popen(
             [sys.executable, "-m", "mowerd", "run", "--camera", f"replay:{recording}", "--serial", modem.port_b,
