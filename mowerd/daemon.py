@@ -58,6 +58,8 @@ _FPS_WINDOW_S = 2.0
 _READ_TIMEOUT_S = 0.5
 #: back-off between attempts to (re)open a camera that is missing
 _CAMERA_RETRY_S = 1.0
+#: garbage on the link is reported at most this often
+_LINK_REPORT_S = 10.0
 #: how long the final status may take to leave at shutdown (the exit must happen within 2 s)
 _FLUSH_S = 0.5
 
@@ -150,6 +152,8 @@ class Daemon:
         self._last_state_name = ""
         self._last_notify_status_t = 0.0
         self._received: dict[str, int] = {}
+        self._link_skipped = (0, 0, 0)
+        self._link_reported_at = -1e9
 
     # ------------------------------------------------------------------ state
 
@@ -240,7 +244,18 @@ class Daemon:
                 self._send_status(status)
                 next_status = max(next_status + status_period, now)
             self._report_state(status)
+            self._report_link(now)
             self._stopping.wait(_TICK_S)
+
+    def _report_link(self, now: float) -> None:
+        """One warning (at most every ``_LINK_REPORT_S``) when the controller's stream has garbage in it."""
+        stats = self.codec.stats
+        skipped = (stats.garbage_bytes, stats.bad_packets, stats.unknown_messages)
+        if skipped != self._link_skipped and now - self._link_reported_at >= _LINK_REPORT_S:
+            self._link_skipped = skipped
+            self._link_reported_at = now
+            log.warning("link: skipped %d garbage bytes, %d bad packets (CRC/signature), %d unknown messages so far",
+                        *skipped)
 
     def _report_state(self, status: encode.PerceptionStatus) -> None:
         name = status.state_name + (" stop" if status.stop else "")
@@ -390,6 +405,12 @@ class Daemon:
                 self.connection.close(flush_timeout_s=_FLUSH_S)
             if self.source is not None:
                 self.source.close()
+            if self.connection is not None:
+                ls, ps = self.connection.stats, self.codec.stats
+                log.info("link: %d messages sent (%d bytes), %d telemetry dropped, %d reconnects; received %d "
+                         "messages, skipped %d garbage bytes, %d bad packets, %d unknown", ls.sent_messages,
+                         ls.sent_bytes, self.connection.queue.dropped_telemetry, max(ls.connects - 1, 0),
+                         ps.messages, ps.garbage_bytes, ps.bad_packets, ps.unknown_messages)
             log.info("stopped after %d frames (%d errors)", self.frames, self.errors)
         return 0
 
