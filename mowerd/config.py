@@ -271,6 +271,38 @@ class LinkConfig:
     #: + DISTANCE_SENSOR + status use ~70 % of 115200 baud (bench/link.py), 30 would need 170 %
     max_obstacle_messages: int = 10
 
+    def __post_init__(self) -> None:
+        if self.baud <= 0:
+            raise ValueError(f"baud: must be positive, got {self.baud}")
+        for name in ("system_id", "target_system"):
+            if not 1 <= getattr(self, name) <= 255:
+                raise ValueError(f"{name}: a MAVLink system id is 1..255, got {getattr(self, name)}")
+        for name in ("component_id", "target_component"):
+            if not 0 <= getattr(self, name) <= 255:
+                raise ValueError(f"{name}: a MAVLink component id is 0..255, got {getattr(self, name)}")
+        if not 0 <= self.min_distance_cm < self.max_distance_cm < 65535:
+            raise ValueError(
+                f"min_distance_cm/max_distance_cm: need 0 <= min < max < 65535, got {self.min_distance_cm}/"
+                f"{self.max_distance_cm}"
+            )
+        if self.status_rate_hz < 2.0:
+            raise ValueError(f"status_rate_hz: the controller needs the status at 2 Hz or more, got {self.status_rate_hz}")
+        if self.heartbeat_rate_hz <= 0:
+            raise ValueError(f"heartbeat_rate_hz: must be positive, got {self.heartbeat_rate_hz}")
+        if self.telemetry_queue_messages < 1:
+            raise ValueError(f"telemetry_queue_messages: must be at least 1, got {self.telemetry_queue_messages}")
+        if self.write_timeout_s <= 0 or self.paced_backlog_ms < 0:
+            raise ValueError("write_timeout_s must be positive and paced_backlog_ms not negative")
+        if not 0 < self.reconnect_initial_backoff_s <= self.reconnect_max_backoff_s:
+            raise ValueError(
+                f"reconnect_initial_backoff_s/reconnect_max_backoff_s: need 0 < initial <= max, got "
+                f"{self.reconnect_initial_backoff_s}/{self.reconnect_max_backoff_s}"
+            )
+        if not 0.0 <= self.sector_min_valid_fraction <= 1.0:
+            raise ValueError(f"sector_min_valid_fraction: must be 0..1, got {self.sector_min_valid_fraction}")
+        if not 0 <= self.max_obstacle_messages <= 255:
+            raise ValueError(f"max_obstacle_messages: must be 0..255, got {self.max_obstacle_messages}")
+
 
 @dataclass
 class ServiceConfig:
