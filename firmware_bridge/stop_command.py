@@ -58,6 +58,8 @@ class StopCommander:
     ) -> None:
         if stop.stop_command not in ("mode", "pause"):
             raise ConfigError(f'stop.stop_command: "{stop.stop_command}" is not "mode" or "pause"')
+        if stop.command_retry_hz <= 0:
+            raise ConfigError(f"stop.command_retry_hz: must be positive, got {stop.command_retry_hz}")
         self.mav = mav
         self.send = send
         self.stop_cfg = stop

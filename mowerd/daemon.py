@@ -43,7 +43,7 @@ from firmware_bridge.connection import Connection
 from firmware_bridge.link import Link, open_link
 from firmware_bridge.stop_command import StopCommander
 from mowerd.config import Config
-from mowerd.errors import CameraError, CameraLostError, ConfigError
+from mowerd.errors import CameraError, CameraLostError
 from perception.result import FrameResult
 from protocol import encode
 from protocol.codec import Codec, load_signing_key
@@ -448,8 +448,6 @@ def main(args: argparse.Namespace) -> int:
 
     config = load_config(getattr(args, "config", None), overrides_from_args(args))
     apply_log_level(config)  # service.log_level from the file or MOWERD_SERVICE_LOG_LEVEL, or --log-level
-    if config.link.status_rate_hz < 2.0:
-        raise ConfigError(f"link.status_rate_hz: {config.link.status_rate_hz} is below the required 2 Hz")
     spec = _source_spec(config.camera.source, bool(args.loop), args.fps)
     try:
         from mowerd.sdnotify import Notifier

@@ -206,3 +206,17 @@ def test_pyserial_socket_url_carries_mavlink_both_ways() -> None:
     server.close()
     assert [m.get_type() for m in received] == ["MOWER_PERCEPTION_STATUS"] and received[0].frames == 5
     assert got[0].get_type() == "HEARTBEAT"
+
+
+def test_link_config_rejects_values_the_controller_cannot_live_with(tmp_path: Path) -> None:
+    from mowerd.config import LinkConfig
+    from mowerd.config_loader import load_config
+
+    for bad in ({"status_rate_hz": 1.0}, {"system_id": 0}, {"max_distance_cm": 10}, {"telemetry_queue_messages": 0},
+                {"reconnect_initial_backoff_s": 2.0}, {"max_obstacle_messages": 300}):
+        with pytest.raises(ValueError):
+            LinkConfig(**bad)  # type: ignore[arg-type]
+    toml = tmp_path / "mowerd.toml"
+    toml.write_text("[link]\nstatus_rate_hz = 1.0\n")
+    with pytest.raises(ConfigError, match=r"mowerd.toml.*\[link\] status_rate_hz.*2 Hz"):
+        load_config(str(toml), environ={})
