@@ -25,6 +25,7 @@ import numpy as np
 import pytest
 from hil_recording import write_small_recording
 from pty_peer import Peer, wait_until
+from pymavlink.dialects.v20 import common as std_common
 
 from camera.frames import SceneTruth, StereoFrame
 from camera.replay import ReplaySource
@@ -154,6 +155,15 @@ def test_mowerd_run_on_a_recording_against_a_plain_pymavlink_parser(
     # far to the left, past the wall, nothing is there
     assert od.distances[0] in (od.max_distance + 1, encode.UINT16_MAX)
     assert peer.codec.stats.garbage_bytes == 0 and peer.codec.stats.bad_packets == 0
+    # a controller that knows only pymavlink's own common.xml decodes the standard messages identically
+    # and sees ours as unknown ids, without losing sync
+    std = std_common.MAVLink(None)
+    std.robust_parsing = True
+    foreign = std.parse_buffer(bytes(peer.raw)) or []
+    kinds = [m.get_type() for m in foreign]
+    assert kinds.count("OBSTACLE_DISTANCE") == 6 and kinds.count("HEARTBEAT") == len(heartbeats)
+    assert kinds.count("UNKNOWN_44000") == len(obstacles) and kinds.count("UNKNOWN_44001") == len(statuses)
+    assert [m.distances for m in foreign if m.get_type() == "OBSTACLE_DISTANCE"] == [m.distances for m in sectors]
 
 
 # ------------------------------------------------------------------ in-process daemon against the mock controller
