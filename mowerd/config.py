@@ -68,6 +68,9 @@ class DepthConfig:
     max_range_m: float = 12.0
     #: SGBM matching: "sgbm" (5 directions), "3way" (faster, same quality on grass) or "hh" (8 directions, slow)
     sgbm_mode: str = "sgbm"
+    #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
+    #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)
+    pad_left: bool = True
     #: SGBM matching window; 5 px matches grass texture reliably and blurs object edges by only ~2 px
     block_size_px: int = 5
     #: SGBM smoothness penalties per pixel of the window (P = k * channels * block^2; 8 and 32 are OpenCV's advice)
@@ -86,15 +89,16 @@ class DepthConfig:
     #: grass 8-15, cardboard 2-4 (less when far), smooth plastic 2-3; 2.5 (about twice the noise floor)
     #: keeps SGBM from spreading a face into weakly textured surroundings (measured: bench/accuracy.py)
     min_texture: float = 2.5
-    #: refine each obstacle's disparity by direct photometric alignment of its face (plane model
-    #: d = a u + b v + c, Gauss-Newton); removes SGBM's pixel-locking bias (see bench/accuracy.py)
+    #: refine each obstacle's disparity by direct photometric alignment of its face (a linear disparity
+    #: model, Gauss-Newton); removes SGBM's pixel-locking bias, up to 0.2-0.3 px (see tests/test_depth.py)
     refine_faces: bool = True
     #: the face's disparity model: "upright" (a vertical face of any yaw, 2 parameters: obstacles on a
     #: lawn stand up, and the model cannot tilt to absorb the ground at their foot) or "plane" (free, 3)
     face_model: str = "upright"
     #: Gauss-Newton iterations of the face refinement (it converges in 3-5)
     refine_iterations: int = 8
-    #: the face refinement blurs both images with this Gaussian sigma (px) to widen its convergence basin
+    #: the face refinement blurs both images with this Gaussian sigma (px) to widen its convergence basin;
+    #: 0.5 px keeps SGBM's start (within ~0.3 px) inside it and costs the least accuracy (bench/accuracy.py)
     refine_blur_px: float = 0.5
 
 

@@ -103,9 +103,24 @@ class StereoDepth:
         return m
 
     def raw_disparity(self, left_gray: np.ndarray, right_gray: np.ndarray) -> np.ndarray:
-        """SGBM alone: float32 disparity in pixels, negative where SGBM found no match."""
-        d16 = self.matcher().compute(left_gray, right_gray)
-        return d16.astype(np.float32) * np.float32(1.0 / 16.0)
+        """SGBM alone: float32 disparity in pixels, negative where SGBM found no match.
+
+        With ``depth.pad_left`` both images get ``num_disparities`` black columns on the left first:
+        OpenCV leaves the leftmost ``num_disparities`` columns (80 px, 12 % of the view at 640x400)
+        without any disparity, although everything there farther than ``fx B / x`` is visible in
+        both views; the black band cannot match textured pixels, so nearer points stay unknown.
+        """
+        if not self.config.pad_left:
+            d16 = self.matcher().compute(left_gray, right_gray)
+            return d16.astype(np.float32) * np.float32(1.0 / 16.0)
+        pad = self.num_disparities
+        lp = cv2.copyMakeBorder(left_gray, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
+        rp = cv2.copyMakeBorder(right_gray, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
+        disp = self.matcher().compute(lp, rp)[:, pad:].astype(np.float32) * np.float32(1.0 / 16.0)
+        # a match whose window reaches into the black band is no match
+        cols = np.arange(disp.shape[1], dtype=np.float32)[None, :]
+        disp[cols - disp < self.config.block_size_px // 2 + 1] = -1.0
+        return disp
 
     def compute(self, left_gray: np.ndarray, right_gray: np.ndarray) -> DepthMap:
         if left_gray.shape != right_gray.shape:
@@ -122,6 +137,12 @@ class StereoDepth:
         z[~np.isfinite(z)] = 0.0
         z[(z < self.config.min_range_m * 0.5) | (z > self.config.max_range_m)] = 0.0
         return DepthMap(disparity_from_depth(z, self.calib.fx, self.calib.baseline_m), z)
+
+
+#: the face refinement scans the disparity offset over +-this range before Gauss-Newton (SGBM's
+#: start is within ~0.3 px; a texture period, e.g. a brick's, is longer than 2 x this)
+_SCAN_RANGE_PX = 0.6
+_SCAN_STEP_PX = 0.1
 
 
 class PlaneModel:
@@ -146,17 +167,22 @@ class UprightModel:
     the background smeared into its top, which on a small far face is worth a tenth of a pixel.
     """
 
-    def __init__(self, calib: Calibration, forward: np.ndarray, right: np.ndarray) -> None:
+    def __init__(self, calib: Calibration, forward: np.ndarray, right: np.ndarray, yaw: bool = True) -> None:
         self.calib = calib
         self.forward = np.asarray(forward, dtype=np.float64)
         self.right = np.asarray(right, dtype=np.float64)
+        #: False: the face looks straight back at the mower (1 parameter, beta = 0)
+        self.yaw = yaw
 
     def basis(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         c = self.calib
         rx = (np.asarray(u, dtype=np.float64) - c.cx) / c.fx
         ry = (np.asarray(v, dtype=np.float64) - c.cy) / c.fy
         f, r = self.forward, self.right
-        return np.stack([f[0] * rx + f[1] * ry + f[2], r[0] * rx + r[1] * ry + r[2]], axis=-1)
+        cols = [f[0] * rx + f[1] * ry + f[2]]
+        if self.yaw:
+            cols.append(r[0] * rx + r[1] * ry + r[2])
+        return np.stack(cols, axis=-1)
 
 
 DisparityModel = PlaneModel | UprightModel
@@ -256,18 +282,33 @@ def refine_face_disparity(
     lval = lpatch[(v - ry0).astype(np.intp), (u - lx0).astype(np.intp)]
     rgrad = cv2.Sobel(rpatch, cv2.CV_32F, 1, 0, ksize=1) * np.float32(0.5)
     mapy = (v - ry0).astype(np.float32).reshape(1, -1)
-    rms = float("inf")
-    weights = np.ones(u.size)
-    for _ in range(max(1, config.refine_iterations)):
-        disp = basis @ params[:k]
+    def residual(par: np.ndarray, with_gradient: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        disp = basis @ par[:k]
         mapx = (u - disp - rx0).astype(np.float32).reshape(1, -1)
         inside = (mapx[0] >= 0) & (mapx[0] <= rpatch.shape[1] - 1)
         rv = cv2.remap(rpatch, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64)
-        gv = cv2.remap(rgrad, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64)
-        r = lval - rv - params[k]
+        gv = cv2.remap(rgrad, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64) if with_gradient else None
+        return lval - rv - par[k], inside, gv
+
+    def robust_cost(r: np.ndarray) -> float:
+        return float(np.mean(np.abs(r - np.median(r))))  # the brightness offset does not matter here
+
+    # coarse search of the disparity offset first: on a sharp or repetitive texture (brick) a start
+    # 0.3 px off (SGBM's locking) can be outside Gauss-Newton's basin
+    to_offset = np.append(centre / float(centre @ centre), 0.0)  # moves the centre's disparity by 1 px
+    shifts = np.arange(-_SCAN_RANGE_PX, _SCAN_RANGE_PX + 1e-9, _SCAN_STEP_PX)
+    costs = [robust_cost(residual(params + sh * to_offset, False)[0]) for sh in shifts]
+    params += float(shifts[int(np.argmin(costs))]) * to_offset
+    cost = float(min(costs))
+    rms = float("inf")
+    weights = np.ones(u.size)
+    for _ in range(max(1, config.refine_iterations)):
+        r, inside, gv = residual(params, True)
+        assert gv is not None
         scale = 1.4826 * float(np.median(np.abs(r[inside]))) + 1e-3 if inside.any() else 1.0
         t = r / (4.685 * scale)
         weights = np.where(inside & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
+        rms = float(np.sqrt(np.sum(weights * r * r) / max(1.0, float(weights.sum()))))
         # d r / d disp = +R_x(u - disp); d r / d beta = -1
         jac = np.concatenate([gv[:, None] * basis, -np.ones((u.size, 1))], axis=1)
         jw = jac * weights[:, None]
@@ -275,11 +316,18 @@ def refine_face_disparity(
             step = np.linalg.solve(jac.T @ jw + np.eye(k + 1) * 1e-6, -(jw.T @ r))
         except np.linalg.LinAlgError:
             return None
+        # accept only steps that lower the robust cost (halving up to 4 times): sharp textures
+        # make the linearization poor far from the minimum
+        for _halving in range(5):
+            trial = params + step
+            trial_cost = robust_cost(residual(trial, False)[0])
+            if trial_cost <= cost:
+                break
+            step = step * 0.5
+        else:
+            break
         moved = float(centre @ step[:k])
-        if abs(moved) > 2.0:  # a jump of more than 2 px means the model lost the face
-            return None
-        params += step
-        rms = float(np.sqrt(np.sum(weights * r * r) / max(1.0, float(weights.sum()))))
+        params, cost = trial, trial_cost
         if abs(moved) < 1e-3:
             break
     n_in = int((weights > 0).sum())

@@ -33,8 +33,14 @@ _SILHOUETTE_MARGIN_PX = 4
 #: a pixel belongs to the face only if the face explains it better than the background by this many
 #: grey levels (3x3 mean absolute error; sensor noise alone gives 2.3 +- 0.35): ties go to the background
 _SILHOUETTE_MARGIN_GREY = 1.0
+#: a depth split keeps both parts only if each holds this share of the component's pixels
+_SPLIT_MIN_SHARE = 0.1
+#: the yawed face model must lower the photometric RMS by this fraction to be preferred
+_YAW_GAIN = 0.03
+#: the silhouette is used only if each test gives the face this share of the component's pixels
+_SILHOUETTE_MIN_SHARE = 0.5
 #: the silhouette's 3x3 error window fattens it by about its radius against a textureless background
-_SILHOUETTE_FAT_PX = 1
+_SILHOUETTE_FAT_PX = 2
 
 
 @dataclass
@@ -177,7 +183,9 @@ def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio
         return [sub]
     thr = float(np.exp(edges[k + 1]))
     near, far = ok & (disp >= thr), ok & (disp < thr)
-    if near.sum() < min_pixels or far.sum() < min_pixels:
+    # both must be substantial: a ragged strip of smeared disparities along an edge is no object
+    least = max(min_pixels, int(_SPLIT_MIN_SHARE * vals.size))
+    if near.sum() < least or far.sum() < least:
         return [sub]
     if float(np.median(disp[near])) < (1.0 + min_ratio) * float(np.median(disp[far])):
         return [sub]
@@ -270,12 +278,8 @@ class ObstacleExtractor:
         plane_d: np.ndarray | None = None
         silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
-            fwd_axis, right_axis = plane.axes()
-            model = UprightModel(self.calib, fwd_axis, right_axis) if self.depth_config.face_model == "upright" else None
-            fit = refine_face_disparity(
-                left_gray, right_gray, (ix + x).astype(np.float64), (iy + y).astype(np.float64),
-                d_start.astype(np.float64), self.depth_config, model,
-            )
+            fit = self._fit_face(left_gray, right_gray, plane, (ix + x).astype(np.float64),
+                                 (iy + y).astype(np.float64), d_start.astype(np.float64))
             if fit is not None:
                 plane_d = fit.disparity(u, v)
                 silhouette = self._silhouette(left_gray, right_gray, fit, plane, hull > 0, box)
@@ -295,6 +299,30 @@ class ObstacleExtractor:
         fwd, right, hh = plane.ground_coordinates(pts)
         return Measured(fwd, right, hh, refined, on_face, silhouette)
 
+    def _fit_face(
+        self, left_gray: np.ndarray, right_gray: np.ndarray, plane: GroundPlane,
+        u: np.ndarray, v: np.ndarray, d_start: np.ndarray,
+    ) -> FaceFit | None:
+        """The face's disparity model; for "upright", the yawed model only when the data ask for it.
+
+        A small far face hardly constrains its yaw, and a noisy yaw tilts the nearest point by
+        decimetres; the straight-on model is kept unless the yawed one explains the face's pixels
+        clearly better (``_YAW_GAIN``, relative photometric RMS).
+        """
+        cfg = self.depth_config
+        if cfg.face_model != "upright":
+            return refine_face_disparity(left_gray, right_gray, u, v, d_start, cfg)
+        fwd_axis, right_axis = plane.axes()
+        straight = refine_face_disparity(
+            left_gray, right_gray, u, v, d_start, cfg, UprightModel(self.calib, fwd_axis, right_axis, yaw=False)
+        )
+        yawed = refine_face_disparity(
+            left_gray, right_gray, u, v, d_start, cfg, UprightModel(self.calib, fwd_axis, right_axis, yaw=True)
+        )
+        if straight is None or (yawed is not None and yawed.rms < (1.0 - _YAW_GAIN) * straight.rms):
+            return yawed
+        return straight
+
     def _silhouette_masks(
         self,
         left_gray: np.ndarray,
@@ -309,8 +337,8 @@ class ObstacleExtractor:
         m = _SILHOUETTE_MARGIN_PX
         hh_img, ww_img = left_gray.shape
         x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
-        floor = self.calib.fx * self.calib.baseline_m / self.depth_config.max_range_m
-        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, plane, self.calib, (x0, y0, x1, y1), floor)
+        # above the horizon the background is sky, infinitely far: disparity 0
+        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, plane, self.calib, (x0, y0, x1, y1), 0.0)
         comp = np.zeros(sil_l.shape, dtype=np.uint8)
         comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
         grown = comp > 0  # SGBM fattens outwards: the true face lies within the component
@@ -329,7 +357,8 @@ class ObstacleExtractor:
         out = []
         for sil in (sil_l, sil_r):
             sy, sx = np.nonzero(sil)
-            if sx.size < self.config.min_pixels:
+            # too weak a texture (or too small a disparity step) to tell the face from its background
+            if sx.size < max(self.config.min_pixels, _SILHOUETTE_MIN_SHARE * float(sub.sum())):
                 return None
             su, sv = (sx + x0).astype(np.float64), (sy + y0).astype(np.float64)
             sd = fit.disparity(su, sv)
