@@ -243,8 +243,11 @@ class Daemon:
             if now >= next_status:
                 self._send_status(status)
                 next_status = max(next_status + status_period, now)
-            self._report_state(status)
-            self._report_link(now)
+            try:
+                self._report_state(status)
+                self._report_link(now)
+            except Exception:  # a reporting hook must never silence the status and the stop command
+                log.exception("state report failed")
             self._stopping.wait(_TICK_S)
 
     def _report_link(self, now: float) -> None:
@@ -304,7 +307,9 @@ class Daemon:
                 self._camera_lost = False
                 self._frame_reasons = encode.REASON_ERROR
                 self._frame_degraded = True
-            log.error("frame %d failed to process: %s", frame.index, exc, exc_info=log.isEnabledFor(logging.DEBUG))
+            # the first failure with its traceback (to diagnose), later ones in one line each
+            log.error("frame %d failed to process: %s", frame.index, exc,
+                      exc_info=self.errors == 1 or log.isEnabledFor(logging.DEBUG))
             return None
         latency = result.latency_ms if result.latency_ms > 0 else (time.monotonic() - started) * 1000.0
         result.latency_ms = latency
