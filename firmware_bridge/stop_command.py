@@ -14,6 +14,13 @@ way until acknowledged.  Without ``auto_resume`` the controller stays in HOLD
 until its operator resumes it; a later stop request is sent again.
 
 A new stop request always wins over a resume in flight.
+
+The stop request is the OR of every reason (pedestrian, unsure, late, camera
+lost, failed frame), and ``resume_after_s`` is counted here from the moment the
+whole request clears.  The pedestrian reason arrives already held for
+``resume_after_s`` by the stop decision (``perception/stop_decision.py``), so
+after a pedestrian the resume comes about twice ``resume_after_s`` after the
+last sighting: deliberately conservative, one timer for all reasons.
 """
 
 from __future__ import annotations
