@@ -224,6 +224,18 @@ def test_stop_is_repeated_at_5_hz_until_acknowledged(
     assert run.daemon.commander.stop_acknowledged
 
 
+def test_pause_variant_pauses_the_controller(small_demo: tuple[Path, list[SceneTruth]], modem: NullModem) -> None:
+    recording, _ = small_demo
+    cfg = _config(modem.port_b, recording, stop_command="pause")
+    with MockController(modem.port_a) as ctl:
+        run = Running(Daemon(cfg, stop_override=lambda r: True))
+        assert ctl.wait_for(lambda s: s.paused, 5.0)
+        assert wait_until(lambda: run.daemon.commander.stop_acknowledged, 2.0)
+        assert run.stop() == 0
+    assert {c for _, c in ctl.state.commands} == {ctl.codec.dialect.MAV_CMD_DO_PAUSE_CONTINUE}
+    assert ctl.state.mode == MODE_AUTO  # paused, not switched to HOLD
+
+
 def test_unplugged_cable_is_reopened_and_a_fresh_status_goes_first(
     small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
