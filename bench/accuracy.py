@@ -39,6 +39,8 @@ TARGET_DISTANCE_ERROR_PCT = {1.342: 0.9, 5.138: 1.9, 10.556: 2.3}
 TARGET_SIZE_ERROR_M = 0.03
 
 BENCH_MOUNT = Mount(height_m=0.35, pitch_deg=8.0)
+#: the OAK-D's full mono resolution (fx 882 px): twice the disparity, four times the pixels
+HIRES_SIZE = (1280, 800)
 
 
 @dataclass
@@ -66,21 +68,26 @@ def match(obstacles: Sequence[Obstacle], truth: TruthObstacle) -> Obstacle | Non
     return best
 
 
-def _process(perception: Perception, scene: Scene, calib_mount: Mount, seed: int) -> tuple[StereoFrame, list[Obstacle]]:
-    calib = oakd_calibration(mount=calib_mount)
+def _process(
+    perception: Perception, scene: Scene, calib_mount: Mount, seed: int, size: tuple[int, int] = (640, 400)
+) -> tuple[StereoFrame, list[Obstacle]]:
+    calib = oakd_calibration(size[0], size[1], mount=calib_mount)
     frame = render(replace(scene, seed=seed), calib)
     return frame, perception.process(frame).obstacles
 
 
-def box_table(config: Config, distances: Iterable[float], laterals: Sequence[float], textures: Sequence[str]) -> list[Row]:
-    perception = Perception(config, oakd_calibration(mount=BENCH_MOUNT))
+def box_table(
+    config: Config, distances: Iterable[float], laterals: Sequence[float], textures: Sequence[str],
+    size: tuple[int, int] = (640, 400),
+) -> list[Row]:
+    perception = Perception(config, oakd_calibration(size[0], size[1], mount=BENCH_MOUNT))
     rows = []
     for i, dist in enumerate(distances):
         row = Row(dist, [], [], [], 0)
         for j, lateral in enumerate(laterals):
             for k, tex in enumerate(textures):
                 box = Box.at_distance(dist, lateral, PAPER_BOX_M[0], BOX_DEPTH_M, PAPER_BOX_M[1], texture=tex)
-                frame, obstacles = _process(perception, Scene((box,)), BENCH_MOUNT, 1000 * i + 10 * j + k)
+                frame, obstacles = _process(perception, Scene((box,)), BENCH_MOUNT, 1000 * i + 10 * j + k, size)
                 assert frame.truth is not None
                 truth = frame.truth.obstacles[0]
                 ob = match(obstacles, truth)
@@ -100,8 +107,9 @@ def _fmt(values: list[float], scale: float = 1.0, digits: int = 2) -> tuple[str,
     return f"{statistics.median(values) * scale:.{digits}f}", f"{max(values) * scale:.{digits}f}"
 
 
-def print_box_table(rows: list[Row], variations: int) -> None:
-    print(f"\nTable I/III: the paper's box 58.9 x 55.8 cm at 640x400, fx 441 px, B 7.5 cm; "
+def print_box_table(rows: list[Row], variations: int, size: tuple[int, int] = (640, 400)) -> None:
+    fx = oakd_calibration(size[0], size[1]).fx
+    print(f"\nTable I/III: the paper's box 58.9 x 55.8 cm at {size[0]}x{size[1]}, fx {fx:.0f} px, B 7.5 cm; "
           f"{variations} variations per distance (lateral offsets x textures)")
     print(f"{'dist m':>7} | {'paper %':>7} {'target %':>8} | {'dist err % med':>14} {'max':>6} | "
           f"{'width err cm med':>16} {'max':>5} | {'height err cm med':>17} {'max':>5} | missed")
@@ -198,6 +206,10 @@ def run(quick: bool = False, config: Config | None = None) -> int:
         frames = 2
     rows = box_table(config, distances, laterals, textures)
     print_box_table(rows, len(laterals) * len(textures))
+    if not quick:  # the optional 1280x800 mode, for the far half where 640x400 runs out of pixels
+        far = [d for d in distances if d > 7.0]
+        hires = box_table(config, far, laterals, textures, HIRES_SIZE)
+        print_box_table(hires, len(laterals) * len(textures), HIRES_SIZE)
     recall_table(config, recall_d, mounts)
     false_obstacle_table(config, mounts, frames)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
