@@ -25,6 +25,8 @@ _CHUNK = 4096
 _PACED_CHUNK = 32
 #: how long the cable waits for a side that does not read before it drops bytes
 _STALL_S = 1.0
+#: a paced line idle for longer than this restarts its schedule
+_IDLE_S = 0.1
 
 
 class _Side:
@@ -132,10 +134,11 @@ class NullModem:
                     except (BlockingIOError, OSError):
                         continue
                     if self._bytes_per_s is not None:
-                        # the bytes' time on the wire, on an absolute schedule (a UART's clock does not
-                        # slow down with the bridge's own overhead)
+                        # the bytes' time on the wire, on an absolute schedule: a UART's clock does not
+                        # slow down when this thread is late (it catches up), only an idle line restarts it
                         now = time.monotonic()
-                        due = max(now, self._wire_free[name]) + len(data) / self._bytes_per_s
+                        start = self._wire_free[name] if self._wire_free[name] > now - _IDLE_S else now
+                        due = start + len(data) / self._bytes_per_s
                         self._wire_free[name] = due
                         if due > now:
                             time.sleep(due - now)
