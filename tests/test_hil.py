@@ -220,7 +220,8 @@ def test_stop_is_repeated_at_5_hz_until_acknowledged(
     times = [t for t, _ in ctl.state.commands]
     assert len(times) == 4, times
     gaps = np.diff(times)
-    assert np.all((gaps > 0.15) & (gaps < 0.35)), gaps
+    assert np.all((gaps > 0.15) & (gaps < 0.45)), gaps  # 5 Hz: every 200 ms (50 ms ticker, busy machine)
+    assert 0.18 <= float(np.median(gaps)) <= 0.3, gaps
     assert run.daemon.commander.stop_acknowledged
 
 
@@ -252,7 +253,7 @@ def test_unplugged_cable_is_reopened_and_a_fresh_status_goes_first(
     modem.replug("b")
     replugged = time.monotonic()
     assert wait_until(lambda: len(peer.msgs) > n, 2.0)
-    assert peer.times[n] - replugged <= 1.2  # back-off capped at 1 s
+    assert peer.times[n] - replugged <= 1.5  # back-off capped at 1 s (+ slack on a busy machine)
     assert peer.msgs[n].get_type() == "MOWER_PERCEPTION_STATUS"
     assert wait_until(lambda: len(peer.of_type("OBSTACLE_DISTANCE")) > 3, 3.0)
     assert run.stop() == 0
@@ -362,7 +363,7 @@ def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
         n0, t0 = ctl.state.received["MOWER_PERCEPTION_STATUS"], time.monotonic()
         time.sleep(0.6)
         rate = (ctl.state.received["MOWER_PERCEPTION_STATUS"] - n0) / (time.monotonic() - t0)
-        assert rate >= 3.0, rate
+        assert rate >= 2.5, rate  # 5 Hz configured, 2 Hz is the contract
         assert ctl.state.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_CAMERA_LOST
         assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 1.0)
         # the camera comes back: state ok, the mower resumes

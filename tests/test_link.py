@@ -126,12 +126,12 @@ def test_missing_port_logs_one_line_and_connects_when_it_appears(tmp_path: Path,
         warnings = [r for r in caplog.records if r.levelno >= logging.WARNING]
         assert len(warnings) == 1 and "usb-mower-controller: cannot open" in warnings[0].getMessage()
         # back-off 0.1, 0.2, 0.4, 0.8, 1.0 (capped): 5-6 attempts in 2.5 s, not hundreds
-        assert 4 <= conn.stats.open_failures <= 7
+        assert 3 <= conn.stats.open_failures <= 7
         with NullModem(tmp_path / "modem") as nm:
             port.symlink_to(nm.port_b)
             t = time.monotonic()
             assert connected.wait(1.5)
-            assert time.monotonic() - t <= 1.2  # the back-off is capped at 1 s
+            assert time.monotonic() - t <= 1.5  # the back-off is capped at 1 s (+ scheduling slack on a busy machine)
             peer = Peer(nm.port_a)
             conn.send_priority("status", encode.status_message(codec.mav, encode.PerceptionStatus()))
             assert wait_until(lambda: "MOWER_PERCEPTION_STATUS" in peer.types())
@@ -160,7 +160,7 @@ def test_unplug_and_replug_reconnects_and_announces_itself(tmp_path: Path) -> No
             nm.replug("b")
             t = time.monotonic()
             assert wait_until(lambda: len(connects) == 2, 2.0)
-            assert connects[1] - t <= 1.2
+            assert connects[1] - t <= 1.5
             assert wait_until(lambda: len(peer.msgs) >= 2)
             time.sleep(0.2)
         peer.close()

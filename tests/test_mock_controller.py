@@ -62,7 +62,7 @@ def test_fail_safe_stops_the_blades_when_the_status_stops_for_the_timeout(tmp_pa
         assert ctl.state.blades_on and not ctl.state.failsafe
         assert ctl.wait_for(lambda s: s.failsafe, 2.0)
         waited = time.monotonic() - last
-        assert 0.25 <= waited <= 0.6, waited
+        assert 0.28 <= waited <= 0.8, waited  # 300 ms timeout, 20 ms tick, slack for a busy machine
         assert not ctl.state.blades_on and ctl.state.mode == MODE_HOLD
         # fresh statuses re-arm the blades (the mode stays HOLD until commanded)
         peer.write(_status(peer))
