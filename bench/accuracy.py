@@ -13,6 +13,7 @@
 from __future__ import annotations
 
 import argparse
+import copy
 import logging
 import statistics
 import time
@@ -107,10 +108,10 @@ def _fmt(values: list[float], scale: float = 1.0, digits: int = 2) -> tuple[str,
     return f"{statistics.median(values) * scale:.{digits}f}", f"{max(values) * scale:.{digits}f}"
 
 
-def print_box_table(rows: list[Row], variations: int, size: tuple[int, int] = (640, 400)) -> None:
+def print_box_table(rows: list[Row], variations: int, size: tuple[int, int] = (640, 400), note: str = "") -> None:
     fx = oakd_calibration(size[0], size[1]).fx
     print(f"\nTable I/III: the paper's box 58.9 x 55.8 cm at {size[0]}x{size[1]}, fx {fx:.0f} px, B 7.5 cm; "
-          f"{variations} variations per distance (lateral offsets x textures)")
+          f"{variations} variations per distance (lateral offsets x textures){'; ' + note if note else ''}")
     print(f"{'dist m':>7} | {'paper %':>7} {'target %':>8} | {'dist err % med':>14} {'max':>6} | "
           f"{'width err cm med':>16} {'max':>5} | {'height err cm med':>17} {'max':>5} | missed")
     for r in rows:
@@ -210,6 +211,11 @@ def run(quick: bool = False, config: Config | None = None) -> int:
         far = [d for d in distances if d > 7.0]
         hires = box_table(config, far, laterals, textures, HIRES_SIZE)
         print_box_table(hires, len(laterals) * len(textures), HIRES_SIZE)
+        # ... and with SGBM on the half-size pair (the cost of 640x400), the faces refined at 1280x800
+        hybrid = copy.deepcopy(config)
+        hybrid.depth.sgbm_downscale = 2
+        rows = box_table(hybrid, far, laterals, textures, HIRES_SIZE)
+        print_box_table(rows, len(laterals) * len(textures), HIRES_SIZE, "SGBM at half size (depth.sgbm_downscale = 2)")
     recall_table(config, recall_d, mounts)
     false_obstacle_table(config, mounts, frames)
     print(f"\n({time.perf_counter() - t0:.0f} s)")

@@ -68,6 +68,10 @@ class DepthConfig:
     max_range_m: float = 12.0
     #: SGBM matching: "sgbm" (5 directions), "3way" (faster, same quality on grass) or "hh" (8 directions, slow)
     sgbm_mode: str = "sgbm"
+    #: run SGBM on images this many times smaller and only the obstacles' face refinement on the full
+    #: images: 2 with a 1280x800 camera costs about what 640x400 costs and keeps 1280x800's sub-pixel
+    #: accuracy for distance and size (bench/accuracy.py prints both); 1 = SGBM on the full images
+    sgbm_downscale: int = 1
     #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)
     pad_left: bool = True

@@ -49,11 +49,12 @@ class DepthMap:
         return self.depth_m > 0
 
 
-def num_disparities(calib: Calibration, min_range_m: float) -> int:
-    """SGBM's search range: the disparity at ``min_range_m`` rounded up to a multiple of 16."""
+def num_disparities(calib: Calibration, min_range_m: float, downscale: int = 1) -> int:
+    """SGBM's search range: the disparity at ``min_range_m`` (in images ``downscale`` times smaller)
+    rounded up to a multiple of 16."""
     if min_range_m <= 0:
         raise ConfigError(f"depth.min_range_m: must be positive, got {min_range_m}")
-    d = calib.max_disparity_px(min_range_m)
+    d = calib.max_disparity_px(min_range_m) / downscale
     return max(16, int(math.ceil(d / 16.0)) * 16)
 
 
@@ -74,9 +75,13 @@ class StereoDepth:
             raise ConfigError(f"depth.face_model: '{config.face_model}' is not one of upright, plane")
         if config.block_size_px < 3 or config.block_size_px % 2 == 0:
             raise ConfigError(f"depth.block_size_px: must be odd and >= 3, got {config.block_size_px}")
+        if config.sgbm_downscale < 1:
+            raise ConfigError(f"depth.sgbm_downscale: must be 1 or more, got {config.sgbm_downscale}")
         self.config = config
         self.calib = calib
-        self.num_disparities = num_disparities(calib, config.min_range_m)
+        #: SGBM runs on images this many times smaller (the face refinement uses the full images)
+        self.downscale = int(config.sgbm_downscale)
+        self.num_disparities = num_disparities(calib, config.min_range_m, self.downscale)
         self.min_disparity_px = calib.fx * calib.baseline_m / config.max_range_m
         self._matchers: dict[int, cv2.StereoSGBM] = {}
         log.debug("SGBM: %d disparities for fx=%.1f B=%.3f", self.num_disparities, calib.fx, calib.baseline_m)
@@ -125,10 +130,20 @@ class StereoDepth:
     def compute(self, left_gray: np.ndarray, right_gray: np.ndarray) -> DepthMap:
         if left_gray.shape != right_gray.shape:
             raise ConfigError(f"stereo pair: left {left_gray.shape} and right {right_gray.shape} differ")
-        disp = self.raw_disparity(left_gray, right_gray)
-        keep = disp >= self.min_disparity_px
-        keep &= texture_mask(left_gray, self.config.min_texture, self.config.block_size_px)
+        k = self.downscale
+        h, w = left_gray.shape
+        if k > 1:
+            size = (w // k, h // k)
+            left_s = cv2.resize(left_gray, size, interpolation=cv2.INTER_AREA)
+            right_s = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
+        else:
+            left_s, right_s = left_gray, right_gray
+        disp = self.raw_disparity(left_s, right_s)
+        keep = disp >= self.min_disparity_px / k
+        keep &= texture_mask(left_s, self.config.min_texture, self.config.block_size_px)
         disp[~keep] = 0.0
+        if k > 1:
+            disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST) * np.float32(k)
         return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m))
 
     def from_device_depth(self, depth_m: np.ndarray) -> DepthMap:

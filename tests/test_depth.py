@@ -107,3 +107,32 @@ def test_bad_sgbm_settings_name_the_field() -> None:
         StereoDepth(DepthConfig(sgbm_mode="bm"), _calib())
     with pytest.raises(ConfigError, match="depth.block_size_px"):
         StereoDepth(DepthConfig(block_size_px=4), _calib())
+
+
+def test_left_band_gets_depth_when_padded() -> None:
+    calib = oakd_calibration(mount=Mount(0.35, 8.0))
+    frame = render(Scene(seed=5), calib)
+    assert frame.truth is not None and frame.truth.depth_m is not None
+    truth = frame.truth.depth_m
+    band = (slice(200, None), slice(0, 80))  # the lawn in the leftmost num_disparities columns
+    unpadded = StereoDepth(DepthConfig(pad_left=False), calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+    padded = StereoDepth(DepthConfig(), calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+    assert not unpadded.valid[band].any()
+    ok = padded.valid[band] & (truth[band] > 0)
+    assert ok.mean() > 0.3
+    rel = np.abs(padded.depth_m[band][ok] - truth[band][ok]) / truth[band][ok]
+    assert float(np.median(rel)) < 0.02
+
+
+def test_downscaled_sgbm_gives_full_size_depth() -> None:
+    calib = oakd_calibration(1280, 800, mount=Mount(0.35, 8.0))
+    frame = render(Scene(seed=6), calib, supersample=1)
+    assert frame.truth is not None and frame.truth.depth_m is not None
+    sd = StereoDepth(DepthConfig(sgbm_downscale=2), calib)
+    assert sd.num_disparities == 80  # 882.5 * 0.075 / 0.5 / 2 = 66.2 -> 80
+    dm = sd.compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+    assert dm.depth_m.shape == (800, 1280)
+    truth = frame.truth.depth_m
+    near = dm.valid & (truth > 0) & (truth < 6.0)
+    assert near.sum() > 0.3 * ((truth > 0) & (truth < 6.0)).sum()
+    assert float(np.median(np.abs(dm.depth_m[near] - truth[near]) / truth[near])) < 0.02

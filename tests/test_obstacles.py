@@ -30,10 +30,10 @@ def test_paper_box_distance_size_and_bearing(distance: float, lateral: float) ->
     ob = match(res.obstacles, truths[0])
     assert ob is not None
     t = truths[0]
-    # the paper's floor: distance error < 5 %, size error < 6 cm (bench/accuracy.py measures the rest)
-    assert abs(ob.distance_m - t.distance_m) / t.distance_m < 0.05
-    assert abs(ob.width_m - t.width_m) < 0.06
-    assert abs(ob.height_m - t.height_m) < 0.06
+    # well inside the paper's floor (distance error < 5 %, size error < 6 cm); bench/accuracy.py has the rest
+    assert abs(ob.distance_m - t.distance_m) / t.distance_m < 0.015
+    assert abs(ob.width_m - t.width_m) < 0.04
+    assert abs(ob.height_m - t.height_m) < 0.04
     assert ob.bearing_deg == pytest.approx(t.bearing_deg, abs=1.0)
     assert ob.bearing_min_deg < t.bearing_deg < ob.bearing_max_deg
     assert 0.0 < ob.confidence <= 1.0
@@ -98,3 +98,17 @@ def test_discontinuities_mark_the_far_side() -> None:
     assert cut[:, 4].all() and not cut[:, 3].any() and cut.sum() == 5
     smooth = np.tile(np.linspace(10, 9, 8, dtype=np.float32), (5, 1))
     assert not discontinuities(smooth, 0.08, 0.5).any()
+
+
+def test_1280x800_with_half_size_sgbm_measures_a_far_box() -> None:
+    cfg = Config()
+    cfg.depth.sgbm_downscale = 2
+    calib = oakd_calibration(1280, 800, mount=MOUNT)
+    frame = render(Scene((Box.at_distance(9.084, 0.3, 0.589, 0.4, 0.558, texture="cardboard"),), seed=9), calib)
+    res = Perception(cfg, calib).process(frame)
+    assert frame.truth is not None
+    t = frame.truth.obstacles[0]
+    ob = match(res.obstacles, t)
+    assert ob is not None
+    assert abs(ob.distance_m - t.distance_m) / t.distance_m < 0.019  # the moonshot at 5 m holds at 9 m
+    assert abs(ob.width_m - t.width_m) < 0.05 and abs(ob.height_m - t.height_m) < 0.05
