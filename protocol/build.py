@@ -6,9 +6,11 @@ writes the C headers a firmware compiles.  mavgen resolves ``<include>`` relativ
 to the XML, so the XML is copied into a scratch folder next to pymavlink's own
 ``common.xml`` / ``standard.xml`` / ``minimal.xml`` first.
 
-The generated Python package records the SHA-256 of the XML it was made from
-(``protocol.generated.SOURCE_SHA256``); :func:`is_stale` compares it with the
-XML on disk, so a test fails when someone edits the XML and forgets to regenerate.
+Every output folder records the SHA-256 of the XML and the pymavlink version it
+was made from (``.source_sha256``; the Python package also as
+``protocol.generated.SOURCE_SHA256``); :func:`is_stale` compares it with what is
+on disk now: ``--if-stale`` (``make generate``) regenerates only then, and a test
+fails when someone edits the XML and forgets to regenerate.
 """
 
 from __future__ import annotations
@@ -32,6 +34,8 @@ GENERATED_DIR = HERE / "generated"
 DIALECT = "mower"
 #: pymavlink's copies of the standard definitions mower.xml includes (directly or indirectly)
 INCLUDED_XML = ("common.xml", "standard.xml", "minimal.xml")
+#: file in every output folder holding the hash of what it was generated from
+STAMP_NAME = ".source_sha256"
 
 
 def source_sha256(xml_path: Path = XML_PATH) -> str:
@@ -82,24 +86,34 @@ def generate(out_dir: Path, language: str = "Python3", xml_path: Path = XML_PATH
                 shutil.rmtree(out_dir)
             out_dir.mkdir(parents=True)
             _run_mavgen(xml, out_dir, language)
+        (out_dir / STAMP_NAME).write_text(source_sha256(xml_path) + "\n")
     log.info("generated %s bindings of %s in %s", language, xml_path.name, out_dir)
     return out_dir
 
 
 def is_stale(generated_dir: Path = GENERATED_DIR, xml_path: Path = XML_PATH) -> bool:
-    """True when the generated Python bindings are missing or were made from another XML."""
-    init = generated_dir / "__init__.py"
-    if not init.exists() or not (generated_dir / f"{DIALECT}.py").exists():
+    """True when the bindings in ``generated_dir`` are missing or were made from another XML or pymavlink."""
+    stamp = generated_dir / STAMP_NAME
+    if not stamp.exists():
         return True
-    return f'SOURCE_SHA256 = "{source_sha256(xml_path)}"' not in init.read_text()
+    if (generated_dir / "__init__.py").exists():  # the Python package also carries the hash in code
+        init = (generated_dir / "__init__.py").read_text()
+        if not (generated_dir / f"{DIALECT}.py").exists() or f'SOURCE_SHA256 = "{source_sha256(xml_path)}"' not in init:
+            return True
+    return stamp.read_text().strip() != source_sha256(xml_path)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m protocol.build", description=__doc__.splitlines()[0])
     parser.add_argument("--lang", default="Python3", help="mavgen language (Python3, C, ...)")
     parser.add_argument("--out", default=str(GENERATED_DIR), help="output folder")
+    parser.add_argument("--if-stale", action="store_true",
+                        help="only when the output is missing or made from another mower.xml or pymavlink")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(message)s")
+    if args.if_stale and not is_stale(Path(args.out)):
+        log.info("%s is up to date", args.out)
+        return 0
     generate(Path(args.out), args.lang)
     return 0
 
