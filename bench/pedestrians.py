@@ -225,9 +225,7 @@ class DetectorResult:
     false_stops: Tally = field(default_factory=Tally)
     false_labels: int = 0
     stop_latency_ms: list[float] = field(default_factory=list)
-    latency_ms: list[float] = field(default_factory=list)
     detector_ms: list[float] = field(default_factory=list)
-    depth_ms: list[float] = field(default_factory=list)
     #: frames on which the pipeline raised (they count as misses)
     errors: list[str] = field(default_factory=list)
 
@@ -240,9 +238,11 @@ def count_labels(res: DetectorResult, result: FrameResult, truth: TruthObstacle 
                 res.labels_true += 1
 
 
-def evaluate(name: str, cases: Sequence[Case]) -> DetectorResult:
+def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], None] | None = None) -> DetectorResult:
     cfg = Config()
     cfg.pedestrians.detector = name
+    if configure is not None:
+        configure(cfg)
     calib = cases[0].frames[0].calibration
     perception = Perception(cfg, calib)
     res = DetectorResult(name)
@@ -253,8 +253,6 @@ def evaluate(name: str, cases: Sequence[Case]) -> DetectorResult:
         for frame in case.frames:
             try:
                 result = perception.process(frame)
-                res.latency_ms.append(result.latency_ms)
-                res.depth_ms.append(result.stage_ms.get("depth", 0.0))
             except Exception as exc:  # a bug upstream (depth, obstacles): counted as a frame seeing nothing
                 res.errors.append(f"{case.kind} {case.label} frame {frame.index}: {type(exc).__name__}: "
                                   f"{str(exc).strip().splitlines()[-1][:120]}")
@@ -369,16 +367,27 @@ def med(xs: Sequence[float]) -> float:
     return statistics.median(xs) if xs else float("nan")
 
 
-def sgbm_alone_ms(frames: Sequence[StereoFrame]) -> float:
-    cfg = Config()
-    cfg.pedestrians.detector = "none"
-    perception = Perception(cfg, frames[0].calibration)
-    ms = []
-    for f in frames:
-        t0 = time.perf_counter()
-        perception.stereo.compute(f.left_gray, f.right_gray)  # type: ignore[arg-type]
-        ms.append((time.perf_counter() - t0) * 1e3)
-    return med(ms)
+def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) -> dict[str, float]:
+    """Median whole-pipeline milliseconds per frame for each detector ("none" too) and for SGBM alone,
+    measured interleaved on the same frames so that the machine's load hits all alike."""
+    calib = frames[0].calibration
+    pipelines = {}
+    for name in ["none", *names]:
+        cfg = Config()
+        cfg.pedestrians.detector = name
+        pipelines[name] = Perception(cfg, calib)
+    ms: dict[str, list[float]] = {k: [] for k in ["sgbm", *pipelines]}
+    for rep in range(repeats):
+        for i, f in enumerate(frames):
+            t0 = time.perf_counter()
+            pipelines["none"].stereo.compute(f.left_gray, f.right_gray)  # type: ignore[arg-type]
+            ms["sgbm"].append((time.perf_counter() - t0) * 1e3)
+            for name, p in pipelines.items():
+                f.timestamp_ns = (rep * len(frames) + i) * FRAME_NS
+                t0 = time.perf_counter()
+                p.process(f)
+                ms[name].append((time.perf_counter() - t0) * 1e3)
+    return {k: med(v) for k, v in ms.items()}
 
 
 def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], None] = print) -> int:
@@ -422,15 +431,21 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
         ["branch", "people found", "precision", "boxes on negatives", "ms per photo"],
         photo_table(names),
     )
-    pedestrian_frames = [c.frames[0] for c in cases if c.kind == "single"][:20]
-    sgbm = sgbm_alone_ms(pedestrian_frames)
+    speed_frames = [c.frames[0] for c in cases if c.kind == "single"][: 6 if quick else 20]
+    speed = speed_ms(names, speed_frames, 1 if quick else 3)
+    sgbm = speed["sgbm"]
+    rows = [["none (stereo + obstacles only)", "-", f"{speed['none']:.1f}", f"{1e3 / speed['none']:.1f}",
+             f"{sgbm / speed['none']:.2f}", "yes" if 1e3 / speed["none"] >= TARGET_FPS else "no"]]
+    for r in results:
+        total = speed[r.name]
+        rows.append([BRANCH[r.name], f"{med(r.detector_ms):.1f}", f"{total:.1f}", f"{1e3 / total:.1f}",
+                     f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     table(
-        "Speed at 640x400 (medians over all frames; the SSD runs beside the stereo in a worker thread)",
-        ["branch", "detector ms", "pipeline ms", "pipeline fps", f"fps / SGBM-alone fps (SGBM {sgbm:.0f} ms)",
-         f"target {TARGET_FPS:.0f} fps"],
-        [[BRANCH[r.name], f"{med(r.detector_ms):.1f}", f"{med(r.latency_ms):.1f}", f"{1e3 / med(r.latency_ms):.1f}",
-          f"{sgbm / med(r.latency_ms):.2f}", "yes" if 1e3 / med(r.latency_ms) >= TARGET_FPS else "no"]
-         for r in results],
+        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs beside the stereo in a worker "
+        f"thread; SGBM alone {sgbm:.1f} ms = {1e3 / sgbm:.1f} fps)",
+        ["pipeline", "detector alone ms", "pipeline ms", "pipeline fps", "fps / SGBM-alone fps",
+         f">= {TARGET_FPS:.0f} fps"],
+        rows,
     )
     for r in results:
         if r.errors:
@@ -440,6 +455,7 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
 
 
 def main(args: argparse.Namespace) -> int:
+    logging.getLogger("perception.stop_decision").setLevel(logging.WARNING)  # one line per stop: too many here
     names = [d for d in getattr(args, "detectors", None) or DETECTORS]
     return run(bool(getattr(args, "quick", False)), names)
 

@@ -172,9 +172,11 @@ class PedestrianConfig:
     #: SSD detections below this score are ignored; 0.5 is the TF OD API's usual operating point
     #: (bench/pedestrians.py measures recall and false stops at it)
     score_threshold: float = 0.5
-    #: a person box that overlaps a stereo obstacle (fusion) needs only this score: the stereo already
-    #: says something stands there, and a far (8-10 m) person scores 0.3-0.6 in the SSD
-    fused_score_threshold: float = 0.3
+    #: a person box that overlaps a person-sized stereo obstacle (fusion) needs only this score: the
+    #: stereo already says something stands there; far (8-10 m) and legs-only people score 0.1-0.6. On
+    #: bench/pedestrians.py no SSD box >= 0.05 fell on a carton, post, bin, stone or wall, and 0.15 took
+    #: the recall of people <= 8 m with the head in view from 97.7 % (at 0.3) to 100 %
+    fused_score_threshold: float = 0.15
     #: the SSD looks at the frame through this many square windows spread across it (2 for 640x400);
     #: squashing the whole 640x400 frame into 300x300 narrows people by 0.6 and loses the far ones
     ssd_tiles: int = 2
