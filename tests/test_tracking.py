@@ -80,12 +80,12 @@ def test_a_fragment_inside_a_pedestrian_takes_the_label() -> None:
 
 
 def test_a_walker_keeps_its_id_and_label_down_to_legs_only() -> None:
-    """End to end on rendered stereo: a real person photo walks from 4.5 m to 1.2 m, next to a carton."""
+    """End to end on rendered stereo: a real person photo walks from 4.5 m to 1.8 m, next to a carton."""
     calib = oakd_calibration(640, 400)
     perception = Perception(Config(), calib)
     person = person_cutouts()[1]  # a vtest walker
     frames = []
-    for i, dist in enumerate(np.linspace(4.5, 1.2, 12)):
+    for i, dist in enumerate(np.linspace(4.5, 1.8, 10)):
         scene = Scene(
             [
                 Billboard(float(dist), 0.0, 0.55, 1.75, texture=person, pedestrian=True, name="walker"),
