@@ -157,7 +157,7 @@ class StereoDepth:
 #: the face refinement scans the disparity offset over +-this range before Gauss-Newton (SGBM's
 #: start is within ~0.3 px; a texture period, e.g. a brick's, is longer than 2 x this)
 _SCAN_RANGE_PX = 0.6
-_SCAN_STEP_PX = 0.1
+_SCAN_STEP_PX = 0.15
 
 
 class PlaneModel:
@@ -258,13 +258,14 @@ def refine_face_disparity(
     d_init: np.ndarray,
     config: DepthConfig,
     model: DisparityModel | None = None,
+    scan: bool = True,
 ) -> FaceFit | None:
     """Sub-pixel disparity of a face from its pixels ``(u, v)`` and their SGBM disparities.
 
     Minimizes sum w * (L(u, v) - R(u - d(u, v), v) - beta)^2 over the model's parameters and a
     brightness offset ``beta`` with Gauss-Newton and Tukey weights (occluded or mismatched pixels
-    get weight 0), starting from a trimmed least-squares fit to ``d_init``.  ``model`` defaults to
-    a free plane.  Returns ``None`` when there are too few pixels or the fit diverges.
+    get weight 0), starting from a trimmed least-squares fit to ``d_init`` (and, with ``scan``, the
+    best of a coarse search of its offset).  ``model`` defaults to a free plane.  Returns ``None`` when there are too few pixels or the fit diverges.
     """
     u = np.asarray(u, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
@@ -306,12 +307,12 @@ def refine_face_disparity(
         return lval - rv - par[k], inside, gv
 
     def robust_cost(r: np.ndarray) -> float:
-        return float(np.mean(np.abs(r - np.median(r))))  # the brightness offset does not matter here
+        return float(np.mean(np.abs(r - r.mean())))  # the brightness offset does not matter here
 
     # coarse search of the disparity offset first: on a sharp or repetitive texture (brick) a start
     # 0.3 px off (SGBM's locking) can be outside Gauss-Newton's basin
     to_offset = np.append(centre / float(centre @ centre), 0.0)  # moves the centre's disparity by 1 px
-    shifts = np.arange(-_SCAN_RANGE_PX, _SCAN_RANGE_PX + 1e-9, _SCAN_STEP_PX)
+    shifts = np.arange(-_SCAN_RANGE_PX, _SCAN_RANGE_PX + 1e-9, _SCAN_STEP_PX) if scan else np.zeros(1)
     costs = [robust_cost(residual(params + sh * to_offset, False)[0]) for sh in shifts]
     params += float(shifts[int(np.argmin(costs))]) * to_offset
     cost = float(min(costs))

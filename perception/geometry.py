@@ -87,8 +87,11 @@ class GroundPlane:
     def ground_coordinates(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(forward_m, right_m, height_m) of points (..., 3) relative to the point under the camera."""
         fwd, right = self.axes()
-        # the point under the camera is -offset * n, which has no forward or right component
-        return points @ fwd, points @ right, self.height(points)
+        # the point under the camera is -offset * n, which has no forward or right component;
+        # one matrix product for the three (in the points' precision: float32 maps stay float32)
+        m = np.stack([fwd, right, self.normal], axis=1).astype(points.dtype, copy=False)
+        g = points @ m
+        return g[..., 0], g[..., 1], g[..., 2] + points.dtype.type(self.offset_m)
 
     def pitch_roll_deg(self) -> tuple[float, float]:
         """The mount (pitch, roll) this plane corresponds to (inverse of ``from_mount``)."""

@@ -39,6 +39,9 @@ _SPLIT_MIN_SHARE = 0.1
 _YAW_GAIN = 0.03
 #: the silhouette is used only if each test gives the face this share of the component's pixels
 _SILHOUETTE_MIN_SHARE = 0.5
+#: SGBM's mask extends this many pixels beyond half its window on every side of a face (measured
+#: on the bench's boxes at 1.3-10.5 m: always 3 px with a 5 px window)
+_SGBM_EXTRA_FAT_PX = 1
 #: the silhouette's 3x3 error window fattens it by about its radius against a textureless background
 _SILHOUETTE_FAT_PX = 2
 
@@ -53,6 +56,8 @@ class Measured:
     refined: bool
     #: the points on the refined face (the nearest point of an obstacle is on its front face)
     on_face: np.ndarray
+    #: the points whose SGBM disparity agrees with the face model (the face with its fattened rim)
+    consistent: np.ndarray
     #: the face's photometric silhouette for the width and height: right_m of the left-reference
     #: test (for the right edge), right_m of the right-reference test (left edge), height_m of both
     silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
@@ -267,6 +272,7 @@ class ObstacleExtractor:
         v = (vy + y).astype(np.float64)
         refined = False
         on_face = np.ones(d.shape, dtype=bool)
+        consistent = np.ones(d.shape, dtype=bool)
         # (pixels beyond the crop are background: erode with a zero border)
         hull = filled_hull(sub)  # weak texture leaves holes in the mask; the face has none
         eroded = cv2.erode(hull, self._erode, borderType=cv2.BORDER_CONSTANT, borderValue=0)
@@ -291,13 +297,14 @@ class ObstacleExtractor:
         if plane_d is not None:
             # pixels on the face take the face's disparity; the rest (other faces) keep SGBM's
             # the distance comes from the inner pixels the plane was fitted on (not extrapolated)
-            on_face = inner[vy, vx] & (np.abs(d - plane_d) < 0.5 + 0.05 * plane_d)
-            d = np.where(on_face & (plane_d > 0), plane_d, d)
+            consistent = np.abs(d - plane_d) < 0.5 + 0.05 * plane_d
+            on_face = inner[vy, vx] & consistent
+            d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
         z = self.calib.fx * self.calib.baseline_m / d
         pts = back_project_pixels(u, v, z, self.calib)
         fwd, right, hh = plane.ground_coordinates(pts)
-        return Measured(fwd, right, hh, refined, on_face, silhouette)
+        return Measured(fwd, right, hh, refined, on_face, consistent, silhouette)
 
     def _fit_face(
         self, left_gray: np.ndarray, right_gray: np.ndarray, plane: GroundPlane,
@@ -316,8 +323,11 @@ class ObstacleExtractor:
         straight = refine_face_disparity(
             left_gray, right_gray, u, v, d_start, cfg, UprightModel(self.calib, fwd_axis, right_axis, yaw=False)
         )
+        # the yawed fit starts from the straight one (no offset search needed)
+        start = d_start if straight is None else straight.disparity(u, v)
         yawed = refine_face_disparity(
-            left_gray, right_gray, u, v, d_start, cfg, UprightModel(self.calib, fwd_axis, right_axis, yaw=True)
+            left_gray, right_gray, u, v, start, cfg, UprightModel(self.calib, fwd_axis, right_axis, yaw=True),
+            scan=straight is None,
         )
         if straight is None or (yawed is not None and yawed.rms < (1.0 - _YAW_GAIN) * straight.rms):
             return yawed
@@ -402,9 +412,10 @@ class ObstacleExtractor:
             hi = float(np.percentile(right_edge_pts, 100.0 - p))
             fat_px = _SILHOUETTE_FAT_PX
         else:
-            ext_height = pts.height_m
-            lo, hi = (float(v) for v in np.percentile(pts.right_m, [p, 100.0 - p]))
-            fat_px = self.depth_config.block_size_px // 2
+            sel = pts.consistent if pts.consistent.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
+            ext_height = pts.height_m[sel]
+            lo, hi = (float(v) for v in np.percentile(pts.right_m[sel], [p, 100.0 - p]))
+            fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
         # percentiles of a uniform spread cut p % off each side; the outermost pixel centres lie half
         # a pixel inside the edges, and the mask is fattened by fat_px on each side
         pixel_m = z_med / self.calib.fx
