@@ -122,8 +122,8 @@ def stop_latency(root: Path, lane: str, loaded: bool, samples: int) -> list[floa
                 deadline = t0 + 2.0
                 while len(peer.arrivals) == n and time.monotonic() < deadline:
                     time.sleep(0.0002)
-                if len(peer.arrivals) > n:
-                    latencies.append((peer.arrivals[n][0] - t0) * 1000.0)
+                # a command not decoded within 2 s counts as 2000 ms (a lower bound), not as missing
+                latencies.append((peer.arrivals[n][0] - t0) * 1000.0 if len(peer.arrivals) > n else 2000.0)
                 time.sleep(0.01)
             stop_feed.set()
             if loaded:
@@ -170,7 +170,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     with tempfile.TemporaryDirectory(prefix="bench-link-") as tmp:
         root = Path(tmp)
         print("1. stop command: decided -> decoded by the peer (pty null modem paced at 115200 baud), ms")
-        print(f"   {'lane':<22} {'telemetry queue':<16} {'n':>3} {'median':>8} {'p95':>8} {'max':>8}"
+        print(f"   {'lane':<22} {'telemetry queue':<16} {'n':>3} {'>2 s':>5} {'median':>8} {'p95':>8} {'max':>8}"
               f" {'at 115200 baud*':>16}")
         results = {}
         for lane, name in (("priority", "priority + paced"), ("unpaced", "priority, unpaced"),
@@ -183,6 +183,7 @@ def main(args: argparse.Namespace | None = None) -> int:
                 ahead = (1 if lane == "priority" else 64) * od_bytes if loaded else 0
                 wire_ms = (ahead + cmd_bytes) / BYTES_PER_S * 1000.0
                 print(f"   {name:<22} {'full (64)' if loaded else 'empty':<16} {len(lat):>3}"
+                      f" {sum(v >= 2000.0 for v in lat):>5}"
                       f" {statistics.median(lat):>8.2f} {_pct(lat, 0.95):>8.2f} {max(lat):>8.2f} {wire_ms:>13.0f} ms")
         paced_median = statistics.median(results[("priority", True)])
         for lane in ("unpaced", "fifo"):
