@@ -33,6 +33,10 @@ _SILHOUETTE_MARGIN_PX = 4
 #: a pixel belongs to the face only if the face explains it better than the background by this many
 #: grey levels (3x3 mean absolute error; sensor noise alone gives 2.3 +- 0.35): ties go to the background
 _SILHOUETTE_MARGIN_GREY = 1.0
+#: an SGBM disparity agrees with a face model when within this many pixels plus this fraction of it
+#: (SGBM's own noise and locking: ~0.3 px, more on a slanted face)
+_FACE_TOL_PX = 0.5
+_FACE_TOL_FRACTION = 0.05
 #: a depth split keeps both parts only if each holds this share of the component's pixels
 _SPLIT_MIN_SHARE = 0.1
 #: the yawed face model must lower the photometric RMS by this fraction to be preferred
@@ -288,7 +292,7 @@ class ObstacleExtractor:
                                  (iy + y).astype(np.float64), d_start.astype(np.float64))
             if fit is not None:
                 plane_d = fit.disparity(u, v)
-                silhouette = self._silhouette(left_gray, right_gray, fit, plane, hull > 0, box)
+                silhouette = self._silhouette(left_gray, right_gray, fit, plane, hull > 0, box, depth.disparity_px)
         if plane_d is None and ix.size >= 30:
             res = fit_disparity_plane(u, v, d)
             if res is not None:
@@ -297,7 +301,7 @@ class ObstacleExtractor:
         if plane_d is not None:
             # pixels on the face take the face's disparity; the rest (other faces) keep SGBM's
             # the distance comes from the inner pixels the plane was fitted on (not extrapolated)
-            consistent = np.abs(d - plane_d) < 0.5 + 0.05 * plane_d
+            consistent = np.abs(d - plane_d) < _FACE_TOL_PX + _FACE_TOL_FRACTION * plane_d
             on_face = inner[vy, vx] & consistent
             d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
@@ -362,10 +366,18 @@ class ObstacleExtractor:
         plane: GroundPlane,
         sub: np.ndarray,
         box: tuple[int, int, int, int],
+        sgbm_px: np.ndarray,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
         (x0, y0), sil_l, sil_r = self._silhouette_masks(left_gray, right_gray, fit, plane, sub, box)
+        hh, ww = sil_l.shape
+        vv, uu = np.mgrid[y0 : y0 + hh, x0 : x0 + ww]
+        model = fit.disparity(uu.astype(np.float64), vv.astype(np.float64))
+        sgbm = sgbm_px[y0 : y0 + hh, x0 : x0 + ww]
+        # a side face seen at an angle passes the photometric test near its corner but SGBM puts it
+        # clearly behind the front face: it is not part of the width across the heading
+        other_face = (sgbm > 0) & (np.abs(sgbm - model) > _FACE_TOL_PX + _FACE_TOL_FRACTION * model)
         out = []
-        for sil in (sil_l, sil_r):
+        for sil in (sil_l & ~other_face, sil_r & ~other_face):
             sy, sx = np.nonzero(sil)
             # too weak a texture (or too small a disparity step) to tell the face from its background
             if sx.size < max(self.config.min_pixels, _SILHOUETTE_MIN_SHARE * float(sub.sum())):
