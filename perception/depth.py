@@ -7,11 +7,12 @@ ambiguous matches (uniqueness), left-right inconsistency, speckles and ranges be
 ``max_range_m``.  An honest 0 beats an invented depth.
 
 ``refine_face_disparity`` is the sub-pixel step for obstacles: SGBM's parabola interpolation
-locks disparities towards whole pixels (the classic *pixel-locking* bias, up to ~0.1 px,
-i.e. 3 % of the disparity at 10 m), and since every pixel of a flat face shares the same
-fractional disparity, a median over the face does not remove it.  Directly aligning the
-face's pixels between the two images with a plane disparity model (Gauss-Newton on the
-photometric error, thousands of pixels for 3 parameters) does.
+locks disparities towards whole pixels (the classic *pixel-locking* bias: measured up to 0.19 px
+on an exact band-limited texture, ~6 % of the disparity at 10 m, see tests/test_depth.py), and
+since every pixel of a flat face shares the same fractional disparity, a median over the face
+does not remove it.  Directly aligning the face's pixels between the two images with a linear
+disparity model (a coarse offset search, then Gauss-Newton on the photometric error with Tukey
+weights; hundreds to thousands of pixels for 1-3 parameters) does: < 0.03 px.
 """
 
 from __future__ import annotations

@@ -1,10 +1,18 @@
 """Stage 3: obstacles from the points that stand above the ground.
 
-Height band -> morphology -> cuts at depth discontinuities -> connected components -> area
-threshold in square metres at the component's range -> per obstacle a sub-pixel disparity of
-its face (``perception.depth.refine_face_disparity``) and robust measures from its 3-D points:
-``distance_m`` (a low percentile of the horizontal distances from the point under the camera),
-``bearing_deg``, ``width_m`` across the heading, ``height_m`` above the ground, bbox, confidence.
+Height band -> morphology -> cuts at depth discontinuities -> connected components (split again
+where their disparities are clearly bimodal) -> area threshold in square metres at the
+component's range -> per obstacle:
+
+* the face's sub-pixel disparity (``perception.depth.refine_face_disparity`` over the eroded
+  convex hull, an upright-face model, straight or yawed as the pixels decide);
+* ``distance_m``: a low percentile of the horizontal distances of the face's points from the
+  point under the camera;
+* ``width_m`` / ``height_m``: from the face's photometric silhouette (face vs background
+  hypothesis per pixel, in both views because each view's occlusions spoil one side), which
+  undoes SGBM's foreground fattening; SGBM's mask, corrected for its measured fattening, when the
+  texture is too weak to tell;
+* ``bearing_deg`` (of the face's middle) and the angular span, bbox, a confidence.
 """
 
 from __future__ import annotations
