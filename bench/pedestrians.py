@@ -372,9 +372,10 @@ def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) 
     measured interleaved on the same frames so that the machine's load hits all alike."""
     calib = frames[0].calibration
     pipelines = {}
-    for name in ["none", *names]:
+    for name in ["none", *names, *(["ssd-sequential"] if "ssd" in names else [])]:
         cfg = Config()
-        cfg.pedestrians.detector = name
+        cfg.pedestrians.detector = name.split("-")[0]
+        cfg.pedestrians.concurrent = not name.endswith("-sequential")
         pipelines[name] = Perception(cfg, calib)
     ms: dict[str, list[float]] = {k: [] for k in ["sgbm", *pipelines]}
     for rep in range(repeats):
@@ -439,6 +440,10 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
     for r in results:
         total = speed[r.name]
         rows.append([BRANCH[r.name], f"{med(r.detector_ms):.1f}", f"{total:.1f}", f"{1e3 / total:.1f}",
+                     f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
+    if "ssd-sequential" in speed:
+        total = speed["ssd-sequential"]
+        rows.append(["PD-DL (SSD), not beside the stereo", "", f"{total:.1f}", f"{1e3 / total:.1f}",
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     table(
         f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs beside the stereo in a worker "
