@@ -239,6 +239,10 @@ class StopConfig:
     #: no frame for this long = the camera is lost: status "camera lost" and stop; 1 s is 10 frames
     #: at the default 10 fps, so one slow frame does not trip it
     camera_lost_after_ms: float = 1000.0
+    #: before the first frame the status already says "stop", but the stop *command* waits this long
+    #: (from when the perception is built): the first frames carry the warm-up (SGBM buffers, the ONNX
+    #: session), up to ~1.5 s on two busy cores, and a needless HOLD at every start needs an operator
+    startup_grace_ms: float = 3000.0
 
 
 @dataclass
