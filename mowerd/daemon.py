@@ -14,8 +14,8 @@ The mower is asked to stop (status stop flag + the stop command) whenever the
 perception decides so (pedestrian), is unsure (``FrameResult.confident`` false),
 late (latency above ``service.max_latency_ms``), failed on the last frame, or
 has had no frame for ``stop.camera_lost_after_ms``.  Before the first frame the
-status carries the stop flag too; the command follows only once that start-up
-grace (``stop.camera_lost_after_ms``) is over without a frame.
+status carries the stop flag too; the command follows only once the start-up
+grace (``stop.startup_grace_ms``) is over without a frame.
 
 Hooks for the service manager: the ``notifier`` (``mowerd.sdnotify.Notifier``
 or anything with ``ready/status/stopping/watchdog_tick``) is told READY once
@@ -160,10 +160,12 @@ class Daemon:
     def status(self, now: float | None = None) -> encode.PerceptionStatus:
         """The current health snapshot (what MOWER_PERCEPTION_STATUS carries)."""
         now = time.monotonic() if now is None else now
-        lost_after = self.config.stop.camera_lost_after_ms / 1000.0
         with self._lock:
-            since = now - (self._last_frame_t if self._last_frame_t is not None else self._t0)
-            lost = self._camera_lost or since > lost_after
+            if self._last_frame_t is not None:
+                lost = now - self._last_frame_t > self.config.stop.camera_lost_after_ms / 1000.0
+            else:  # no frame yet: warming up ("degraded") until the start-up grace is over
+                lost = now - self._grace_from > self.config.stop.startup_grace_ms / 1000.0
+            lost = lost or self._camera_lost
             reasons = self._frame_reasons
             if lost:
                 reasons |= encode.REASON_CAMERA_LOST
@@ -189,7 +191,7 @@ class Daemon:
             )
 
     def _starting(self, now: float) -> bool:
-        """Start-up grace: no frame yet, for less than ``stop.camera_lost_after_ms``.
+        """Start-up grace: no frame yet, for less than ``stop.startup_grace_ms``.
 
         The status already carries the stop flag then (the perception is blind),
         but the stop *command* waits until the grace is over, so a daemon restart
@@ -198,7 +200,7 @@ class Daemon:
         """
         with self._lock:
             return self._last_frame_t is None and not self._camera_lost and (
-                now - self._grace_from < self.config.stop.camera_lost_after_ms / 1000.0
+                now - self._grace_from < self.config.stop.startup_grace_ms / 1000.0
             )
 
     def request_stop(self) -> None:
