@@ -142,7 +142,7 @@ class Daemon:
         self._last_frame_t: float | None = None
         self._frame_times: deque[float] = deque()
         self._camera_lost = False
-        self._frame_reasons = encode.REASON_CAMERA_LOST  # nothing seen yet: blind
+        self._frame_reasons = encode.REASON_UNSURE  # no frame yet: the perception knows nothing
         self._frame_degraded = True
         self.frames = 0
         self.errors = 0
