@@ -6,12 +6,15 @@
 * the pipeline's stages (depth, ground, obstacles, and whatever stages were added later);
 * OpenCV StereoSGBM alone on the same frames with the same parameters, as the reference.
 
-It prints median and p99 per stage, fps, and each stage's share relative to SGBM alone.
+It prints median and p99 per stage, fps, and each stage's share relative to SGBM alone, for the
+whole pipeline and for the obstacle branch alone (the pedestrian detector runs beside the depth
+stage and shares the same cores).
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import logging
 import statistics
 import tempfile
@@ -21,6 +24,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from camera.frames import Calibration, StereoFrame
 from camera.synthetic import SyntheticSource
 from mowerd.config import Config
 from perception.pipeline import Perception
@@ -38,7 +42,16 @@ def run(quick: bool = False, config: Config | None = None) -> int:
     repeats = 2 if quick else 5
     src = SyntheticSource("demo", frames=n_frames, seed=3)
     frames = list(src)
-    perception = Perception(config, src.calibration)
+    # the whole pipeline, then the obstacle branch alone (the pedestrian detector shares the cores)
+    branch = copy.deepcopy(config)
+    branch.pedestrians.detector = "none"
+    for title, cfg in (("whole pipeline", config), ("obstacle branch (pedestrians.detector = none)", branch)):
+        _table(title, cfg, src.calibration, frames, repeats)
+    return 0
+
+
+def _table(title: str, config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
+    perception = Perception(config, calibration)
     perception.process(frames[0])  # warm-up (allocations, first-call costs)
 
     times: dict[str, list[float]] = {"load": [], "sgbm alone": [], "total": []}
@@ -66,9 +79,9 @@ def run(quick: bool = False, config: Config | None = None) -> int:
                 perception.stereo.matcher().compute(f.left_gray, right)
                 times["sgbm alone"].append((time.perf_counter() - t0) * 1e3)
 
-    w, h = src.calibration.image_size
+    w, h = calibration.image_size
     sgbm = statistics.median(times["sgbm alone"])
-    print(f"\nSpeed at {w}x{h}, {len(frames)} frames x {repeats} repeats, "
+    print(f"\nSpeed, {title}: {w}x{h}, {len(frames)} frames x {repeats} repeats, "
           f"{perception.stereo.num_disparities} disparities, mode {config.depth.sgbm_mode}, "
           f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads")
     print(f"{'stage':>12} | {'median ms':>9} | {'p99 ms':>7} | {'x SGBM alone':>12}")
@@ -81,7 +94,6 @@ def run(quick: bool = False, config: Config | None = None) -> int:
         print(f"{name:>12} | {med:9.2f} | {_p99(v):7.2f} | {med / sgbm:12.2f}")
     total = statistics.median(times["total"]) + statistics.median(times["load"])
     print(f"pipeline fps (load + total, median): {1e3 / total:.1f}; SGBM alone: {1e3 / sgbm:.1f} fps")
-    return 0
 
 
 def main(args: argparse.Namespace | None = None) -> int:

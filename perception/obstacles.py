@@ -41,6 +41,9 @@ _SILHOUETTE_MARGIN_PX = 4
 #: a pixel belongs to the face only if the face explains it better than the background by this many
 #: grey levels (3x3 mean absolute error; sensor noise alone gives 2.3 +- 0.35): ties go to the background
 _SILHOUETTE_MARGIN_GREY = 1.0
+#: the face fit uses at most this many pixels (evenly spread); its disparity error falls as 1/sqrt(n)
+#: and is ~0.01 px at 2000 on grass-like texture, below the renderer's and SGBM's systematic errors
+_FIT_MAX_PIXELS = 2000
 #: an SGBM disparity agrees with a face model when within this many pixels plus this fraction of it
 #: (SGBM's own noise and locking: ~0.3 px, more on a slanted face)
 _FACE_TOL_PX = 0.5
@@ -290,6 +293,9 @@ class ObstacleExtractor:
         eroded = cv2.erode(hull, self._erode, borderType=cv2.BORDER_CONSTANT, borderValue=0)
         inner = eroded.astype(bool)
         iy, ix = np.nonzero(inner)
+        if ix.size > _FIT_MAX_PIXELS:  # a near face has tens of thousands: an even subsample is as good
+            keep = np.linspace(0, ix.size - 1, _FIT_MAX_PIXELS).astype(np.intp)
+            iy, ix = iy[keep], ix[keep]
         # weakly textured pixels have no SGBM disparity but still take part in the photometric fit
         # (they carry little gradient, so little weight); they start from the component's median
         d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], float(np.median(d)))
