@@ -398,8 +398,8 @@ class Daemon:
             self._perceive()
         finally:
             self._stopping.set()
+            self.notifier.stopping("shutting down")  # first: the service manager learns it at once
             ticker.join(timeout=1.0)
-            self.notifier.stopping("shutting down")
             last = self.status()
             final = dataclasses.replace(
                 last,
