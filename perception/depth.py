@@ -155,6 +155,37 @@ class StereoDepth:
         return DepthMap(disparity_from_depth(z, self.calib.fx, self.calib.baseline_m), z)
 
 
+#: cv2.remap needs maps narrower than SHRT_MAX (32767) pixels each way: a face's pixels are laid
+#: out in rows of this many (any width below the limit works; 1024 keeps the padding small)
+_REMAP_ROW_PX = 1024
+
+
+class PointSampler:
+    """Sub-pixel samples of an image at N points ``(x, y)`` with one ``cv2.remap`` call.
+
+    The points are laid out row by row in a 2-D map of at most ``_REMAP_ROW_PX`` columns (a single
+    row would hit OpenCV's 32767-pixel limit on a near face); the padding samples pixel (0, y0).
+    """
+
+    def __init__(self, y: np.ndarray) -> None:
+        self.n = int(y.size)
+        self.cols = max(1, min(self.n, _REMAP_ROW_PX))
+        self.rows = max(1, -(-self.n // self.cols))
+        self.mapy = self._layout(np.asarray(y, dtype=np.float32))
+
+    def _layout(self, values: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.rows * self.cols, dtype=np.float32)
+        out[: self.n] = values
+        if self.n:
+            out[self.n :] = values[0]
+        return out.reshape(self.rows, self.cols)
+
+    def sample(self, image: np.ndarray, x: np.ndarray, interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
+        """float32 (N,) values of ``image`` at the points' ``x`` (and their fixed ``y``)."""
+        mapx = self._layout(np.asarray(x, dtype=np.float32))
+        return np.asarray(cv2.remap(image, mapx, self.mapy, interpolation)).ravel()[: self.n]
+
+
 #: the face refinement scans the disparity offset over +-this range before Gauss-Newton (SGBM's
 #: start is within ~0.3 px; a texture period, e.g. a brick's, is longer than 2 x this)
 _SCAN_RANGE_PX = 0.6
@@ -298,13 +329,14 @@ def refine_face_disparity(
         rpatch = np.asarray(cv2.GaussianBlur(rpatch, (0, 0), sigma))
     lval = lpatch[(v - ry0).astype(np.intp), (u - lx0).astype(np.intp)]
     rgrad = cv2.Sobel(rpatch, cv2.CV_32F, 1, 0, ksize=1) * np.float32(0.5)
-    mapy = (v - ry0).astype(np.float32).reshape(1, -1)
+    sampler = PointSampler(v - ry0)
+
     def residual(par: np.ndarray, with_gradient: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
         disp = basis @ par[:k]
-        mapx = (u - disp - rx0).astype(np.float32).reshape(1, -1)
-        inside = (mapx[0] >= 0) & (mapx[0] <= rpatch.shape[1] - 1)
-        rv = cv2.remap(rpatch, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64)
-        gv = cv2.remap(rgrad, mapx, mapy, cv2.INTER_CUBIC).ravel().astype(np.float64) if with_gradient else None
+        mapx = u - disp - rx0
+        inside = (mapx >= 0) & (mapx <= rpatch.shape[1] - 1)
+        rv = sampler.sample(rpatch, mapx).astype(np.float64)
+        gv = sampler.sample(rgrad, mapx).astype(np.float64) if with_gradient else None
         return lval - rv - par[k], inside, gv
 
     def robust_cost(r: np.ndarray) -> float:

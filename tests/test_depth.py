@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -9,7 +10,7 @@ from camera.frames import Calibration, Mount
 from camera.synthetic import Scene, oakd_calibration, render
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
-from perception.depth import StereoDepth, num_disparities, refine_face_disparity
+from perception.depth import PointSampler, StereoDepth, num_disparities, refine_face_disparity
 
 H, W = 120, 260  # SGBM leaves the first num_disparities (80) columns unknown
 
@@ -27,24 +28,26 @@ def test_num_disparities_follows_the_calibration() -> None:
         num_disparities(_calib(), 0.0)
 
 
-def _band_limited_pair(disparity: float, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+def _band_limited_pair(
+    disparity: float, seed: int = 1, height: int = H, width: int = W
+) -> tuple[np.ndarray, np.ndarray]:
     """A fronto-parallel textured plane: an exact sum of sinusoids, the left view shifted by ``disparity``."""
     rng = np.random.default_rng(seed)
     k = 200
     kx = rng.uniform(-0.3, 0.3, k) * 2 * np.pi
     ky = rng.uniform(-0.3, 0.3, k) * 2 * np.pi
     ph = rng.uniform(0, 2 * np.pi, k)
-    ys, xs = np.mgrid[0:H, 0:W].astype(np.float64)
+    ys, xs = np.mgrid[0:height, 0:width].astype(np.float64)
 
     def img(shift: float) -> np.ndarray:
-        acc = np.zeros((H, W))
+        acc = np.zeros((height, width))
         for a, b, p in zip(kx, ky, ph, strict=True):
             acc += np.cos(a * (xs + shift) + b * ys + p)
         return acc
 
     left, right = img(-disparity), img(0.0)
     s = 40.0 / left.std()
-    noise = rng.normal(0.0, 2.0, (2, H, W))
+    noise = rng.normal(0.0, 2.0, (2, height, width))
     return (
         np.clip(left * s + 128 + noise[0], 0, 255).astype(np.uint8),
         np.clip(right * s + 128 + noise[1], 0, 255).astype(np.uint8),
@@ -67,6 +70,40 @@ def test_face_refinement_removes_pixel_locking(true_d: float) -> None:
     assert err < 0.03, f"refined {fit.c:.4f} for {true_d}"
     assert err <= sgbm_err + 0.005
     assert abs(fit.coef[0]) < 0.002 and abs(fit.coef[1]) < 0.002  # a fronto-parallel plane (PlaneModel)
+
+
+def test_face_refinement_of_a_near_face_with_more_than_32767_pixels() -> None:
+    # a person or a wall at ~1.3 m fills a large part of the view: cv2.remap takes maps below
+    # 32767 pixels each way, so the face's pixels must not be passed as one row
+    h, w, true_d = 240, 320, 24.4
+    cfg = DepthConfig()
+    left, right = _band_limited_pair(true_d, seed=2, height=h, width=w)
+    dm = StereoDepth(cfg, _calib(w, h)).compute(left, right)
+    roi = dm.disparity_px[15:225, 105:310]
+    vv, uu = np.mgrid[15:225, 105:310]
+    ok = roi > 0
+    assert ok.sum() > 32767
+    fit = refine_face_disparity(left, right, uu[ok].astype(float), vv[ok].astype(float), roi[ok].astype(float), cfg)
+    assert fit is not None
+    assert fit.inliers > 32767
+    assert abs(fit.c - true_d) < 0.03, f"refined {fit.c:.4f} for {true_d}"
+
+
+def test_point_sampler_matches_direct_interpolation_beyond_one_row() -> None:
+    rng = np.random.default_rng(5)
+    img = rng.uniform(0, 255, (50, 60)).astype(np.float32)
+    n = 3000  # three rows of the sampler's layout, the last one padded
+    x = rng.uniform(0, 58, n)
+    y = rng.integers(0, 50, n).astype(np.float64)
+    got = PointSampler(y).sample(img, x, cv2.INTER_LINEAR)
+    x0 = np.floor(x).astype(int)
+    f = x - x0
+    yi = y.astype(int)
+    want = img[yi, x0] * (1 - f) + img[yi, x0 + 1] * f
+    assert got.shape == (n,)
+    # remap interpolates at 1/32 px: up to half a step of the local gradient off
+    tol = np.abs(img[yi, x0 + 1] - img[yi, x0]) / 64.0 + 1e-3
+    assert np.all(np.abs(got - want) <= tol)
 
 
 def test_textureless_regions_get_no_depth() -> None:
