@@ -58,6 +58,63 @@ class PersonDetector(ABC):
     def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
         """Person boxes in ``image`` pixels; ``rois`` restricts the search where supported."""
 
+    def detect_legs(self, image: np.ndarray, candidates: Sequence[Box]) -> list[PersonBox]:
+        """A second look at obstacle candidates whose top the image cuts (legs only), in ``image`` pixels.
+
+        Detectors that cannot tell a person from their legs return nothing (the default).
+        """
+        return []
+
+
+class SlidingWindowDetector(PersonDetector):
+    """The classic branch's common frame (HOG, cascade): a detector with a training ``window`` slid
+    over the obstacle candidates (``roi_only``, each rescaled to ``roi_height_px``) or over the
+    whole frame (upscaled by ``full_frame_upscale``), overlapping hits merged."""
+
+    #: the detector's training window (w, h)
+    window: tuple[int, int] = (0, 0)
+
+    def __init__(
+        self,
+        roi_only: bool = True,
+        roi_margin_frac: float = 0.2,
+        scale_step: float = 1.05,
+        full_frame_upscale: float = 1.0,
+        nms_iou: float = 0.4,
+    ) -> None:
+        self.roi_only = roi_only
+        self.uses_rois = roi_only
+        self.roi_margin_frac = float(roi_margin_frac)
+        self.scale_step = float(scale_step)
+        self.full_frame_upscale = float(full_frame_upscale)
+        self.nms_iou = float(nms_iou)
+
+    @abstractmethod
+    def roi_height_px(self) -> int:
+        """The height a candidate's search window is rescaled to (a person in it at the window's scale)."""
+
+    @abstractmethod
+    def detect_crop(self, gray: np.ndarray) -> list[PersonBox]:
+        """Hits in a rescaled candidate window."""
+
+    @abstractmethod
+    def detect_frame(self, gray: np.ndarray) -> list[PersonBox]:
+        """Hits in the whole (upscaled) frame."""
+
+    def prepare(self, image: np.ndarray) -> np.ndarray:
+        """The grayscale image the window slides over."""
+        return to_gray(image)
+
+    def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
+        gray = self.prepare(image)
+        if self.roi_only and rois is not None:
+            boxes = detect_in_windows(
+                gray, rois, self.roi_margin_frac, self.roi_height_px(), self.window, self.detect_crop
+            )
+        else:
+            boxes = detect_upscaled(gray, self.full_frame_upscale, self.detect_frame)
+        return merge_overlapping(boxes, self.nms_iou)
+
 
 def to_bgr(image: np.ndarray) -> np.ndarray:
     """An 8-bit 3-channel image: grayscale (the OAK-D's mono cameras) is replicated to 3 channels."""

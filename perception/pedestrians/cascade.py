@@ -6,7 +6,6 @@ the HOG detector it searches the obstacle candidates only by default.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -14,15 +13,7 @@ import cv2
 import numpy as np
 
 from mowerd.errors import ModelError
-from perception.pedestrians.base import (
-    Box,
-    PersonBox,
-    PersonDetector,
-    detect_in_windows,
-    detect_upscaled,
-    merge_overlapping,
-    to_gray,
-)
+from perception.pedestrians.base import PersonBox, SlidingWindowDetector, to_gray
 
 if TYPE_CHECKING:
     from mowerd.config import PedestrianConfig
@@ -34,8 +25,9 @@ WINDOW = (14, 28)
 ROI_HEIGHT_PX = 160
 
 
-class CascadeDetector(PersonDetector):
+class CascadeDetector(SlidingWindowDetector):
     name = "cascade"
+    window = WINDOW
 
     def __init__(
         self,
@@ -55,13 +47,8 @@ class CascadeDetector(PersonDetector):
             raise ModelError(f"pedestrian cascade {path}: not a cascade file") from exc
         if empty:
             raise ModelError(f"pedestrian cascade {path}: missing or not a cascade file")
-        self.roi_only = roi_only
-        self.uses_rois = roi_only
+        super().__init__(roi_only, roi_margin_frac, scale_step, full_frame_upscale, nms_iou)
         self.min_neighbors = int(min_neighbors)
-        self.roi_margin_frac = float(roi_margin_frac)
-        self.scale_step = float(scale_step)
-        self.nms_iou = float(nms_iou)
-        self.full_frame_upscale = float(full_frame_upscale)
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> CascadeDetector:
@@ -84,13 +71,14 @@ class CascadeDetector(PersonDetector):
             out.append(PersonBox(int(x), int(y), int(w), int(h), score))
         return out
 
-    def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
-        gray = cv2.equalizeHist(to_gray(image))
-        if self.roi_only and rois is not None:
-            boxes = detect_in_windows(
-                gray, rois, self.roi_margin_frac, ROI_HEIGHT_PX, WINDOW,
-                lambda crop: self._run(crop, int(ROI_HEIGHT_PX / (1 + 3 * self.roi_margin_frac))),
-            )
-        else:
-            boxes = detect_upscaled(gray, self.full_frame_upscale, lambda img: self._run(img, WINDOW[1] * 2))
-        return merge_overlapping(boxes, self.nms_iou)
+    def prepare(self, image: np.ndarray) -> np.ndarray:
+        return cv2.equalizeHist(to_gray(image))
+
+    def roi_height_px(self) -> int:
+        return ROI_HEIGHT_PX
+
+    def detect_crop(self, gray: np.ndarray) -> list[PersonBox]:
+        return self._run(gray, int(ROI_HEIGHT_PX / (1 + 3 * self.roi_margin_frac)))
+
+    def detect_frame(self, gray: np.ndarray) -> list[PersonBox]:
+        return self._run(gray, WINDOW[1] * 2)

@@ -10,21 +10,12 @@ would need upscaling for.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-from perception.pedestrians.base import (
-    Box,
-    PersonBox,
-    PersonDetector,
-    detect_in_windows,
-    detect_upscaled,
-    merge_overlapping,
-    to_gray,
-)
+from perception.pedestrians.base import PersonBox, SlidingWindowDetector
 
 if TYPE_CHECKING:
     from mowerd.config import PedestrianConfig
@@ -40,8 +31,9 @@ def _window_to_person(x: float, y: float, w: float, h: float, score: float) -> P
     return PersonBox(int(round(x + mx)), int(round(y + my)), int(round(w - 2 * mx)), int(round(h - 2 * my)), score)
 
 
-class HOGDetector(PersonDetector):
+class HOGDetector(SlidingWindowDetector):
     name = "hog"
+    window = WINDOW
 
     def __init__(
         self,
@@ -52,13 +44,8 @@ class HOGDetector(PersonDetector):
         full_frame_upscale: float = 1.0,
         nms_iou: float = 0.4,
     ) -> None:
-        self.roi_only = roi_only
-        self.uses_rois = roi_only
+        super().__init__(roi_only, roi_margin_frac, scale_step, full_frame_upscale, nms_iou)
         self.hit_threshold = float(hit_threshold)
-        self.roi_margin_frac = float(roi_margin_frac)
-        self.scale_step = float(scale_step)
-        self.full_frame_upscale = float(full_frame_upscale)
-        self.nms_iou = float(nms_iou)
         self.hog = cv2.HOGDescriptor()  # the defaults are the 64x128 people window
         self.hog.setSVMDetector(np.asarray(cv2.HOGDescriptor.getDefaultPeopleDetector(), dtype=np.float32))
 
@@ -87,14 +74,12 @@ class HOGDetector(PersonDetector):
             out.append(_window_to_person(float(x), float(y), float(w), float(h), score))
         return out
 
-    def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
-        gray = to_gray(image)
-        if self.roi_only and rois is not None:
-            # a person filling the candidate (plus margins) must fit the window at about its training scale
-            target_h = int(round(WINDOW[1] * (1 + 2 * self.roi_margin_frac) * PERSON_FRACTION * 1.1))
-            boxes = detect_in_windows(
-                gray, rois, self.roi_margin_frac, target_h, WINDOW, lambda crop: self._windows(crop, 4)
-            )
-        else:
-            boxes = detect_upscaled(gray, self.full_frame_upscale, lambda img: self._windows(img, 8))
-        return merge_overlapping(boxes, self.nms_iou)
+    def roi_height_px(self) -> int:
+        # a person filling the candidate (plus margins) must fit the window at about its training scale
+        return int(round(WINDOW[1] * (1 + 2 * self.roi_margin_frac) * PERSON_FRACTION * 1.1))
+
+    def detect_crop(self, gray: np.ndarray) -> list[PersonBox]:
+        return self._windows(gray, 4)
+
+    def detect_frame(self, gray: np.ndarray) -> list[PersonBox]:
+        return self._windows(gray, 8)
