@@ -52,7 +52,7 @@ import logging
 import math
 import time
 import urllib.parse
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
@@ -193,6 +193,12 @@ class Scene:
     exposure: float = 1.0
     #: extra gain of the right camera (real pairs differ by a few percent in exposure)
     right_gain: float = 1.0
+    #: the lens's point spread function, a Gaussian sigma in pixels (0 = a perfect lens), applied
+    #: to the textures (see ``sample_footprint_px``).  An inexpensive M12 lens on 3 um pixels
+    #: (OAK-D OV9282) reaches MTF50 near 0.3 cycles/pixel together with the pixel's own area
+    #: integration, i.e. a Gaussian of ~0.5 px.  Without it, texture detail just above the
+    #: sample rate (the brick photo's fine grain) aliases differently in the left and right views
+    optics_blur_px: float = 0.5
     #: the mower's travel along its heading since the start (objects come closer, grass scrolls)
     camera_forward_m: float = 0.0
 
@@ -401,6 +407,20 @@ def _hit_billboard(o: np.ndarray, d: np.ndarray, p: _Prepared) -> tuple[np.ndarr
     return np.where(ok, tk, np.inf).astype(np.float32), np.zeros(tk.shape, np.int8)
 
 
+def _object_hits(
+    cast: _Cast, objs: list[_Prepared]
+) -> Iterator[tuple[_Prepared, tuple[slice, slice], np.ndarray]]:
+    """(object, its sub-sample window, mask of the window's sub-samples it owns) for every
+    object that ``cast`` hit at least once (after occlusion)."""
+    for k, p in enumerate(objs):
+        win = cast.windows.get(k)
+        if win is None:
+            continue
+        mask = cast.ids[win] == k
+        if np.any(mask):
+            yield p, win, mask
+
+
 # --------------------------------------------------------------------------- shading
 
 
@@ -411,7 +431,7 @@ def _shade(
     scene: Scene,
     ground: _Ground,
     objs: list[_Prepared],
-    pixel_angle: float,
+    sample_angle: float,
     color: bool,
 ) -> np.ndarray:
     """Colour (BGR, or gray when not ``color``) of every sub-sample, (H*s, W*s, C) float32 in [0, ~1]."""
@@ -440,7 +460,7 @@ def _shade(
         tw, th = tex.size
         texel_m = tex.tile_m / tw
         cos_inc = np.abs(dd @ ground.normal.astype(np.float32))
-        foot = tt * pixel_angle / np.sqrt(np.maximum(cos_inc, 0.02)) / texel_m
+        foot = tt * sample_angle / np.sqrt(np.maximum(cos_inc, 0.02)) / texel_m
         # lawn coordinates turned and shifted against the view axes, so the (mirrored) tiles do not
         # line up with the heading or put a mirror seam straight ahead
         gx = pts[:, 0]
@@ -451,20 +471,14 @@ def _shade(
         tint = np.array(scene.grass_tint_bgr, np.float32)
         col = col * (tint if color else float(tint @ textures.GRAY_WEIGHTS_BGR))
         out[sel] = col * _lambert(ground.normal)
-    for k, p in enumerate(objs):
-        win = cast.windows.get(k)
-        if win is None:
-            continue
-        sel = cast.ids[win] == k
-        if not np.any(sel):
-            continue
+    for p, win, sel in _object_hits(cast, objs):
         pts, tt, dd = hits(cast.t[win], dirs[win], sel)
         out_w = out[win]
         tex = p.texture
         tw, th = tex.size
         if isinstance(p.obj, Billboard):
             u, v = _billboard_uv(p, pts[:, 0], pts[:, 2])
-            foot = tt * pixel_angle * tw / p.obj.width_m
+            foot = tt * sample_angle * tw / p.obj.width_m
             col = tex.sample(u, v, foot, color, wrap=False)
             out_w[sel] = col * _lambert(np.array([0.0, -1.0, 0.0])) / _lambert(np.array([0.0, 0.0, 1.0]))
             continue
@@ -486,7 +500,7 @@ def _shade(
             a_coord = rel[:, 0] + 0.5 * rel[:, 1]
             b_coord = -rel[:, 2] + 0.5 * rel[:, 1]
         cos_inc = np.abs(np.einsum("ij,ij->i", normals, dd))
-        foot = tt * pixel_angle / np.sqrt(np.maximum(cos_inc, 0.05)) / texel_m
+        foot = tt * sample_angle / np.sqrt(np.maximum(cos_inc, 0.05)) / texel_m
         col = tex.sample(a_coord / texel_m, b_coord / texel_m, foot, color)
         shade = AMBIENT + DIFFUSE * np.clip(normals @ SUN_DIRECTION.astype(np.float32), 0.0, 1.0)
         out_w[sel] = col * shade[:, None]
@@ -531,6 +545,19 @@ def _bbox(mask: np.ndarray, s: int, win: tuple[slice, slice]) -> tuple[int, int,
 # --------------------------------------------------------------------------- render
 
 
+def sample_footprint_px(supersample: int, optics_blur_px: float) -> float:
+    """Width (pixels) of the box whose integral a texture lookup of one sub-sample must return.
+
+    A sub-sample stands for 1/``supersample`` of the pixel (the s x s box average then makes the
+    pixel's area integral), and the lens's Gaussian PSF adds its variance: a box w wide has
+    variance w**2 / 12, so the combined box is sqrt((1/s)**2 + 12 sigma**2) wide.  The lens is
+    applied in texture space, before the sub-samples are taken, because that is where the texture
+    detail above the sample rate still exists to be removed (blurring the image afterwards would
+    only smear what has already aliased)."""
+    return math.hypot(1.0 / supersample, math.sqrt(12.0) * optics_blur_px)
+
+
+
 def render(
     scene: Scene, calib: Calibration, supersample: int = 2, index: int = 0, timestamp_ns: int = 0
 ) -> StereoFrame:
@@ -550,7 +577,7 @@ def render(
     objs = _prepare(scene, ground)
     left_o = np.array([0.0, 0.0, mount.height_m])
     right_o = left_o + calib.baseline_m * rot[:, 0]
-    pixel_angle = 1.0 / (calib.fx * s)
+    sample_angle = sample_footprint_px(s, scene.optics_blur_px) / calib.fx
 
     dirs = _ray_grid(calib, mount, s)
     rng = np.random.default_rng(scene.seed)
@@ -568,7 +595,7 @@ def render(
         if left_cast is None:
             left_cast = cast
         want_color = scene.color or (view == 0 and scene.color_frame)
-        col = _shade(cast, origin, dirs, scene, ground, objs, pixel_angle, want_color)
+        col = _shade(cast, origin, dirs, scene, ground, objs, sample_angle, want_color)
         h, w = calib.height, calib.width
         gain = scene.exposure * (scene.right_gain if view == 1 else 1.0)
         img = col.reshape(h, s, w, s, col.shape[2]).mean(axis=(1, 3)) * (255.0 * gain)
@@ -587,13 +614,7 @@ def render(
     zdepth = np.where(centre.ids == -2, 0.0, centre.t * (centre_dirs @ rot[:, 2].astype(np.float32)))
 
     truths = []
-    for k, p in enumerate(objs):
-        win = left_cast.windows.get(k)
-        if win is None:
-            continue
-        mask = left_cast.ids[win] == k
-        if not np.any(mask):
-            continue
+    for p, win, mask in _object_hits(left_cast, objs):
         dist, bearing, width, height = _truth_geometry(p)
         head = True
         if p.obj.pedestrian:

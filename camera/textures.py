@@ -20,6 +20,19 @@ import numpy as np
 
 #: BGR -> gray weights, the same as cv2.COLOR_BGR2GRAY
 GRAY_WEIGHTS_BGR = np.array([0.114, 0.587, 0.299], dtype=np.float32)
+#: Gaussian sigma (in footprints) that integrates like a box one footprint wide: 1 / sqrt(12),
+#: the box's standard deviation (a pixel integrates the radiance over its area)
+FOOTPRINT_SIGMA = 1.0 / math.sqrt(12.0)
+#: pre-filtered levels keep 4 texels per footprint (2**2): the level's blur is then >= 1.15 of its
+#: texels, so nothing is left near its Nyquist frequency and bilinear lookups are phase-independent
+LEVEL_OVERSAMPLING_LOG2 = 2
+#: the coarsest level is at least this many texels across
+MIN_LEVEL_TEXELS = 4
+
+
+def level_spacing(k: int) -> int:
+    """Level-0 texels between two texels of pre-filtered level ``k``."""
+    return 2 ** max(0, k - LEVEL_OVERSAMPLING_LOG2)
 
 
 @dataclass(eq=False)
@@ -43,34 +56,58 @@ class Texture:
         return int(self.bgr.shape[1]), int(self.bgr.shape[0])
 
     def pyramid(self, color: bool) -> list[np.ndarray]:
-        """Mip levels, each (H, W, C) float32 with C = 3 (BGR) or 1 (gray)."""
+        """Pre-filtered levels, each (H, W, C) float32 with C = 3 (BGR) or 1 (gray).
+
+        Level k is the image blurred with a Gaussian of ``FOOTPRINT_SIGMA * 2**k`` level-0 texels
+        (what a sample covering 2**k texels integrates), stored ``LEVEL_OVERSAMPLING`` times denser
+        than that footprint (level k has a texel every ``level_spacing(k)`` level-0 texels), so a
+        bilinear lookup between its texels neither aliases nor depends on the sub-texel phase.
+        """
         if color not in self._pyramids:
             base = self.bgr if color else (self.bgr @ GRAY_WEIGHTS_BGR)[..., None]
             levels: list[np.ndarray] = [np.ascontiguousarray(base, dtype=np.float32)]
-            while min(levels[-1].shape[:2]) > 4:
-                down = cv2.pyrDown(levels[-1])
-                levels.append(down if down.ndim == 3 else down[..., None])
+            while min(levels[-1].shape[:2]) > MIN_LEVEL_TEXELS:
+                k = len(levels)
+                prev_spacing = level_spacing(k - 1)
+                sigma_prev = FOOTPRINT_SIGMA * 2.0 ** (k - 1) if k > 1 else 0.0
+                decimate = level_spacing(k) > prev_spacing  # blurred enough to drop every other texel
+                # variances add; halving by averaging texel pairs adds (spacing / 2)**2 of its own
+                var = (FOOTPRINT_SIGMA * 2.0**k) ** 2 - sigma_prev**2 - (0.25 * prev_spacing**2 if decimate else 0.0)
+                # BORDER_REFLECT continues a mirror-tiled (seamless) texture exactly
+                blurred = cv2.GaussianBlur(levels[-1], (0, 0), math.sqrt(var) / prev_spacing,
+                                           borderType=cv2.BORDER_REFLECT)
+                if decimate:
+                    blurred = cv2.resize(blurred, None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA)
+                levels.append(blurred if blurred.ndim == 3 else blurred[..., None])
             self._pyramids[color] = levels
         return self._pyramids[color]
 
     def sample(
         self, u: np.ndarray, v: np.ndarray, footprint_texels: np.ndarray, color: bool, wrap: bool = True
     ) -> np.ndarray:
-        """Bilinear lookup at level-0 texel coordinates (u right, v down) -> (N, C) float32.
+        """Trilinear lookup at level-0 texel coordinates (u right, v down) -> (N, C) float32.
 
-        ``footprint_texels`` is the size of one sample on the texture (level-0
-        texels); the mip level is log2 of it.  ``wrap`` tiles the texture,
+        ``footprint_texels`` is the size of one sample on the texture (level-0 texels); its log2 is
+        the level of detail: the two nearest levels are looked up bilinearly and blended by the
+        fraction, so the pre-filter follows the footprint smoothly.  ``wrap`` tiles the texture,
         otherwise coordinates are clamped to the edge.
         """
         levels = self.pyramid(color)
         channels = levels[0].shape[2]
-        out = np.empty((u.shape[0], channels), dtype=np.float32)
-        lev = np.clip(np.log2(np.maximum(footprint_texels, 1.0)) + 0.5, 0, len(levels) - 1).astype(np.int32)
-        for k in np.unique(lev):
-            sel = np.nonzero(lev == k)[0]
-            img = levels[int(k)]
-            scale = 0.5**k
-            out[sel] = _bilinear(img, u[sel] * scale - 0.5 * (1 - scale), v[sel] * scale - 0.5 * (1 - scale), wrap)
+        lod = np.clip(np.log2(np.maximum(footprint_texels, 1.0)), 0.0, len(levels) - 1.0)
+        lo = np.minimum(lod.astype(np.int32), len(levels) - 2) if len(levels) > 1 else np.zeros(lod.shape, np.int32)
+        frac = (lod - lo).astype(np.float32)
+        out = np.zeros((u.shape[0], channels), dtype=np.float32)
+        for k in np.unique(lo):
+            sel = np.nonzero(lo == k)[0]
+            for level, weight in ((int(k), 1.0 - frac[sel]), (int(k) + 1, frac[sel])):
+                if level >= len(levels):
+                    continue
+                scale = 1.0 / level_spacing(level)
+                # texel centres: level texel i covers level-0 texels [i, i + 1) * spacing
+                off = 0.5 * (1.0 - scale)
+                out[sel] += weight[:, None] * _bilinear(levels[level], u[sel] * scale - off, v[sel] * scale - off,
+                                                        wrap)
         return out
 
     def alpha_at(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -145,37 +182,36 @@ def _skimage(name: str) -> np.ndarray:
     return img
 
 
-def _grass() -> Texture:
+@dataclass(frozen=True)
+class _TintedPhoto:
+    """A scikit-image photo, normalized, tinted and mirror-tiled: one recipe for the surface textures."""
+
+    photo: str
+    tint_bgr: tuple[float, float, float]
+    contrast: float
+    mean: float
+    tile_m: float
+
+    def __call__(self, name: str) -> Texture:
+        rgb = _tinted(_skimage(self.photo), self.tint_bgr, self.contrast, self.mean)
+        return Texture(_seamless(rgb), tile_m=self.tile_m, name=name)
+
+
+#: the surface textures: name -> recipe
+_SURFACES: dict[str, _TintedPhoto] = {
     # skimage grass photo: blades ~8 px wide -> 512 px ~ 0.5 m of lawn (blades ~ 8 mm), mirrored 2x2
-    return Texture(_seamless(_tinted(_skimage("grass"), (0.45, 1.0, 0.62), 0.16, 0.5)), tile_m=1.0, name="grass")
-
-
-def _dry_grass() -> Texture:
-    return Texture(_seamless(_tinted(_skimage("grass"), (0.45, 0.85, 0.95), 0.14, 0.5)), tile_m=1.0, name="dry_grass")
-
-
-def _brick() -> Texture:
+    "grass": _TintedPhoto("grass", (0.45, 1.0, 0.62), 0.16, 0.5, tile_m=1.0),
+    "dry_grass": _TintedPhoto("grass", (0.45, 0.85, 0.95), 0.14, 0.5, tile_m=1.0),
     # bricks ~ 40 px tall in the photo -> 512 px ~ 0.6 m (a 7 cm brick course)
-    return Texture(_seamless(_tinted(_skimage("brick"), (0.55, 0.62, 1.0), 0.18, 0.5)), tile_m=1.2, name="brick")
-
-
-def _gravel() -> Texture:
-    return Texture(_seamless(_tinted(_skimage("gravel"), (0.9, 0.95, 1.0), 0.18, 0.5)), tile_m=0.6, name="gravel")
-
-
-def _stone() -> Texture:
+    "brick": _TintedPhoto("brick", (0.55, 0.62, 1.0), 0.18, 0.5, tile_m=1.2),
+    "gravel": _TintedPhoto("gravel", (0.9, 0.95, 1.0), 0.18, 0.5, tile_m=0.6),
     # pebble-sized grain (~1 cm) so the stone keeps texture at a few metres, like lichen and mottling
-    return Texture(_seamless(_tinted(_skimage("gravel"), (0.92, 0.92, 0.95), 0.2, 0.45)), tile_m=0.8, name="stone")
-
-
-def _cardboard() -> Texture:
+    "stone": _TintedPhoto("gravel", (0.92, 0.92, 0.95), 0.2, 0.45, tile_m=0.8),
     # corrugated-cardboard look: weak fibre texture (gravel, low contrast) in a brown tint
-    return Texture(_seamless(_tinted(_skimage("gravel"), (0.45, 0.65, 0.85), 0.1, 0.62)), tile_m=1.6, name="cardboard")
-
-
-def _plastic() -> Texture:
+    "cardboard": _TintedPhoto("gravel", (0.45, 0.65, 0.85), 0.1, 0.62, tile_m=1.6),
     # a grey plastic trash can: very weak texture (a hard case for stereo)
-    return Texture(_seamless(_tinted(_skimage("camera"), (0.55, 0.58, 0.55), 0.08, 0.5)), tile_m=3.0, name="plastic")
+    "plastic": _TintedPhoto("camera", (0.55, 0.58, 0.55), 0.08, 0.5, tile_m=3.0),
+}
 
 
 def _astronaut() -> Texture:
@@ -217,13 +253,7 @@ def person_texture(height_px: int = 360) -> Texture:
 
 #: name -> factory; textures are built once per process
 TEXTURES: dict[str, Callable[[], Texture]] = {
-    "grass": _grass,
-    "dry_grass": _dry_grass,
-    "brick": _brick,
-    "gravel": _gravel,
-    "stone": _stone,
-    "cardboard": _cardboard,
-    "plastic": _plastic,
+    **{name: functools.partial(recipe, name) for name, recipe in _SURFACES.items()},
     "astronaut": _astronaut,
     "person": person_texture,
 }

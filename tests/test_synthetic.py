@@ -71,6 +71,61 @@ def test_right_view_warps_onto_left_through_true_depth(oakd_calib):
     assert errors[1] > 2 * errors[0]
 
 
+def _fitted_shift(left: np.ndarray, right: np.ndarray, disparity: float, rows: slice, cols: slice) -> float:
+    """The horizontal shift that best warps ``right`` onto ``left`` over the window (Gauss-Newton
+    from ``disparity``, the right view resampled by bicubic interpolation)."""
+    h, w = left.shape
+    lf, rf = left.astype(np.float32), right.astype(np.float32)
+    my = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
+    d = disparity
+    for _ in range(5):
+        mx = (np.arange(w, dtype=np.float32)[None, :] - np.float32(d)).repeat(h, axis=0)
+        warped = cv2.remap(rf, mx, my, cv2.INTER_CUBIC)
+        grad = (np.roll(warped, -1, axis=1) - np.roll(warped, 1, axis=1))[rows, cols] / 2
+        err = (warped - lf)[rows, cols]
+        d += float((err * grad).sum() / (grad * grad).sum())
+    return d
+
+
+@pytest.mark.parametrize("texture", ["brick", "cardboard"])
+@pytest.mark.parametrize("disparity", [3.3, 5.5])
+def test_views_agree_at_a_fractional_disparity(texture, disparity):
+    """A textured wall facing the rig at a non-integer disparity (3.3 px is the paper's box at
+    10.6 m): the right view, shifted back by the true disparity, lines up with the left one; the
+    best-fitting shift is within 0.05 px of the truth.  Texture detail above the sample rate
+    (point-sampled or too-sharp mip levels) aliases differently in the two views and moves the fit
+    by ~0.1 px on brick."""
+    cal = oakd_calibration(mount=Mount(0.35, 0.0, 0.0))
+    wall = Box.at_distance(cal.fx * cal.baseline_m / disparity, 0.0, 12.0, 0.3, 4.0, texture=texture)
+    f = render(Scene([wall], noise_sigma=0.0), cal)
+    x, y, w, h = f.truth.obstacles[0].bbox
+    rows, cols = slice(y + 4, y + h - 4), slice(x + int(disparity) + 5, x + w - 4)
+    assert f.left[rows, cols].std() > 2  # textured: the fit has something to lock onto
+    assert _fitted_shift(f.left, f.right, disparity, rows, cols) == pytest.approx(disparity, abs=0.05)
+
+
+def test_texture_lookup_integrates_the_footprint():
+    """A lookup with footprint F texels returns the texture blurred as a box F wide would (Gaussian
+    sigma F / sqrt(12)), at any sub-texel position: the value does not depend on where the sample
+    falls between texels, and the level of detail changes smoothly with F (no mip-level steps)."""
+    from camera.textures import FOOTPRINT_SIGMA, get_texture
+
+    tex = get_texture("brick")
+    base = tex.pyramid(False)[0][..., 0]
+    u = np.linspace(100.0, 500.0, 4001)  # 0.1-texel steps
+    v = np.full_like(u, 500.25)
+    previous = None
+    for foot in (1.5, 3.0, 6.0, 7.0, 12.0, 24.0, 48.0):
+        want = cv2.GaussianBlur(base, (0, 0), FOOTPRINT_SIGMA * foot, borderType=cv2.BORDER_REFLECT)
+        ref = cv2.remap(want, u.astype(np.float32)[None], v.astype(np.float32)[None], cv2.INTER_CUBIC)[0]
+        got = tex.sample(u, v, np.full_like(u, foot), False)[:, 0]
+        contrast = np.abs(ref - ref.mean()).mean()
+        assert np.abs(got - ref).mean() < 0.15 * contrast  # trilinear: between levels, a blend of two
+        if foot == 7.0:  # 6 -> 7 texels: a small step in footprint, a small step in value (not none)
+            assert 0.01 * contrast < np.abs(got - previous).mean() < 0.2 * contrast
+        previous = got
+
+
 @pytest.mark.parametrize("pitch", [0.0, 8.0, 15.0])
 def test_ground_depth_is_exact(pitch):
     """Flat ground, centre column: z = h / (sin p + y cos p) with y = (v - cy) / fy."""
