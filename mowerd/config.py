@@ -215,6 +215,20 @@ class PedestrianConfig:
     #: a track keeps its pedestrian label (legs-only frames) once this many frames detected a person on
     #: it; 2 keeps one stray detection on a carton from labelling the carton for good (bench/pedestrians.py)
     track_confirm_frames: int = 2
+    #: second look at legs-only candidates: an obstacle whose top the image cuts, person-wide, within
+    #: legs_max_distance_m and not yet fused with a person box gets one more SSD inference on a window
+    #: with room above the legs (perception/pedestrians/ssd.py, legs_window); bench/pedestrians.py
+    #: measures the recall of legs-only people at 2-4 m and the false stops on obstacle-only scenes
+    legs_second_look: bool = True
+    #: the camera (35 cm high, 8 degrees down) cuts the head of a 1.6 m person closer than ~4.5 m
+    legs_max_distance_m: float = 5.0
+    #: legs are 0.15 m (one leg seen sideways) to 1.2 m (a stride at 2 m measured 0.95 m) wide
+    legs_min_width_m: float = 0.15
+    legs_max_width_m: float = 1.2
+    #: the window holds this much of the candidate's height again above it, times legs_context; chosen
+    #: on bench/pedestrians.py legs-only frames among (0.6..1.6) x (1.0..1.5): 1.2 x 1.3 found the most
+    legs_top_pad_frac: float = 1.2
+    legs_context: float = 1.3
 
 
 @dataclass

@@ -79,6 +79,8 @@ class SSDDetector(PersonDetector):
         threads: int = 0,
         tiles: int = 1,
         nms_iou: float = 0.4,
+        legs_top_pad_frac: float = 1.2,
+        legs_context: float = 1.3,
     ) -> None:
         path = Path(model_path) if model_path else BUNDLED_MODEL
         self.model_path = path
@@ -86,6 +88,8 @@ class SSDDetector(PersonDetector):
         self.score_threshold = float(score_threshold)
         self.tiles = max(1, int(tiles))
         self.nms_iou = float(nms_iou)
+        self.legs_top_pad_frac = float(legs_top_pad_frac)
+        self.legs_context = float(legs_context)
         if not path.is_file():
             raise ModelError(f"pedestrian model {path}: no such file")
         self.session = _session(path, int(threads))
@@ -129,6 +133,8 @@ class SSDDetector(PersonDetector):
             input_size_px=config.ssd_input_px,
             threads=config.ssd_threads,
             tiles=config.ssd_tiles,
+            legs_top_pad_frac=config.legs_top_pad_frac,
+            legs_context=config.legs_context,
         )
 
     def _tensor(self, rgb: np.ndarray) -> np.ndarray:
@@ -162,6 +168,37 @@ class SSDDetector(PersonDetector):
                 boxes.append(PersonBox(b.x + x0, b.y + y0, b.w, b.h, b.score))
         return merge_overlapping(boxes, self.nms_iou) if self.tiles > 1 else boxes
 
+    def legs_window(self, box: Box) -> Box:
+        """The square window the second look at a legs-only candidate sees, in image pixels (it may reach
+        past the image's edges: ``pad_window`` fills those with replicated borders).
+
+        The SSD was trained on whole people: legs alone at 2-4 m score nearly nothing, but the same
+        legs at the bottom of a window with room above them, where the body would continue, score like
+        a person (bench/pedestrians.py).  The window stands on the candidate's foot row, is
+        ``1 + legs_top_pad_frac`` times the candidate's height tall (times ``legs_context`` for the
+        surroundings) and centred on it.
+        """
+        x, y, w, h = box
+        side = int(round(max(h * (1.0 + self.legs_top_pad_frac), w) * self.legs_context))
+        x0 = int(round(x + w / 2.0 - side / 2.0))
+        y1 = y + h + int(round(0.05 * side))
+        return (x0, y1 - side, side, side)
+
+    def detect_legs(self, image: np.ndarray, candidates: Sequence[Box]) -> list[PersonBox]:
+        """One inference per legs-only candidate on its ``legs_window`` (sequential: a batch of two
+        measured slower than two runs on these CPUs); boxes clipped to the image."""
+        bgr = to_bgr(image)
+        img_h, img_w = bgr.shape[:2]
+        found: list[PersonBox] = []
+        for box in candidates:
+            wx, wy, side, _ = self.legs_window(box)
+            for b in self._detect_window(pad_window(bgr, wx, wy, side)):
+                x0, y0 = max(0, b.x + wx), max(0, b.y + wy)
+                x1, y1 = min(img_w, b.x + b.w + wx), min(img_h, b.y + b.h + wy)
+                if x1 > x0 and y1 > y0:
+                    found.append(PersonBox(x0, y0, x1 - x0, y1 - y0, b.score))
+        return merge_overlapping(found, self.nms_iou)
+
     def _detect_window(self, bgr: np.ndarray) -> list[PersonBox]:
         img_h, img_w = bgr.shape[:2]
         small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
@@ -192,3 +229,14 @@ class SSDDetector(PersonDetector):
             if bx1 > bx0 and by1 > by0:
                 result.append(PersonBox(bx0, by0, bx1 - bx0, by1 - by0, float(scores[i])))
         return result
+
+
+def pad_window(image: np.ndarray, x0: int, y0: int, side: int) -> np.ndarray:
+    """The ``side`` x ``side`` window at (x0, y0) of ``image``; the parts outside it are replicated borders."""
+    img_h, img_w = image.shape[:2]
+    cx0, cy0 = max(0, x0), max(0, y0)
+    cx1, cy1 = min(img_w, x0 + side), min(img_h, y0 + side)
+    crop = image[cy0:cy1, cx0:cx1]
+    return cv2.copyMakeBorder(
+        crop, cy0 - y0, y0 + side - cy1, cx0 - x0, x0 + side - cx1, cv2.BORDER_REPLICATE
+    )

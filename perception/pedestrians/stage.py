@@ -16,6 +16,7 @@ while the stereo matches (onnxruntime and OpenCV release the GIL); the
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
@@ -23,9 +24,10 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import Config
-from perception.fusion import PersonSighting, fuse
+from perception.fusion import TOP_EDGE_PX, PersonSighting, fuse, overlap
 from perception.pedestrians import make_detector
 from perception.pedestrians.base import Box, PersonBox, PersonDetector
+from perception.result import Obstacle
 from perception.stop_decision import StopDecision
 from perception.tracking import ObstacleTracker
 
@@ -77,12 +79,41 @@ class PedestrianStages:
         """Person boxes in left-image pixels; ``image`` may be the colour view at another resolution."""
         if self.detector is None:
             return []
+        det = self.detector
+        return self._in_image(image, rois, lambda img, r: det.detect(img, r if det.uses_rois else None))
+
+    def detect_legs(self, image: np.ndarray, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[PersonBox]:
+        """The detector's second look at legs-only candidates (``legs_*`` in the config): obstacles cut by
+        the image's top, person-wide, near, that no box in ``found`` explains yet.  Only boxes on their
+        candidate are kept (they are for fusion, never a sighting of their own)."""
+        pc = self.config.pedestrians
+        if self.detector is None or not pc.legs_second_look:
+            return []
+        candidates = [
+            o.bbox for o in obstacles
+            if o.bbox[1] <= TOP_EDGE_PX
+            and pc.legs_min_width_m <= o.width_m <= pc.legs_max_width_m
+            and o.distance_m <= pc.legs_max_distance_m
+            and not any(
+                b.score >= pc.fused_score_threshold and overlap(b.bbox, o.bbox) >= pc.fusion_min_overlap for b in found
+            )
+        ]
+        if not candidates:
+            return []
+        boxes = self._in_image(image, candidates, self.detector.detect_legs)
+        return [b for b in boxes if any(overlap(b.bbox, c) >= pc.fusion_min_overlap for c in candidates)]
+
+    def _in_image(
+        self, image: np.ndarray, rois: list[Box], run: Callable[[np.ndarray, list[Box]], list[PersonBox]]
+    ) -> list[PersonBox]:
+        """``run(image, rois)`` with ``rois`` and the boxes it returns mapped between left-image pixels and
+        ``image``'s (the colour view may have another resolution)."""
         sx = image.shape[1] / float(self.calibration.width)
         sy = image.shape[0] / float(self.calibration.height)
         scaled = sx != 1.0 or sy != 1.0
         if scaled:
             rois = [_scale_box(r, sx, sy) for r in rois]
-        boxes = self.detector.detect(image, rois if self.detector.uses_rois else None)
+        boxes = run(image, rois)
         if scaled:
             boxes = [PersonBox(*_scale_box(b.bbox, 1 / sx, 1 / sy), b.score) for b in boxes]
         return boxes
@@ -114,6 +145,7 @@ class PedestrianStages:
             boxes = pending[1].result()
         else:
             boxes = self.detect(self._image(ctx), [o.bbox for o in ctx.obstacles])
+        boxes = boxes + self.detect_legs(self._image(ctx), ctx.obstacles, boxes)
         depth = ctx.depth.depth_m if ctx.depth is not None else None
         pc = self.config.pedestrians
         self.sightings = fuse(
