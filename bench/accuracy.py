@@ -20,6 +20,7 @@ import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
 
+from bench import quick_flag, script
 from camera.frames import Mount, StereoFrame, TruthObstacle
 from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, render
 from mowerd.config import Config
@@ -223,10 +224,8 @@ def run(quick: bool = False, config: Config | None = None) -> int:
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    return run(quick=bool(getattr(args, "quick", False)))
+    return run(quick=quick_flag(args))
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true")
-    raise SystemExit(main(p.parse_args()))
+    raise SystemExit(script(__doc__, main))

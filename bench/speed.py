@@ -6,9 +6,11 @@
 * the pipeline's stages (depth, ground, obstacles, and whatever stages were added later);
 * OpenCV StereoSGBM alone on the same frames with the same parameters, as the reference.
 
-It prints median and p99 per stage, fps, and each stage's share relative to SGBM alone, for the
-whole pipeline and for the obstacle branch alone (the pedestrian detector runs beside the depth
-stage and shares the same cores).
+It prints median and p99 per stage (wall clock), each stage's median relative to SGBM alone, and
+the main thread's CPU milliseconds (what a stage costs itself, nearly independent of other load on
+a shared machine), then frames per second; once with the SSD person detector
+(``pedestrians.detector = "ssd"``, which runs in a worker thread beside the depth stage and
+shares the cores) and once without (``"none"``).  The full run adds SGBM alone per matching mode.
 """
 
 from __future__ import annotations
@@ -19,17 +21,23 @@ import logging
 import statistics
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+from bench import quick_flag, script
 from camera.frames import Calibration, StereoFrame
 from camera.synthetic import SyntheticSource
 from mowerd.config import Config
-from perception.pipeline import Perception
+from perception.depth import StereoDepth
+from perception.pipeline import FrameContext, Perception
 
 log = logging.getLogger(__name__)
+
+#: the SGBM modes compared in the full run (depth.sgbm_mode)
+SGBM_MODES = ("sgbm", "3way", "hh4")
 
 
 def _p99(values: list[float]) -> float:
@@ -42,17 +50,32 @@ def run(quick: bool = False, config: Config | None = None) -> int:
     repeats = 2 if quick else 5
     src = SyntheticSource("demo", frames=n_frames, seed=3)
     frames = list(src)
-    # the whole pipeline, then the obstacle branch alone (the pedestrian detector shares the cores)
-    branch = copy.deepcopy(config)
-    branch.pedestrians.detector = "none"
-    for title, cfg in (("whole pipeline", config), ("obstacle branch (pedestrians.detector = none)", branch)):
-        _table(title, cfg, src.calibration, frames, repeats)
+    for detector in ("ssd", "none"):
+        cfg = copy.deepcopy(config)
+        cfg.pedestrians.detector = detector
+        _table(f"pedestrians.detector = {detector}", cfg, src.calibration, frames, repeats)
+    if not quick:
+        _modes_table(config, src.calibration, frames, repeats)
     return 0
+
+
+def _cpu_timed(name: str, stage: Callable[[FrameContext], None], cpu: dict[str, list[float]]) -> Callable[[FrameContext], None]:
+    """The stage, recording the calling thread's CPU milliseconds under ``name``."""
+
+    def timed(ctx: FrameContext) -> None:
+        t0 = time.thread_time()
+        stage(ctx)
+        cpu.setdefault(name, []).append((time.thread_time() - t0) * 1e3)
+
+    return timed
 
 
 def _table(title: str, config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
     perception = Perception(config, calibration)
+    cpu: dict[str, list[float]] = {}
+    perception.stages = [(name, _cpu_timed(name, stage, cpu)) for name, stage in perception.stages]
     perception.process(frames[0])  # warm-up (allocations, first-call costs)
+    cpu.clear()
 
     times: dict[str, list[float]] = {"load": [], "sgbm alone": [], "total": []}
     with tempfile.TemporaryDirectory() as tmp:
@@ -64,43 +87,74 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
             paths.append((lp, rp))
         for _ in range(repeats):
             for (lp, rp), f in zip(paths, frames, strict=True):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 cv2.imread(str(lp), cv2.IMREAD_UNCHANGED)
                 cv2.imread(str(rp), cv2.IMREAD_UNCHANGED)
                 times["load"].append((time.perf_counter() - t0) * 1e3)
-                t0 = time.perf_counter()
+                cpu.setdefault("load", []).append((time.thread_time() - c0) * 1e3)
+                t0, c0 = time.perf_counter(), time.thread_time()
                 res = perception.process(f)
                 times["total"].append((time.perf_counter() - t0) * 1e3)
+                cpu.setdefault("total", []).append((time.thread_time() - c0) * 1e3)
                 for name, ms in res.stage_ms.items():
                     times.setdefault(name, []).append(ms)
                 right = f.right_gray
                 assert right is not None
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.thread_time()
                 perception.stereo.matcher().compute(f.left_gray, right)
                 times["sgbm alone"].append((time.perf_counter() - t0) * 1e3)
+                cpu.setdefault("sgbm alone", []).append((time.thread_time() - c0) * 1e3)
+    perception.pedestrians.close()
 
     w, h = calibration.image_size
     sgbm = statistics.median(times["sgbm alone"])
     print(f"\nSpeed, {title}: {w}x{h}, {len(frames)} frames x {repeats} repeats, "
           f"{perception.stereo.num_disparities} disparities, mode {config.depth.sgbm_mode}, "
           f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads")
-    print(f"{'stage':>12} | {'median ms':>9} | {'p99 ms':>7} | {'x SGBM alone':>12}")
+    print(f"{'stage':>17} | {'median ms':>9} | {'p99 ms':>7} | {'x SGBM alone':>12} | {'cpu ms':>6}")
     order = ["load"] + [n for n, _ in perception.stages] + ["total", "sgbm alone"]
     for name in order:
         v = times.get(name)
         if not v:
             continue
         med = statistics.median(v)
-        print(f"{name:>12} | {med:9.2f} | {_p99(v):7.2f} | {med / sgbm:12.2f}")
-    total = statistics.median(times["total"]) + statistics.median(times["load"])
-    print(f"pipeline fps (load + total, median): {1e3 / total:.1f}; SGBM alone: {1e3 / sgbm:.1f} fps")
+        c = cpu.get(name)
+        c_txt = f"{statistics.median(c):6.1f}" if c else f"{'':6}"
+        print(f"{name:>17} | {med:9.2f} | {_p99(v):7.2f} | {med / sgbm:12.2f} | {c_txt}")
+    after = sum(statistics.median(times[n]) for n, _ in perception.stages if n not in ("depth",) and n in times)
+    total = statistics.median(times["total"])
+    print(f"fps (median): pipeline {1e3 / total:.1f}, with load {1e3 / (total + statistics.median(times['load'])):.1f}, "
+          f"SGBM alone {1e3 / sgbm:.1f}; pipeline / SGBM alone {total / sgbm:.2f}, "
+          f"after depth / SGBM alone {after / sgbm:.2f}")
+
+
+def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
+    """SGBM alone and the whole depth stage (padding, confidence filter) per matching mode."""
+    print(f"\nSGBM modes ({cv2.getNumThreads()} OpenCV threads): median ms over {len(frames)} frames x {repeats}")
+    print(f"{'mode':>6} | {'sgbm alone':>10} | {'depth stage':>11} | {'cpu ms':>6}")
+    for mode in SGBM_MODES:
+        cfg = copy.deepcopy(config.depth)
+        cfg.sgbm_mode = mode
+        stereo = StereoDepth(cfg, calibration)
+        alone, stage, cpu = [], [], []
+        for _ in range(repeats):
+            for f in frames:
+                right = f.right_gray
+                assert right is not None
+                t0 = time.perf_counter()
+                stereo.matcher().compute(f.left_gray, right)
+                alone.append((time.perf_counter() - t0) * 1e3)
+                t0, c0 = time.perf_counter(), time.thread_time()
+                stereo.compute(f.left_gray, right)
+                stage.append((time.perf_counter() - t0) * 1e3)
+                cpu.append((time.thread_time() - c0) * 1e3)
+        print(f"{mode:>6} | {statistics.median(alone):10.1f} | {statistics.median(stage):11.1f} | "
+              f"{statistics.median(cpu):6.1f}")
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    return run(quick=bool(getattr(args, "quick", False)))
+    return run(quick=quick_flag(args))
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--quick", action="store_true")
-    raise SystemExit(main(p.parse_args()))
+    raise SystemExit(script(__doc__, main))

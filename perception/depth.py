@@ -35,6 +35,7 @@ _MODES = {
     "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
     "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY,
     "hh": cv2.STEREO_SGBM_MODE_HH,
+    "hh4": cv2.STEREO_SGBM_MODE_HH4,
 }
 
 
@@ -190,6 +191,8 @@ class PointSampler:
 #: start is within ~0.3 px; a texture period, e.g. a brick's, is longer than 2 x this)
 _SCAN_RANGE_PX = 0.6
 _SCAN_STEP_PX = 0.15
+#: Gauss-Newton stops once a step moves the face's centre disparity by less than this (0.03 % at 10 m)
+_CONVERGED_PX = 1e-3
 
 
 class PlaneModel:
@@ -257,6 +260,15 @@ class FaceFit:
         return float(self.disparity(np.array([self.u0]), np.array([self.v0]))[0])
 
 
+def _solve_normal(basis: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """Least squares ``basis @ coef ~ d`` by the normal equations: 1-3 parameters over thousands of
+    rows, where the SVD of ``np.linalg.lstsq`` costs ten times more for the same answer."""
+    try:
+        return np.asarray(np.linalg.solve(basis.T @ basis, basis.T @ d))
+    except np.linalg.LinAlgError:  # degenerate pixels (one row or column): the minimum-norm solution
+        return np.asarray(np.linalg.lstsq(basis, d, rcond=None)[0])
+
+
 def robust_lstsq(basis: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.ndarray, np.ndarray] | None:
     """Trimmed least squares ``basis @ coef ~ d``; returns (coefficients, inlier mask)."""
     n, k = basis.shape
@@ -267,7 +279,7 @@ def robust_lstsq(basis: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.
     for _ in range(rounds):
         if keep.sum() < max(10, 3 * k):
             return None
-        coef, *_ = np.linalg.lstsq(basis[keep], d[keep], rcond=None)
+        coef = _solve_normal(basis[keep], d[keep])
         res = np.abs(basis @ coef - d)
         mad = float(np.median(res[keep])) * 1.4826 + 0.05
         keep = res < 3.0 * mad
@@ -366,18 +378,22 @@ def refine_face_disparity(
         except np.linalg.LinAlgError:
             return None
         # accept only steps that lower the robust cost (halving up to 4 times): sharp textures
-        # make the linearization poor far from the minimum
+        # make the linearization poor far from the minimum; a step that moves the centre's
+        # disparity by less than _CONVERGED_PX is not worth evaluating (converged)
+        moved = float(centre @ step[:k])
         for _halving in range(5):
+            if abs(moved) < _CONVERGED_PX:
+                break
             trial = params + step
             trial_cost = robust_cost(residual(trial, False)[0])
             if trial_cost <= cost:
+                params, cost = trial, trial_cost
                 break
             step = step * 0.5
+            moved *= 0.5
         else:
             break
-        moved = float(centre @ step[:k])
-        params, cost = trial, trial_cost
-        if abs(moved) < 1e-3:
+        if abs(moved) < _CONVERGED_PX:
             break
     n_in = int((weights > 0).sum())
     if n_in < max(10, u.size // 4):

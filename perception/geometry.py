@@ -25,22 +25,23 @@ from camera.frames import Calibration, Mount
 from camera.mount_geometry import camera_to_ground
 
 
+def _fb_over(values: np.ndarray, fx: float, baseline_m: float) -> np.ndarray:
+    """``fx * baseline / values`` (float32) where the values are positive, 0 elsewhere: depth and
+    disparity are each other's image under this map."""
+    x = np.asarray(values, dtype=np.float32)
+    out = np.zeros_like(x)
+    np.divide(np.float32(fx * baseline_m), x, out=out, where=x > 0)
+    return out
+
+
 def depth_from_disparity(disparity_px: np.ndarray, fx: float, baseline_m: float) -> np.ndarray:
     """Z-depth in metres (float32) from disparity in pixels; 0 where the disparity is not positive."""
-    d = np.asarray(disparity_px, dtype=np.float32)
-    out = np.zeros_like(d)
-    ok = d > 0
-    out[ok] = np.float32(fx * baseline_m) / d[ok]
-    return out
+    return _fb_over(disparity_px, fx, baseline_m)
 
 
 def disparity_from_depth(depth_m: np.ndarray, fx: float, baseline_m: float) -> np.ndarray:
     """Disparity in pixels (float32) from z-depth; 0 where the depth is unknown (0)."""
-    z = np.asarray(depth_m, dtype=np.float32)
-    out = np.zeros_like(z)
-    ok = z > 0
-    out[ok] = np.float32(fx * baseline_m) / z[ok]
-    return out
+    return _fb_over(depth_m, fx, baseline_m)
 
 
 @dataclass(frozen=True)
@@ -109,6 +110,18 @@ def rays(calib: Calibration) -> tuple[np.ndarray, np.ndarray]:
     return np.broadcast_to(u[None, :], (calib.height, calib.width)), np.broadcast_to(
         v[:, None], (calib.height, calib.width)
     )
+
+
+def ray_dot(calib: Calibration, vector: np.ndarray) -> np.ndarray:
+    """(H, W) float32 ``vector . ray(u, v)`` with ``ray = ((u - cx) / fx, (v - cy) / fy, 1)``.
+
+    A pixel's point is ``z * ray``, so ``z * ray_dot(calib, axis)`` is its coordinate along ``axis``
+    without building the (H, W, 3) points; computed as one sum of a row and a column vector.
+    """
+    c = vector
+    ru = (np.arange(calib.width, dtype=np.float64) - calib.cx) / calib.fx
+    rv = (np.arange(calib.height, dtype=np.float64) - calib.cy) / calib.fy
+    return (c[0] * ru).astype(np.float32)[None, :] + (c[1] * rv + c[2]).astype(np.float32)[:, None]
 
 
 def back_project(depth_m: np.ndarray, calib: Calibration) -> np.ndarray:

@@ -26,7 +26,7 @@ import numpy as np
 from camera.frames import Calibration
 from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
 from perception.depth import DepthMap, FaceFit, UprightModel, fit_disparity_plane, refine_face_disparity
-from perception.geometry import GroundPlane, back_project_pixels, bearing_deg
+from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
 from perception.result import Obstacle
 
 log = logging.getLogger(__name__)
@@ -78,29 +78,72 @@ class Measured:
     silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
 
+@dataclass
+class FrameViews:
+    """What the measurement of every obstacle of one frame looks at."""
+
+    depth: DepthMap
+    plane: GroundPlane
+    #: the rectified pair for the face refinement (None: on-device depth, no right image)
+    left_gray: np.ndarray | None
+    right_gray: np.ndarray | None
+
+
 def obstacle_mask(
-    depth: DepthMap, points: np.ndarray, plane: GroundPlane, ground: GroundConfig, obstacles: ObstacleConfig
+    depth: DepthMap, plane: GroundPlane, calib: Calibration, ground: GroundConfig, obstacles: ObstacleConfig
 ) -> np.ndarray:
-    """uint8 mask (0/1) of the pixels inside the height band and within range."""
-    fwd, right, h = plane.ground_coordinates(points)
-    dist = np.hypot(fwd, right)
-    m = depth.valid & (h > ground.min_height_m) & (h < ground.max_height_m)
-    m &= (fwd > 0) & (dist < obstacles.max_distance_m)
-    return m.astype(np.uint8)
+    """uint8 mask (0/1) of the pixels inside the height band and within range.
+
+    Straight from the z-depth: a pixel's point is ``z * ray``, so its height is ``z (n . ray) + d``
+    and its ground coordinates ``z (axis . ray)``; the per-pixel dot products are two 1-D sums
+    (``perception.geometry.ray_dot``), which spares the (H, W, 3) product and its temporaries.
+    """
+    z = depth.depth_m
+    fwd_axis, right_axis = plane.axes()
+    zn = z * ray_dot(calib, plane.normal)  # height above the ground minus the camera's
+    off = np.float32(plane.offset_m)
+    m = (z > 0) & (zn > np.float32(ground.min_height_m) - off) & (zn < np.float32(ground.max_height_m) - off)
+    zf = z * ray_dot(calib, fwd_axis)
+    zr = z * ray_dot(calib, right_axis)
+    m &= zf > 0
+    m &= zf * zf + zr * zr < np.float32(obstacles.max_distance_m**2)
+    return m.view(np.uint8)
+
+
+def _far_side(p: np.ndarray, q: np.ndarray, ratio: np.float32, min_jump_px: np.float32) -> np.ndarray:
+    """True where disparity ``p`` is the far side of a depth jump to its neighbour's ``q``.
+
+    Neighbours jump when ``|p - q| > max(ratio * max(p, q), min_jump_px)``; the far side is the
+    smaller disparity, so ``p`` is cut when ``q - p > max(ratio * q, min_jump_px)`` and ``p > 0``
+    (then ``q > 0`` too: an unknown neighbour never cuts).
+    """
+    return np.asarray((p > 0) & (q - p > np.maximum(ratio * q, min_jump_px)))
+
+
+#: the 4-neighbours (row, column offsets) a depth jump is looked for between
+_NEIGHBOURS = ((0, -1), (0, 1), (-1, 0), (1, 0))
 
 
 def discontinuities(disparity: np.ndarray, ratio: float, min_jump_px: float) -> np.ndarray:
     """True on the far side of a depth jump between 4-neighbours (both valid)."""
-    d = disparity
-    cut = np.zeros(d.shape, dtype=bool)
-    for a, b, sa, sb in (
-        (d[:, :-1], d[:, 1:], (slice(None), slice(None, -1)), (slice(None), slice(1, None))),
-        (d[:-1, :], d[1:, :], (slice(None, -1), slice(None)), (slice(1, None), slice(None))),
-    ):
-        both = (a > 0) & (b > 0)
-        jump = both & (np.abs(a - b) > np.maximum(ratio * np.maximum(a, b), min_jump_px))
-        cut[sa] |= jump & (a < b)
-        cut[sb] |= jump & (b < a)
+    d = np.asarray(disparity, dtype=np.float32)
+    ys, xs = np.indices(d.shape).reshape(2, -1)
+    return far_side_of_jumps(d, ys, xs, ratio, min_jump_px).reshape(d.shape)
+
+
+def far_side_of_jumps(disparity: np.ndarray, ys: np.ndarray, xs: np.ndarray, ratio: float, min_jump_px: float) -> np.ndarray:
+    """``discontinuities`` at the pixels ``(ys, xs)`` only: (N,) bool.
+
+    The obstacle mask holds a few percent of the image; testing its pixels alone costs that share
+    of the full-image test.
+    """
+    d = np.pad(np.asarray(disparity, dtype=np.float32), 1)  # 0 beyond the border: never a cut
+    y1, x1 = ys + 1, xs + 1
+    p = d[y1, x1]
+    r, mj = np.float32(ratio), np.float32(min_jump_px)
+    cut = np.zeros(p.shape, dtype=bool)
+    for dy, dx in _NEIGHBOURS:
+        cut |= _far_side(p, d[y1 + dy, x1 + dx], r, mj)
     return cut
 
 
@@ -134,20 +177,22 @@ def face_silhouette(
     (trusted for the left edge); occlusions spoil each test on the other side.
     """
     x0, y0, x1, y1 = region
-    lf, rf = left_gray.astype(np.float32), right_gray.astype(np.float32)
+    # the warps stay on the region's rows (horizontal shifts only): only those rows are needed
+    lf, rf = left_gray[y0:y1].astype(np.float32), right_gray[y0:y1].astype(np.float32)
 
     def verdict(ref: np.ndarray, other: np.ndarray, cx0: int, cx1: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
-        """Face-better-than-background per pixel of ``ref[y0:y1, cx0:cx1]``, and the face disparity there."""
+        """Face-better-than-background per pixel of ``ref[:, cx0:cx1]``, and the face disparity there."""
         vv, uu = np.mgrid[y0:y1, cx0:cx1].astype(np.float64)
         # the face's disparity at the matching left-view pixel (the plane varies slowly: one
         # evaluation at the reference pixel, shifted by the centre disparity, is enough)
         d_face = fit.disparity(uu + fit.c, vv) if sign > 0 else fit.disparity(uu, vv)
         d_bg = ground_disparity(uu, vv, plane, calib, floor_px)
-        patch = ref[y0:y1, cx0:cx1]
+        patch = ref[:, cx0:cx1]
+        rows = (vv - y0).astype(np.float32)
 
         def error(disp: np.ndarray) -> np.ndarray:
             mx = (uu + sign * disp).astype(np.float32)
-            warped = cv2.remap(other, mx, vv.astype(np.float32), cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+            warped = cv2.remap(other, mx, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             return np.asarray(cv2.blur(np.abs(patch - warped), (3, 3)))
 
         return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(d_bg), d_face
@@ -225,25 +270,27 @@ class ObstacleExtractor:
         k = depth.block_size_px + _FACE_ERODE_EXTRA_PX
         self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * k + 1, 2 * k + 1))
 
-    def mask(self, depth: DepthMap, points: np.ndarray, plane: GroundPlane) -> np.ndarray:
-        m = obstacle_mask(depth, points, plane, self.ground_config, self.config)
+    def mask(self, depth: DepthMap, plane: GroundPlane) -> np.ndarray:
+        m = obstacle_mask(depth, plane, self.calib, self.ground_config, self.config)
         if self.config.open_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
         if self.config.close_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
-        cut = discontinuities(depth.disparity_px, self.config.split_disparity_ratio, self.config.split_min_jump_px)
-        m[cut] = 0
+        ys, xs = np.nonzero(m)
+        cut = far_side_of_jumps(depth.disparity_px, ys, xs, self.config.split_disparity_ratio, self.config.split_min_jump_px)
+        m[ys[cut], xs[cut]] = 0
         return m
 
     def extract(
         self,
         depth: DepthMap,
-        points: np.ndarray,
         plane: GroundPlane,
         left_gray: np.ndarray | None = None,
         right_gray: np.ndarray | None = None,
     ) -> list[Obstacle]:
-        m = self.mask(depth, points, plane)
+        """The obstacles of one frame; without both images (on-device depth) the faces are not refined."""
+        views = FrameViews(depth, plane, left_gray, right_gray)
+        m = self.mask(depth, plane)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
         found: list[Obstacle] = []
         for label in range(1, count):
@@ -260,7 +307,7 @@ class ObstacleExtractor:
                     if parea < self.config.min_pixels:
                         continue
                     psub = plabels[py : py + ph, px : px + pw] == pl
-                    ob = self._measure(depth, plane, psub, (x + px, y + py, pw, ph), left_gray, right_gray)
+                    ob = self._measure(views, psub, (x + px, y + py, pw, ph))
                     if ob is not None:
                         found.append(ob)
         found.sort(key=lambda o: o.distance_m)
@@ -268,15 +315,8 @@ class ObstacleExtractor:
             ob.id = i
         return found
 
-    def _face_points(
-        self,
-        depth: DepthMap,
-        plane: GroundPlane,
-        sub: np.ndarray,
-        box: tuple[int, int, int, int],
-        left_gray: np.ndarray | None,
-        right_gray: np.ndarray | None,
-    ) -> Measured | None:
+    def _face_points(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Measured | None:
+        depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]
         vy, vx = np.nonzero(sub & (disp > 0))
@@ -409,17 +449,9 @@ class ObstacleExtractor:
         (right_l, height_l), (right_r, height_r) = out
         return right_l, right_r, np.concatenate([height_l, height_r])
 
-    def _measure(
-        self,
-        depth: DepthMap,
-        plane: GroundPlane,
-        sub: np.ndarray,
-        box: tuple[int, int, int, int],
-        left_gray: np.ndarray | None,
-        right_gray: np.ndarray | None,
-    ) -> Obstacle | None:
+    def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
         c = self.config
-        pts = self._face_points(depth, plane, sub, box, left_gray, right_gray)
+        pts = self._face_points(views, sub, box)
         if pts is None:
             return None
         z_med = float(np.median(np.hypot(pts.forward_m, pts.right_m)))

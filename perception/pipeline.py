@@ -119,10 +119,10 @@ class Perception:
         ctx.ground = self.ground_estimator.estimate(ctx.points, ctx.depth.valid)
 
     def stage_obstacles(self, ctx: FrameContext) -> None:
-        assert ctx.depth is not None and ctx.points is not None
+        assert ctx.depth is not None
         # the face refinement aligns the host pair; on-device depth has no right image here
         right = ctx.right_gray if ctx.frame.depth_m is None else None
-        ctx.obstacles = self.extractor.extract(ctx.depth, ctx.points, ctx.plane, ctx.left_gray, right)
+        ctx.obstacles = self.extractor.extract(ctx.depth, ctx.plane, ctx.left_gray, right)
 
     # -- per frame ---------------------------------------------------------------------------
     def process(self, frame: StereoFrame) -> FrameResult:

@@ -16,6 +16,7 @@ from perception.geometry import (
     bearing_deg,
     depth_from_disparity,
     disparity_from_depth,
+    ray_dot,
 )
 
 CALIB = Calibration(640, 400, 441.25, 441.25, 319.5, 199.5, 0.075, Mount(0.35, 8.0, 0.0))
@@ -40,6 +41,17 @@ def test_back_project_pixel_rays() -> None:
     assert y == pytest.approx((199 - 199.5) / 441.25 * 2.0, rel=1e-5)
     one = back_project_pixels(np.array([363.0]), np.array([199.0]), np.array([2.0]), CALIB)[0]
     np.testing.assert_allclose(one, pts[199, 363], rtol=1e-5)
+
+
+def test_ray_dot_gives_the_points_coordinates_along_an_axis() -> None:
+    rng = np.random.default_rng(3)
+    z = rng.uniform(0.5, 12.0, (400, 640)).astype(np.float32)
+    plane = GroundPlane.from_mount(Mount(0.35, 8.0, 2.0))
+    fwd, right, h = plane.ground_coordinates(back_project(z, CALIB))
+    fwd_axis, right_axis = plane.axes()
+    np.testing.assert_allclose(z * ray_dot(CALIB, fwd_axis), fwd, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(z * ray_dot(CALIB, right_axis), right, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(z * ray_dot(CALIB, plane.normal) + plane.offset_m, h, rtol=1e-5, atol=1e-5)
 
 
 @pytest.mark.parametrize("pitch,roll", [(0.0, 0.0), (8.0, 0.0), (15.0, 3.0), (5.0, -4.0), (-3.0, 2.0)])

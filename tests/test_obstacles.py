@@ -9,7 +9,9 @@ from bench.accuracy import match
 from camera.frames import Mount
 from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, render
 from mowerd.config import Config
-from perception.obstacles import discontinuities
+from perception.depth import StereoDepth
+from perception.geometry import GroundPlane, back_project
+from perception.obstacles import discontinuities, far_side_of_jumps, obstacle_mask
 from perception.pipeline import Perception
 from perception.result import FrameResult
 
@@ -88,6 +90,35 @@ def test_other_mounts_empty_and_with_a_box(mount: Mount) -> None:
     assert len(res.obstacles) == 1
     ob = match(res.obstacles, truths[0])
     assert ob is not None and ob.distance_m == pytest.approx(truths[0].distance_m, rel=0.02)
+
+
+def test_cuts_at_the_mask_pixels_are_those_of_the_full_image() -> None:
+    rng = np.random.default_rng(4)
+    d = rng.uniform(3.0, 30.0, (60, 80)).astype(np.float32)
+    d[rng.random(d.shape) < 0.2] = 0.0
+    full = discontinuities(d, 0.08, 0.5)
+    assert 0 < full.sum() < full.size  # random disparities: many jumps, not everywhere
+    ys, xs = np.nonzero(rng.random(d.shape) < 0.3)
+    np.testing.assert_array_equal(far_side_of_jumps(d, ys, xs, 0.08, 0.5), full[ys, xs])
+    # the border counts as unknown: a pixel there is cut only by its real neighbours
+    edge = np.zeros((1, 3), dtype=np.float32) + np.array([[9.0, 5.0, 5.0]], dtype=np.float32)
+    assert discontinuities(edge, 0.08, 0.5).tolist() == [[False, True, False]]
+
+
+def test_obstacle_mask_from_depth_matches_the_points_height_band() -> None:
+    calib = oakd_calibration(mount=MOUNT)
+    frame = render(Scene((Box(3.0, 0.2, 0.6, 0.4, 0.5), Stone(6.0, -0.8, 0.3, 0.3, 0.2)), seed=5), calib)
+    assert frame.right_gray is not None
+    cfg = Config()
+    depth = StereoDepth(cfg.depth, calib).compute(frame.left_gray, frame.right_gray)
+    plane = GroundPlane.from_mount(MOUNT)
+    fwd, right, h = plane.ground_coordinates(back_project(depth.depth_m, calib))
+    want = depth.valid & (h > cfg.ground.min_height_m) & (h < cfg.ground.max_height_m)
+    want &= (fwd > 0) & (np.hypot(fwd, right) < cfg.obstacles.max_distance_m)
+    got = obstacle_mask(depth, plane, calib, cfg.ground, cfg.obstacles).astype(bool)
+    assert want.sum() > 500  # the box and the stone stand in the band
+    # float32 rounding may flip a pixel lying exactly on a band edge, no more
+    assert (got != want).sum() <= max(2, want.sum() // 1000)
 
 
 def test_discontinuities_mark_the_far_side() -> None:
