@@ -15,7 +15,9 @@ onnxruntime), each inside the whole pipeline (stereo -> obstacles -> detector ->
    stop (frames x 100 ms + that frame's processing);
 4. obstacle-only scenes (cartons, posts, bins, stones, walls): frames with a stop (false stops);
 5. the real photographs directly (no stereo: the classic detectors slide over the whole frame);
-6. speed: milliseconds per frame of each detector and of the whole pipeline, against SGBM alone.
+6. speed: milliseconds per frame of each detector and of the whole pipeline, against SGBM alone;
+7. the SSD's cost: preprocessing and inference per window under onnxruntime session options, and
+   2 full-height tiles against one crop per stereo obstacle candidate (sequential and batched).
 """
 
 from __future__ import annotations
@@ -391,6 +393,82 @@ def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) 
     return {k: med(v) for k, v in ms.items()}
 
 
+def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str]], list[list[str]]]:
+    """The SSD's cost split on ``frames``: (session option rows, tiles-vs-candidate-crops rows)."""
+    from perception.pedestrians.base import person_search_window, to_bgr
+    from perception.pedestrians.ssd import SSDDetector, _session
+
+    cfg = Config()
+    det = SSDDetector.from_config(cfg.pedestrians)
+    assert isinstance(det, SSDDetector)
+    windows = []
+    for f in frames:
+        bgr = to_bgr(f.color if f.color is not None else f.left)
+        windows += [bgr[y : y + h, x : x + w] for x, y, w, h in det.tile_windows(bgr.shape[1], bgr.shape[0])]
+    pre: list[float] = []
+    dec: list[float] = []
+    tensors = []
+    for win in windows:
+        t0 = time.perf_counter()
+        tensors.append(det.input_tensor(win))
+        pre.append((time.perf_counter() - t0) * 1e3)
+    variants = [("1 thread, all optimizations, sequential (default)", 1, "all", False),
+                ("2 threads, all, sequential", 2, "all", False), ("1 thread, basic, sequential", 1, "basic", False),
+                ("1 thread, extended, sequential", 1, "extended", False), ("1 thread, all, parallel", 1, "all", True),
+                ("2 threads, all, parallel", 2, "all", True)]
+    sessions = [(label, _session(det.model_path, th, opt, par)) for label, th, opt, par in variants]
+    run_ms: dict[str, list[float]] = {label: [] for label, _ in sessions}
+    for _ in range(repeats):
+        for t, win in zip(tensors, windows, strict=True):
+            for label, sess in sessions:  # interleaved: the machine's load hits all alike
+                t0 = time.perf_counter()
+                out = det.run(t, sess)
+                run_ms[label].append((time.perf_counter() - t0) * 1e3)
+            t0 = time.perf_counter()
+            det.decode(out, win.shape[1], win.shape[0])
+            dec.append((time.perf_counter() - t0) * 1e3)
+    option_rows = [[label, f"{med(pre):.1f}", f"{med(v):.1f}", f"{min(v):.1f}", f"{med(dec):.2f}"]
+                   for label, v in run_ms.items()]
+
+    # whole frames: 2 tiles vs one crop per stereo obstacle candidate (needs the stereo first)
+    none_cfg = Config()
+    none_cfg.pedestrians.detector = "none"
+    perception = Perception(none_cfg, frames[0].calibration)
+    tiles_ms: list[float] = []
+    seq_ms: list[float] = []
+    batch_ms: list[float] = []
+    n_crops: list[float] = []
+    for f in frames:
+        image = f.color if f.color is not None else f.left
+        obstacles = perception.process(f).obstacles
+        bgr = to_bgr(image)
+        crops = []
+        for o in obstacles:
+            x, y, w, h = person_search_window(o.bbox, bgr.shape[1], bgr.shape[0], cfg.pedestrians.roi_margin_frac)
+            side = max(w, h)
+            crops.append(bgr[y : y + side, max(0, x + w // 2 - side // 2) : x + w // 2 + side // 2])
+        n_crops.append(len(crops))
+        t0 = time.perf_counter()
+        det.detect(image)
+        tiles_ms.append((time.perf_counter() - t0) * 1e3)
+        t0 = time.perf_counter()
+        for c in crops:
+            det._detect_window(c)
+        seq_ms.append((time.perf_counter() - t0) * 1e3)
+        t0 = time.perf_counter()
+        if crops:
+            det.run(np.concatenate([det.input_tensor(c) for c in crops]))
+        batch_ms.append((time.perf_counter() - t0) * 1e3)
+    crop_rows = [
+        [f"{det.tiles} full-height tiles (concurrent with the stereo)", f"{det.tiles}", f"{med(tiles_ms):.1f}", "no"],
+        ["1 crop per obstacle candidate, sequential", f"{med(n_crops):.0f} (max {max(n_crops):.0f})",
+         f"{med(seq_ms):.1f}", "yes"],
+        ["1 crop per obstacle candidate, one batch", f"{med(n_crops):.0f} (max {max(n_crops):.0f})",
+         f"{med(batch_ms):.1f}", "yes"],
+    ]
+    return option_rows, crop_rows
+
+
 def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], None] = print) -> int:
     t0 = time.perf_counter()
     cases = single_cases(quick, seed) + walkup_cases(quick, seed) + stepin_cases(quick, seed) + empty_cases(quick, seed)
@@ -452,6 +530,18 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
          f">= {TARGET_FPS:.0f} fps"],
         rows,
     )
+    if "ssd" in names:
+        option_rows, crop_rows = ssd_cost(speed_frames[: 4 if quick else 10], 1 if quick else 3)
+        table(
+            "SSD cost per 300x300 window (medians; preprocessing = resize + colour + tensor)",
+            ["onnxruntime session", "preprocess ms", "session.run ms", "best ms", "decode ms"],
+            option_rows,
+        )
+        table(
+            "SSD per frame: full-height tiles vs one crop per stereo obstacle candidate (medians)",
+            ["SSD input", "inferences per frame", "ms per frame", "waits for the stereo"],
+            crop_rows,
+        )
     for r in results:
         if r.errors:
             out(f"\n{BRANCH[r.name]}: the pipeline raised on {len(r.errors)} frames, e.g. {r.errors[0]}")

@@ -43,13 +43,15 @@ def _base_name(name: str) -> str:
     return name.split(":", 1)[0]
 
 
-#: one onnxruntime session per (model file, threads), shared by every detector of the process: loading
-#: the model takes ~0.3 s, and InferenceSession.run is thread-safe
-_SESSIONS: dict[tuple[str, int, float], Any] = {}
+#: one onnxruntime session per (model file, threads, options), shared by every detector of the process:
+#: loading the model takes ~0.3 s, and InferenceSession.run is thread-safe
+_SESSIONS: dict[tuple[str, int, float, str, bool], Any] = {}
 
 
-def _session(path: Path, threads: int) -> Any:
-    key = (str(path.resolve()), threads, path.stat().st_mtime)
+def _session(path: Path, threads: int, optimization: str = "all", parallel: bool = False) -> Any:
+    """The onnxruntime session of ``path``.  The defaults are the fastest measured (bench/pedestrians.py,
+    "SSD cost" table): all graph optimizations, sequential execution, ``threads`` intra-op threads."""
+    key = (str(path.resolve()), threads, path.stat().st_mtime, optimization, parallel)
     if key in _SESSIONS:
         return _SESSIONS[key]
     import onnxruntime as ort
@@ -57,6 +59,12 @@ def _session(path: Path, threads: int) -> Any:
     opts = ort.SessionOptions()
     if threads > 0:
         opts.intra_op_num_threads = threads
+    opts.graph_optimization_level = {
+        "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+        "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+        "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+    }[optimization]
+    opts.execution_mode = ort.ExecutionMode.ORT_PARALLEL if parallel else ort.ExecutionMode.ORT_SEQUENTIAL
     opts.log_severity_level = 3
     try:
         session = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
@@ -201,9 +209,19 @@ class SSDDetector(PersonDetector):
 
     def _detect_window(self, bgr: np.ndarray) -> list[PersonBox]:
         img_h, img_w = bgr.shape[:2]
+        return self.decode(self.run(self.input_tensor(bgr)), img_w, img_h)
+
+    def input_tensor(self, bgr: np.ndarray) -> np.ndarray:
+        """The preprocessing: a BGR window resized to the model's input, as its input tensor (batch of 1)."""
         small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
-        rgb = cv2.cvtColor(small, cv2.COLOR_BGR2RGB)
-        out = self.session.run(self.output_names, {self.input_name: self._tensor(rgb)})
+        return self._tensor(cv2.cvtColor(small, cv2.COLOR_BGR2RGB))
+
+    def run(self, tensor: np.ndarray, session: Any = None) -> list[Any]:
+        """The inference (``session`` defaults to the detector's own; the bench compares others)."""
+        return list((session or self.session).run(self.output_names, {self.input_name: tensor}))
+
+    def decode(self, out: Sequence[Any], img_w: int, img_h: int) -> list[PersonBox]:
+        """The model's outputs -> person boxes in the window's pixels (``img_w`` x ``img_h``)."""
         if self.layout == "tf":
             n = int(np.asarray(out[0]).reshape(-1)[0])
             boxes = np.asarray(out[1]).reshape(-1, 4)[:n]
