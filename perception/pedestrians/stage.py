@@ -6,6 +6,9 @@ the recording has colour, else on the left mono image, fused with the
 obstacles), "tracking" (stable ``Obstacle.id``, sticky pedestrian label) and
 "stop" (``FrameResult.stop`` with hysteresis).  With ``detector = "none"``
 the tracking and the stop logic still run (nothing is ever a pedestrian).
+Obstacles that may be legs only (cut by the image's top, person-wide, near)
+and that no person box explains get a second look (``detect_legs``: the SSD
+on a window with room above the legs) before the fusion.
 
 A detector that needs no obstacle candidates (the SSD looks at the whole
 frame) starts at the beginning of the frame in a worker thread, so it runs
@@ -82,14 +85,11 @@ class PedestrianStages:
         det = self.detector
         return self._in_image(image, rois, lambda img, r: det.detect(img, r if det.uses_rois else None))
 
-    def detect_legs(self, image: np.ndarray, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[PersonBox]:
-        """The detector's second look at legs-only candidates (``legs_*`` in the config): obstacles cut by
-        the image's top, person-wide, near, that no box in ``found`` explains yet.  Only boxes on their
-        candidate are kept (they are for fusion, never a sighting of their own)."""
+    def legs_candidates(self, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[Box]:
+        """Obstacles that may be a person's legs (``legs_*`` in the config): cut by the image's top,
+        person-wide, near, and not yet explained by a box in ``found``."""
         pc = self.config.pedestrians
-        if self.detector is None or not pc.legs_second_look:
-            return []
-        candidates = [
+        return [
             o.bbox for o in obstacles
             if o.bbox[1] <= TOP_EDGE_PX
             and pc.legs_min_width_m <= o.width_m <= pc.legs_max_width_m
@@ -98,6 +98,14 @@ class PedestrianStages:
                 b.score >= pc.fused_score_threshold and overlap(b.bbox, o.bbox) >= pc.fusion_min_overlap for b in found
             )
         ]
+
+    def detect_legs(self, image: np.ndarray, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[PersonBox]:
+        """The detector's second look at the ``legs_candidates``; only boxes on their candidate are kept
+        (they are for fusion, never a sighting of their own)."""
+        pc = self.config.pedestrians
+        if self.detector is None or not pc.legs_second_look:
+            return []
+        candidates = self.legs_candidates(obstacles, found)
         if not candidates:
             return []
         boxes = self._in_image(image, candidates, self.detector.detect_legs)
