@@ -12,7 +12,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -88,6 +88,15 @@ class SlidingWindowDetector(PersonDetector):
         self.scale_step = float(scale_step)
         self.full_frame_upscale = float(full_frame_upscale)
         self.nms_iou = float(nms_iou)
+
+    @staticmethod
+    def window_options(config: PedestrianConfig) -> dict[str, Any]:
+        """This class's constructor options from the ``pedestrians`` config section."""
+        return {
+            "roi_only": config.roi_only,
+            "roi_margin_frac": config.roi_margin_frac,
+            "full_frame_upscale": config.full_frame_upscale,
+        }
 
     @abstractmethod
     def roi_height_px(self) -> int:

@@ -7,7 +7,7 @@ the HOG detector it searches the obstacle candidates only by default.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -29,16 +29,8 @@ class CascadeDetector(SlidingWindowDetector):
     name = "cascade"
     window = WINDOW
 
-    def __init__(
-        self,
-        roi_only: bool = True,
-        min_neighbors: int = 3,
-        roi_margin_frac: float = 0.2,
-        scale_step: float = 1.05,
-        cascade_path: str | Path | None = None,
-        nms_iou: float = 0.4,
-        full_frame_upscale: float = 1.0,
-    ) -> None:
+    def __init__(self, min_neighbors: int = 3, cascade_path: str | Path | None = None, **window: Any) -> None:
+        """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...)."""
         path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / CASCADE_FILE  # type: ignore[attr-defined]
         try:
             self.cascade = cv2.CascadeClassifier(str(path))
@@ -47,17 +39,12 @@ class CascadeDetector(SlidingWindowDetector):
             raise ModelError(f"pedestrian cascade {path}: not a cascade file") from exc
         if empty:
             raise ModelError(f"pedestrian cascade {path}: missing or not a cascade file")
-        super().__init__(roi_only, roi_margin_frac, scale_step, full_frame_upscale, nms_iou)
+        super().__init__(**window)
         self.min_neighbors = int(min_neighbors)
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> CascadeDetector:
-        return cls(
-            roi_only=config.roi_only,
-            min_neighbors=config.cascade_min_neighbors,
-            roi_margin_frac=config.roi_margin_frac,
-            full_frame_upscale=config.full_frame_upscale,
-        )
+        return cls(min_neighbors=config.cascade_min_neighbors, **cls.window_options(config))
 
     def _run(self, gray: np.ndarray, min_height_px: int) -> list[PersonBox]:
         min_size = (max(WINDOW[0], min_height_px // 2), max(WINDOW[1], min_height_px))

@@ -10,7 +10,7 @@ would need upscaling for.
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import cv2
 import numpy as np
@@ -35,28 +35,16 @@ class HOGDetector(SlidingWindowDetector):
     name = "hog"
     window = WINDOW
 
-    def __init__(
-        self,
-        roi_only: bool = True,
-        hit_threshold: float = 0.0,
-        roi_margin_frac: float = 0.2,
-        scale_step: float = 1.05,
-        full_frame_upscale: float = 1.0,
-        nms_iou: float = 0.4,
-    ) -> None:
-        super().__init__(roi_only, roi_margin_frac, scale_step, full_frame_upscale, nms_iou)
+    def __init__(self, hit_threshold: float = 0.0, **window: Any) -> None:
+        """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...)."""
+        super().__init__(**window)
         self.hit_threshold = float(hit_threshold)
         self.hog = cv2.HOGDescriptor()  # the defaults are the 64x128 people window
         self.hog.setSVMDetector(np.asarray(cv2.HOGDescriptor.getDefaultPeopleDetector(), dtype=np.float32))
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> HOGDetector:
-        return cls(
-            roi_only=config.roi_only,
-            hit_threshold=config.hog_hit_threshold,
-            roi_margin_frac=config.roi_margin_frac,
-            full_frame_upscale=config.full_frame_upscale,
-        )
+        return cls(hit_threshold=config.hog_hit_threshold, **cls.window_options(config))
 
     def _windows(self, gray: np.ndarray, stride: int) -> list[PersonBox]:
         if gray.shape[0] < WINDOW[1] or gray.shape[1] < WINDOW[0]:
