@@ -229,6 +229,9 @@ class PedestrianConfig:
     #: on bench/pedestrians.py legs-only frames among (0.6..1.6) x (1.0..1.5): 1.2 x 1.3 found the most
     legs_top_pad_frac: float = 1.2
     legs_context: float = 1.3
+    #: at most this many second looks per frame, nearest first: each is one ~17 ms SSD inference after the
+    #: stereo (not beside it), so 2 keep a ~75 ms frame under ~110 ms, inside the 150 ms stop target
+    legs_max_candidates: int = 2
 
 
 @dataclass

@@ -87,17 +87,18 @@ class PedestrianStages:
 
     def legs_candidates(self, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[Box]:
         """Obstacles that may be a person's legs (``legs_*`` in the config): cut by the image's top,
-        person-wide, near, and not yet explained by a box in ``found``."""
+        person-wide, near, and not yet explained by a box in ``found``; the nearest ``legs_max_candidates``."""
         pc = self.config.pedestrians
+        near_first = sorted(obstacles, key=lambda o: o.distance_m)
         return [
-            o.bbox for o in obstacles
+            o.bbox for o in near_first
             if o.bbox[1] <= TOP_EDGE_PX
             and pc.legs_min_width_m <= o.width_m <= pc.legs_max_width_m
             and o.distance_m <= pc.legs_max_distance_m
             and not any(
                 b.score >= pc.fused_score_threshold and overlap(b.bbox, o.bbox) >= pc.fusion_min_overlap for b in found
             )
-        ]
+        ][: max(0, pc.legs_max_candidates)]
 
     def detect_legs(self, image: np.ndarray, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[PersonBox]:
         """The detector's second look at the ``legs_candidates``; only boxes on their candidate are kept
