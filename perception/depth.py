@@ -309,14 +309,16 @@ def refine_face_disparity(
     Minimizes sum w * (L(u, v) - R(u - d(u, v), v) - beta)^2 over the model's parameters and a
     brightness offset ``beta`` with Gauss-Newton and Tukey weights (occluded or mismatched pixels
     get weight 0), starting from a trimmed least-squares fit to ``d_init`` (and, with ``scan``, the
-    best of a coarse search of its offset).  ``model`` defaults to a free plane.  Returns ``None`` when there are too few pixels or the fit diverges.
+    best of a coarse search of its offset).  ``model`` defaults to a free plane.  Without ``scan``,
+    ``d_init`` is taken to come from an earlier fit (no outliers to trim: one least-squares solve).
+    Returns ``None`` when there are too few pixels or the fit diverges.
     """
     u = np.asarray(u, dtype=np.float64)
     v = np.asarray(v, dtype=np.float64)
     if model is None:
         model = PlaneModel(float(u.mean()), float(v.mean()))
     basis = model.basis(u, v)
-    init = robust_lstsq(basis, np.asarray(d_init, dtype=np.float64))
+    init = robust_lstsq(basis, np.asarray(d_init, dtype=np.float64), rounds=3 if scan else 1)
     if init is None:
         return None
     coef, keep = init

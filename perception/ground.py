@@ -45,11 +45,15 @@ class GroundEstimator:
         self.prior = GroundPlane.from_mount(calib.mount)
         self._rng = np.random.default_rng(config.seed)
 
-    def _within_bounds(self, plane: GroundPlane) -> bool:
-        return (
-            plane.tilt_to_deg(self.prior) <= self.config.max_tilt_deg
-            and abs(plane.offset_m - self.prior.offset_m) <= self.config.max_offset_m
+    def _in_bounds(self, normals: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """Which planes (normals (K, 3), offsets (K,)) stay within the bounds around the prior."""
+        tilt = np.degrees(np.arccos(np.clip(normals @ self.prior.normal, -1.0, 1.0)))
+        return np.asarray(
+            (tilt <= self.config.max_tilt_deg) & (np.abs(offsets - self.prior.offset_m) <= self.config.max_offset_m)
         )
+
+    def _within_bounds(self, plane: GroundPlane) -> bool:
+        return bool(self._in_bounds(plane.normal[None, :], np.array([plane.offset_m]))[0])
 
     def candidates(self, points: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """(N, 3) float64 points that may be ground: valid, ahead, within range and near the prior."""
@@ -64,6 +68,32 @@ class GroundEstimator:
         keep = (fwd > 0) & (dist < self.config.fit_range_m) & (np.abs(h) < slack)
         return p[keep]
 
+    def _ransac(self, cand: np.ndarray, tol: np.ndarray) -> GroundPlane:
+        """The plane through 3 random candidates (within the bounds) with the most inliers, or the prior.
+
+        All ``ransac_iterations`` hypotheses at once: (I, 3) normals, one (N, I) product for the
+        inlier counts; a triple that repeats a point or is collinear is no hypothesis.
+        """
+        prior = self.prior
+        n = len(cand)
+        idx = self._rng.integers(0, n, (self.config.ransac_iterations, 3))
+        tri = cand[idx]  # (I, 3 points, xyz)
+        normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+        norm = np.linalg.norm(normal, axis=1)
+        ok = (norm > 1e-9) & (idx[:, 0] != idx[:, 1]) & (idx[:, 1] != idx[:, 2]) & (idx[:, 0] != idx[:, 2])
+        normal = normal / np.where(ok, norm, 1.0)[:, None]
+        d = -np.einsum("ij,ij->i", normal, tri[:, 0])
+        flip = np.where(d < 0, -1.0, 1.0)  # the camera is above the ground: offset positive
+        normal, d = normal * flip[:, None], d * flip
+        ok &= self._in_bounds(normal, d)
+        counts = (np.abs(cand @ normal.T + d) < tol[:, None]).sum(axis=0)
+        counts[~ok] = -1
+        prior_count = int((np.abs(prior.height(cand)) < tol).sum())
+        k = int(np.argmax(counts)) if len(counts) else 0
+        if len(counts) == 0 or counts[k] <= prior_count:
+            return prior
+        return GroundPlane(normal[k], float(d[k]))
+
     def estimate(self, points: np.ndarray, valid: np.ndarray) -> GroundFit:
         """The ground plane of this frame from camera-frame points (H, W, 3) and their validity."""
         prior = self.prior
@@ -76,23 +106,7 @@ class GroundEstimator:
         if n > self.config.ransac_samples:
             cand = cand[self._rng.choice(n, self.config.ransac_samples, replace=False)]
         tol = self.config.inlier_tol_m + _TOL_PER_M * cand[:, 2]
-        best, best_count = prior, int((np.abs(prior.height(cand)) < tol).sum())
-        for _ in range(self.config.ransac_iterations):
-            tri = cand[self._rng.choice(len(cand), 3, replace=False)]
-            normal = np.cross(tri[1] - tri[0], tri[2] - tri[0])
-            norm = float(np.linalg.norm(normal))
-            if norm < 1e-9:
-                continue
-            normal /= norm
-            d = -float(normal @ tri[0])
-            if d < 0:
-                normal, d = -normal, -d
-            plane = GroundPlane(normal, d)
-            if not self._within_bounds(plane):
-                continue
-            count = int((np.abs(plane.height(cand)) < tol).sum())
-            if count > best_count:
-                best, best_count = plane, count
+        best = self._ransac(cand, tol)
         inliers = cand[np.abs(best.height(cand)) < tol]
         if len(inliers) < 30:
             return GroundFit(prior, False, 0.0, len(cand))

@@ -95,18 +95,18 @@ def obstacle_mask(
     """uint8 mask (0/1) of the pixels inside the height band and within range.
 
     Straight from the z-depth: a pixel's point is ``z * ray``, so its height is ``z (n . ray) + d``
-    and its ground coordinates ``z (axis . ray)``; the per-pixel dot products are two 1-D sums
-    (``perception.geometry.ray_dot``), which spares the (H, W, 3) product and its temporaries.
+    (``perception.geometry.ray_dot``: one sum of a row and a column vector, no (H, W, 3) points);
+    the range test then looks only at the few percent of pixels inside the band.
     """
     z = depth.depth_m
-    fwd_axis, right_axis = plane.axes()
-    zn = z * ray_dot(calib, plane.normal)  # height above the ground minus the camera's
+    zn = z * ray_dot(calib, plane.normal)  # the height above the ground minus the camera's
     off = np.float32(plane.offset_m)
     m = (z > 0) & (zn > np.float32(ground.min_height_m) - off) & (zn < np.float32(ground.max_height_m) - off)
-    zf = z * ray_dot(calib, fwd_axis)
-    zr = z * ray_dot(calib, right_axis)
-    m &= zf > 0
-    m &= zf * zf + zr * zr < np.float32(obstacles.max_distance_m**2)
+    ys, xs = np.nonzero(m)
+    pts = back_project_pixels(xs, ys, z[ys, xs], calib)
+    fwd, right, _ = plane.ground_coordinates(pts)
+    far = (fwd <= 0) | (fwd * fwd + right * right >= obstacles.max_distance_m**2)
+    m[ys[far], xs[far]] = False
     return m.view(np.uint8)
 
 

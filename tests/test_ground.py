@@ -62,3 +62,23 @@ def test_plane_outside_the_bounds_falls_back_to_the_prior() -> None:
     fit = GroundEstimator(cfg, calib).estimate(pts, np.ones((50, 100), dtype=bool))
     assert fit.refined and fit.plane.pitch_roll_deg()[0] == pytest.approx(9.0, abs=1e-3)
     assert fit.plane.offset_m == pytest.approx(0.33, abs=1e-4)
+
+
+def test_ransac_ignores_clutter_above_the_ground() -> None:
+    # 40 % of the candidates are clutter 6-15 cm above a ground 4 degrees steeper than the mount says:
+    # a plain least-squares fit through all of them would lift the plane by ~4 cm
+    calib = oakd_calibration(mount=MOUNT)
+    rng = np.random.default_rng(8)
+    n_ground, n_clutter = 3000, 2000
+    n = n_ground + n_clutter
+    g = np.c_[rng.uniform(-2, 2, n), rng.uniform(1, 7, n), np.zeros(n)]
+    g[n_ground:, 2] = rng.uniform(0.06, 0.15, n_clutter)
+    true = Mount(0.35, 12.0)
+    pts = ground_points_to_camera(g, true).reshape(50, 100, 3).astype(np.float32)
+    cfg = GroundConfig()
+    fit = GroundEstimator(cfg, calib).estimate(pts, np.ones((50, 100), dtype=bool))
+    assert fit.refined
+    assert fit.plane.pitch_roll_deg()[0] == pytest.approx(12.0, abs=0.1)
+    assert fit.plane.offset_m == pytest.approx(0.35, abs=0.005)
+    naive = GroundPlane.from_points(pts.reshape(-1, 3).astype(np.float64))
+    assert abs(naive.offset_m - 0.35) > 0.02  # the clutter does pull a plain fit
