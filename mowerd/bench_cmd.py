@@ -1,4 +1,4 @@
-"""``mowerd bench accuracy|speed|pedestrians [--quick]``: dispatch to the benchmark modules in ``bench/``."""
+"""``mowerd bench accuracy|speed|pedestrians|link [--quick]``: dispatch to the benchmark modules in ``bench/``."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ BENCHMARKS: dict[str, str] = {
     "accuracy": "bench.accuracy",
     "speed": "bench.speed",
     "pedestrians": "bench.pedestrians",
+    "link": "bench.link",
 }
 
 

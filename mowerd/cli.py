@@ -9,9 +9,12 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import io
 import logging
+import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import TextIO
 
 from mowerd import __version__
 from mowerd.errors import MowerdError
@@ -81,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("bench", help="benchmarks (print tables)")
-    p.add_argument("which", choices=["accuracy", "pedestrians", "speed"])
+    p.add_argument("which", choices=["accuracy", "pedestrians", "speed", "link"])
     p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
     p.add_argument("--log-level", metavar="LEVEL")
 
@@ -92,6 +95,25 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--log-level", metavar="LEVEL")
     return parser
+
+
+def json_stdout() -> TextIO:
+    """A stream for the ``--json`` lines, which then own stdout alone.
+
+    File descriptor 1 is duplicated for the JSON lines and then pointed at stderr,
+    so whatever else writes to stdout (depthai's native logger does, below Python)
+    lands in the log instead of between the JSON objects.  Without a real fd 1
+    (stdout replaced in-process) the current ``sys.stdout`` is returned.
+    """
+    try:
+        if sys.stdout.fileno() != 1:
+            return sys.stdout
+    except (AttributeError, ValueError, io.UnsupportedOperation):
+        return sys.stdout
+    sys.stdout.flush()
+    out = os.fdopen(os.dup(1), "w", buffering=1, encoding="utf-8")
+    os.dup2(2, 1)
+    return out
 
 
 def _setup_logging(level: str | None) -> None:

@@ -2,8 +2,10 @@
 
 Three activities, each in its own thread, none waiting for another:
 
-- the perception loop (the calling thread): read a frame, ``Perception.process``,
-  queue OBSTACLE_DISTANCE + DISTANCE_SENSOR + one MOWER_OBSTACLE per obstacle;
+- the perception loop: read a frame, ``Perception.process``, queue
+  OBSTACLE_DISTANCE + DISTANCE_SENSOR + one MOWER_OBSTACLE per obstacle.  The
+  calling thread only waits for it to end or for a stop request (SIGTERM): a
+  slow frame or a long pacing sleep then does not hold up the exit;
 - the ticker (20 Hz): HEARTBEAT at ``link.heartbeat_rate_hz``, MOWER_PERCEPTION_STATUS
   at ``link.status_rate_hz`` *even when no frame arrives* (so the controller sees
   "camera lost"), and the stop/resume state machine (``firmware_bridge.stop_command``);
@@ -30,7 +32,6 @@ import dataclasses
 import json
 import logging
 import signal
-import sys
 import threading
 import time
 from collections import deque
@@ -62,6 +63,9 @@ _CAMERA_RETRY_S = 1.0
 _LINK_REPORT_S = 10.0
 #: how long the final status may take to leave at shutdown (the exit must happen within 2 s)
 _FLUSH_S = 0.5
+#: at shutdown, how long the current frame may take to finish before the daemon exits without it
+#: (with the ticker's join and the flush this keeps the SIGTERM exit well inside 2 s)
+_PERCEPTION_JOIN_S = 0.3
 
 #: systemd's STATUS= (systemctl status) is refreshed this often with the frame rate, besides every state change
 _NOTIFY_STATUS_REFRESH_S = 5.0
@@ -394,8 +398,20 @@ class Daemon:
             log.warning("no serial link configured (link.serial empty): perceiving only")
         ticker = threading.Thread(target=self._tick_loop, name="daemon-ticker", daemon=True)
         ticker.start()
+        failure: list[BaseException] = []
+
+        def perceive() -> None:
+            try:
+                self._perceive()
+            except BaseException as exc:  # handed to the calling thread, which raises it after the shutdown
+                failure.append(exc)
+
+        worker = threading.Thread(target=perceive, name="daemon-perception", daemon=True)
+        worker.start()
         try:
-            self._perceive()
+            while worker.is_alive() and not self._stopping.wait(_TICK_S):
+                pass
+            worker.join(timeout=_PERCEPTION_JOIN_S)
         finally:
             self._stopping.set()
             self.notifier.stopping("shutting down")  # first: the service manager learns it at once
@@ -410,7 +426,9 @@ class Daemon:
             if self.connection is not None:
                 self._send_status(final)
                 self.connection.close(flush_timeout_s=_FLUSH_S)
-            if self.source is not None:
+            if worker.is_alive():  # still inside a frame: the process exit releases the source
+                log.info("perception still busy with a frame: exiting without waiting for it")
+            elif self.source is not None:
                 self.source.close()
             if self.connection is not None:
                 ls, ps = self.connection.stats, self.codec.stats
@@ -419,6 +437,8 @@ class Daemon:
                          ls.sent_bytes, self.connection.queue.dropped_telemetry, max(ls.connects - 1, 0),
                          ps.messages, ps.garbage_bytes, ps.bad_packets, ps.unknown_messages)
             log.info("stopped after %d frames (%d errors)", self.frames, self.errors)
+        if failure:
+            raise failure[0]
         return 0
 
 
@@ -451,6 +471,7 @@ def _source_spec(spec: str, loop: bool, fps: float | None) -> str:
 
 def main(args: argparse.Namespace) -> int:
     """``mowerd run [--config FILE] [--camera SOURCE] [--serial PORT] [--baud N] [--fps N] [--loop] [--json]``."""
+    from mowerd.cli import json_stdout
     from mowerd.config_loader import apply_log_level, load_config, overrides_from_args
 
     config = load_config(getattr(args, "config", None), overrides_from_args(args))
@@ -463,7 +484,7 @@ def main(args: argparse.Namespace) -> int:
     except ImportError:
         notifier = None
     daemon = Daemon(
-        config, source_spec=spec, loop=bool(args.loop), json_out=sys.stdout if args.json else None, notifier=notifier
+        config, source_spec=spec, loop=bool(args.loop), json_out=json_stdout() if args.json else None, notifier=notifier
     )
 
     def _terminate(signum: int, _frame: Any) -> None:
