@@ -114,6 +114,10 @@ class ReplaySource(FrameSource):
         self.fps = fps
         self._clock = clock
         self._sleep = sleep
+        if not str(path):
+            raise RecordingError("replay: no recording folder given (replay:PATH)")
+        if self.root.exists() and not self.root.is_dir():
+            raise RecordingError(f"{self.root}: not a folder (a recording is a folder with calibration.json, left/, right/)")
         if not self.root.is_dir():
             raise RecordingError(f"{self.root}: recording folder does not exist")
         if not any(self.root.iterdir()):
@@ -155,7 +159,7 @@ class ReplaySource(FrameSource):
         except ValueError as exc:
             raise ConfigError(f"replay source '{arg}': fps must be a number") from exc
         flag = {k: params.get(k, "0") not in ("0", "", "false") for k in ("loop", "pace")}
-        return cls(path or ".", loop=flag["loop"], pace=flag["pace"] or fps is not None, fps=fps)
+        return cls(path, loop=flag["loop"], pace=flag["pace"] or fps is not None, fps=fps)
 
     # ------------------------------------------------------------------ validation
 

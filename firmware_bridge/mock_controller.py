@@ -27,6 +27,7 @@ from typing import Any
 
 from firmware_bridge.connection import Connection
 from firmware_bridge.link import open_link
+from mowerd.errors import ConfigError
 from protocol.codec import Codec
 
 log = logging.getLogger(__name__)
@@ -251,6 +252,12 @@ def _brief(msg: Any) -> str:
 
 def main(args: argparse.Namespace) -> int:
     """``mowerd mock-controller --serial PORT [--perception-timeout-ms MS] [--duration S]``."""
+    if args.baud <= 0:
+        raise ConfigError(f"--baud: must be positive, got {args.baud}")
+    if not args.perception_timeout_ms > 0:
+        raise ConfigError(f"--perception-timeout-ms: must be positive, got {args.perception_timeout_ms:g}")
+    if not args.duration >= 0:
+        raise ConfigError(f"--duration: must be 0 (run until SIGTERM) or positive, got {args.duration:g}")
     ctl = MockController(args.serial, args.baud, perception_timeout_ms=args.perception_timeout_ms)
     stop = threading.Event()
     import signal
