@@ -8,9 +8,11 @@
 
 It prints median and p99 per stage (wall clock), each stage's median relative to SGBM alone, and
 the main thread's CPU milliseconds (what a stage costs itself, nearly independent of other load on
-a shared machine), then frames per second; once with the SSD person detector
-(``pedestrians.detector = "ssd"``, which runs in a worker thread beside the depth stage and
-shares the cores) and once without (``"none"``).  The full run adds SGBM alone per matching mode.
+a shared machine; OpenCV's worker threads, used by the "3way" and "hh4" modes, are not counted),
+then frames per second; once with the SSD person detector (``pedestrians.detector = "ssd"``,
+which runs in a worker thread beside the depth stage and shares the cores) and once without
+(``"none"``).  The full run adds SGBM alone and the depth stage per matching mode, with the
+process's CPU milliseconds (all threads).
 """
 
 from __future__ import annotations
@@ -111,7 +113,7 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
     print(f"\nSpeed, {title}: {w}x{h}, {len(frames)} frames x {repeats} repeats, "
           f"{perception.stereo.num_disparities} disparities, mode {config.depth.sgbm_mode}, "
           f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads")
-    print(f"{'stage':>17} | {'median ms':>9} | {'p99 ms':>7} | {'x SGBM alone':>12} | {'cpu ms':>6}")
+    print(f"{'stage':>17} | {'median ms':>9} | {'p99 ms':>7} | {'x SGBM alone':>12} | {'main-thread cpu ms':>18}")
     order = ["load"] + [n for n, _ in perception.stages] + ["total", "sgbm alone"]
     for name in order:
         v = times.get(name)
@@ -119,19 +121,22 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
             continue
         med = statistics.median(v)
         c = cpu.get(name)
-        c_txt = f"{statistics.median(c):6.1f}" if c else f"{'':6}"
+        c_txt = f"{statistics.median(c):18.1f}" if c else f"{'':18}"
         print(f"{name:>17} | {med:9.2f} | {_p99(v):7.2f} | {med / sgbm:12.2f} | {c_txt}")
     after = sum(statistics.median(times[n]) for n, _ in perception.stages if n not in ("depth",) and n in times)
     total = statistics.median(times["total"])
     print(f"fps (median): pipeline {1e3 / total:.1f}, with load {1e3 / (total + statistics.median(times['load'])):.1f}, "
           f"SGBM alone {1e3 / sgbm:.1f}; pipeline / SGBM alone {total / sgbm:.2f}, "
           f"after depth / SGBM alone {after / sgbm:.2f}")
+    main_cpu = statistics.median(cpu["total"])
+    print(f"main thread busy {main_cpu:.1f} ms per frame: {1e3 / main_cpu:.1f} fps when it never waits for a core "
+          "(the detector thread on the other one)")
 
 
 def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
     """SGBM alone and the whole depth stage (padding, confidence filter) per matching mode."""
     print(f"\nSGBM modes ({cv2.getNumThreads()} OpenCV threads): median ms over {len(frames)} frames x {repeats}")
-    print(f"{'mode':>6} | {'sgbm alone':>10} | {'depth stage':>11} | {'cpu ms':>6}")
+    print(f"{'mode':>6} | {'sgbm alone':>10} | {'depth stage':>11} | {'cpu ms (all threads)':>20}")
     for mode in SGBM_MODES:
         cfg = copy.deepcopy(config.depth)
         cfg.sgbm_mode = mode
@@ -144,12 +149,12 @@ def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFr
                 t0 = time.perf_counter()
                 stereo.matcher().compute(f.left_gray, right)
                 alone.append((time.perf_counter() - t0) * 1e3)
-                t0, c0 = time.perf_counter(), time.thread_time()
+                t0, c0 = time.perf_counter(), time.process_time()
                 stereo.compute(f.left_gray, right)
                 stage.append((time.perf_counter() - t0) * 1e3)
-                cpu.append((time.thread_time() - c0) * 1e3)
+                cpu.append((time.process_time() - c0) * 1e3)
         print(f"{mode:>6} | {statistics.median(alone):10.1f} | {statistics.median(stage):11.1f} | "
-              f"{statistics.median(cpu):6.1f}")
+              f"{statistics.median(cpu):20.1f}")
 
 
 def main(args: argparse.Namespace | None = None) -> int:
