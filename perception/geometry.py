@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -76,14 +77,20 @@ class GroundPlane:
         c = float(np.clip(self.normal @ other.normal, -1.0, 1.0))
         return math.degrees(math.acos(c))
 
-    def axes(self) -> tuple[np.ndarray, np.ndarray]:
-        """(forward, right) unit vectors on the plane, camera frame."""
+    @cached_property
+    def _axes(self) -> tuple[np.ndarray, np.ndarray]:
         n = self.normal
         z = np.array([0.0, 0.0, 1.0])
         fwd = z - (z @ n) * n
         fwd /= np.linalg.norm(fwd)
         right = np.cross(fwd, n)
+        fwd.setflags(write=False)  # shared by every caller
+        right.setflags(write=False)
         return fwd, right
+
+    def axes(self) -> tuple[np.ndarray, np.ndarray]:
+        """(forward, right) unit vectors on the plane, camera frame (computed once per plane)."""
+        return self._axes
 
     def ground_coordinates(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(forward_m, right_m, height_m) of points (..., 3) relative to the point under the camera."""
