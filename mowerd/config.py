@@ -229,6 +229,10 @@ class PedestrianConfig:
     #: on bench/pedestrians.py legs-only frames among (0.6..1.6) x (1.0..1.5): 1.2 x 1.3 found the most
     legs_top_pad_frac: float = 1.2
     legs_context: float = 1.3
+    #: when the window finds nothing, one more look at it blurred by this sigma (pixels of the model's
+    #: 300x300 input; 0 = off): on bench/pedestrians.py legs-only frames 0.8 took the windows alone from
+    #: 19/28 to 22/28 (1.2 and 1.6 lost more than they found) with no box >= 0.07 on obstacle-only scenes
+    legs_blur_sigma_px: float = 0.8
     #: at most this many second looks per frame, nearest first: each is one ~17 ms SSD inference after the
     #: stereo (not beside it), so 2 keep a ~75 ms frame under ~110 ms, inside the 150 ms stop target
     legs_max_candidates: int = 2

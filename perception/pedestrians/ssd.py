@@ -89,6 +89,7 @@ class SSDDetector(PersonDetector):
         nms_iou: float = 0.4,
         legs_top_pad_frac: float = 1.2,
         legs_context: float = 1.3,
+        legs_blur_sigma_px: float = 0.8,
     ) -> None:
         path = Path(model_path) if model_path else BUNDLED_MODEL
         self.model_path = path
@@ -98,6 +99,7 @@ class SSDDetector(PersonDetector):
         self.nms_iou = float(nms_iou)
         self.legs_top_pad_frac = float(legs_top_pad_frac)
         self.legs_context = float(legs_context)
+        self.legs_blur_sigma_px = float(legs_blur_sigma_px)
         if not path.is_file():
             raise ModelError(f"pedestrian model {path}: no such file")
         self.session = _session(path, int(threads))
@@ -143,6 +145,7 @@ class SSDDetector(PersonDetector):
             tiles=config.ssd_tiles,
             legs_top_pad_frac=config.legs_top_pad_frac,
             legs_context=config.legs_context,
+            legs_blur_sigma_px=config.legs_blur_sigma_px,
         )
 
     def _tensor(self, rgb: np.ndarray) -> np.ndarray:
@@ -194,26 +197,36 @@ class SSDDetector(PersonDetector):
 
     def detect_legs(self, image: np.ndarray, candidates: Sequence[Box]) -> list[PersonBox]:
         """One inference per legs-only candidate on its ``legs_window`` (sequential: a batch of two
-        measured slower than two runs on these CPUs); boxes clipped to the image."""
+        measured slower than two runs on these CPUs), and when that finds nothing a second one on the
+        window blurred by ``legs_blur_sigma_px`` (model-input pixels): legs at 2 m, downscaled about 2x,
+        keep a fabric texture the SSD scores lower than the same legs smoothed (bench/pedestrians.py);
+        boxes clipped to the image."""
         bgr = to_bgr(image)
         img_h, img_w = bgr.shape[:2]
         found: list[PersonBox] = []
         for box in candidates:
             wx, wy, side, _ = self.legs_window(box)
-            for b in self._detect_window(pad_window(bgr, wx, wy, side)):
+            window = pad_window(bgr, wx, wy, side)
+            hits = self._detect_window(window)
+            if not hits and self.legs_blur_sigma_px > 0:
+                hits = self._detect_window(window, self.legs_blur_sigma_px)
+            for b in hits:
                 x0, y0 = max(0, b.x + wx), max(0, b.y + wy)
                 x1, y1 = min(img_w, b.x + b.w + wx), min(img_h, b.y + b.h + wy)
                 if x1 > x0 and y1 > y0:
                     found.append(PersonBox(x0, y0, x1 - x0, y1 - y0, b.score))
         return merge_overlapping(found, self.nms_iou)
 
-    def _detect_window(self, bgr: np.ndarray) -> list[PersonBox]:
+    def _detect_window(self, bgr: np.ndarray, blur_sigma_px: float = 0.0) -> list[PersonBox]:
         img_h, img_w = bgr.shape[:2]
-        return self.decode(self.run(self.input_tensor(bgr)), img_w, img_h)
+        return self.decode(self.run(self.input_tensor(bgr, blur_sigma_px)), img_w, img_h)
 
-    def input_tensor(self, bgr: np.ndarray) -> np.ndarray:
-        """The preprocessing: a BGR window resized to the model's input, as its input tensor (batch of 1)."""
+    def input_tensor(self, bgr: np.ndarray, blur_sigma_px: float = 0.0) -> np.ndarray:
+        """The preprocessing: a BGR window resized to the model's input (then blurred by ``blur_sigma_px``
+        when given), as its input tensor (batch of 1)."""
         small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
+        if blur_sigma_px > 0:
+            small = cv2.GaussianBlur(small, (0, 0), blur_sigma_px)
         return self._tensor(cv2.cvtColor(small, cv2.COLOR_BGR2RGB))
 
     def run(self, tensor: np.ndarray, session: Any = None) -> list[Any]:
