@@ -346,7 +346,7 @@ class ObstacleExtractor:
                                  (iy + y).astype(np.float64), d_start.astype(np.float64))
             if fit is not None:
                 plane_d = fit.disparity(u, v)
-                silhouette = self._silhouette(left_gray, right_gray, fit, plane, hull > 0, box, depth.disparity_px)
+                silhouette = self._silhouette(views, fit, hull > 0, box)
         if plane_d is None and ix.size >= 30:
             res = fit_disparity_plane(u, v, d)
             if res is not None:
@@ -392,37 +392,27 @@ class ObstacleExtractor:
         return straight
 
     def _silhouette_masks(
-        self,
-        left_gray: np.ndarray,
-        right_gray: np.ndarray,
-        fit: FaceFit,
-        plane: GroundPlane,
-        sub: np.ndarray,
-        box: tuple[int, int, int, int],
+        self, views: FrameViews, fit: FaceFit, sub: np.ndarray, box: tuple[int, int, int, int]
     ) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
         """(region origin, left-reference mask, right-reference mask), both within the grown component."""
+        left_gray, right_gray = views.left_gray, views.right_gray
+        assert left_gray is not None and right_gray is not None, "the silhouette needs both views"
         x, y, w, h = box
         m = _SILHOUETTE_MARGIN_PX
         hh_img, ww_img = left_gray.shape
         x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
         # above the horizon the background is sky, infinitely far: disparity 0
-        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, plane, self.calib, (x0, y0, x1, y1), 0.0)
+        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, views.plane, self.calib, (x0, y0, x1, y1), 0.0)
         comp = np.zeros(sil_l.shape, dtype=np.uint8)
         comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
         grown = comp > 0  # SGBM fattens outwards: the true face lies within the component
         return (x0, y0), sil_l & grown, sil_r & grown
 
     def _silhouette(
-        self,
-        left_gray: np.ndarray,
-        right_gray: np.ndarray,
-        fit: FaceFit,
-        plane: GroundPlane,
-        sub: np.ndarray,
-        box: tuple[int, int, int, int],
-        sgbm_px: np.ndarray,
+        self, views: FrameViews, fit: FaceFit, sub: np.ndarray, box: tuple[int, int, int, int]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        (x0, y0), sil_l, sil_r = self._silhouette_masks(left_gray, right_gray, fit, plane, sub, box)
+        (x0, y0), sil_l, sil_r = self._silhouette_masks(views, fit, sub, box)
+        plane, sgbm_px = views.plane, views.depth.disparity_px
         hh, ww = sil_l.shape
         vv, uu = np.mgrid[y0 : y0 + hh, x0 : x0 + ww]
         model = fit.disparity(uu.astype(np.float64), vv.astype(np.float64))
