@@ -43,6 +43,14 @@ def test_legs_only_person_at_2_m_is_found_by_the_second_look_only() -> None:
     assert _labelled(with_look, frame) == (True, True)
 
 
+def test_standing_legs_at_2_m_need_the_blurred_window() -> None:
+    frame = _legs_frame(0, 2.0, 0.2)  # jeans, standing: the sharp window scores below the threshold
+    sharp_only = Config()
+    sharp_only.pedestrians.legs_blur_sigma_px = 0.0
+    assert _labelled(sharp_only, frame) == (False, False)
+    assert _labelled(Config(), frame) == (True, True)
+
+
 def test_close_bin_and_wall_cut_by_the_image_top_get_the_second_look_and_stay_obstacles() -> None:
     objs = [Box(1.8, -0.5, 0.5, 0.5, 1.1, texture="plastic", name="trash can"),
             Box(2.2, 0.7, 0.6, 0.3, 1.6, texture="cardboard", name="cabinet")]
