@@ -398,11 +398,22 @@ def format_config(loaded: LoadedConfig) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _check_names(config: Config, path: str) -> None:
+    """Values that name a plug-in (the person detector) must name a known one: checked against the registry."""
+    from perception.pedestrians import DETECTORS  # the registry only; no detector is imported
+
+    name = config.pedestrians.detector.strip().lower()
+    if name not in ("none", "") and name not in DETECTORS:
+        known = ", ".join(sorted([*DETECTORS, "none"]))
+        raise ConfigError(f"{path}: [pedestrians] detector: unknown detector {name!r} (known: {known})")
+
+
 def main(args: argparse.Namespace) -> int:
     """``mowerd config show [--config FILE]`` and ``mowerd config check FILE``."""
     action = getattr(args, "config_command", "show")
     if action == "check":
-        load_layered(args.file, environ={})
+        loaded = load_layered(args.file, environ={})
+        _check_names(loaded.config, args.file)
         sys.stdout.write(f"{args.file}: ok\n")
         return 0
     loaded = load_layered(getattr(args, "config", None), overrides=overrides_from_args(args))

@@ -134,3 +134,17 @@ def test_command_line_errors_are_one_line_with_exit_2(argv: list[str], message: 
     assert len(errors) == 1, proc.stderr
     assert message in errors[0] and "error:" in errors[0]
     assert "Traceback" not in proc.stderr and proc.stdout == ""
+
+
+def test_config_check_names_the_file_and_key_of_an_unknown_detector(tmp_path: Path) -> None:
+    bad = tmp_path / "mowerd.toml"
+    bad.write_text('[pedestrians]\ndetector = "yolo"\n')
+    proc = subprocess.run([MOWERD, "config", "check", str(bad)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.strip().splitlines() == [
+        f"mowerd config: error: {bad}: [pedestrians] detector: unknown detector 'yolo' (known: cascade, hog, none, ssd)"
+    ]
+    good = tmp_path / "good.toml"
+    good.write_text('[pedestrians]\ndetector = "hog"\n')
+    proc = subprocess.run([MOWERD, "config", "check", str(good)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout == f"{good}: ok\n", proc.stderr
