@@ -63,9 +63,9 @@ _CAMERA_RETRY_S = 1.0
 _LINK_REPORT_S = 10.0
 #: how long the final status may take to leave at shutdown (the exit must happen within 2 s)
 _FLUSH_S = 0.5
-#: at shutdown, how long the current frame may take to finish before the daemon exits without it
-#: (with the ticker's join and the flush this keeps the SIGTERM exit well inside 2 s)
-_PERCEPTION_JOIN_S = 0.3
+#: at shutdown, how long the current frame may take to finish before the daemon exits without it: longer
+#: than one read timeout, so an idle camera is closed cleanly; with the flush the exit stays inside 2 s
+_PERCEPTION_JOIN_S = _READ_TIMEOUT_S + 0.2
 
 #: systemd's STATUS= (systemctl status) is refreshed this often with the frame rate, besides every state change
 _NOTIFY_STATUS_REFRESH_S = 5.0
