@@ -40,6 +40,8 @@ log = logging.getLogger(__name__)
 
 #: the SGBM modes compared in the full run (depth.sgbm_mode)
 SGBM_MODES = ("sgbm", "3way", "hh4")
+#: the modes OpenCV runs on its thread pool (the others run on the calling thread)
+_PARALLEL_MODES = ("3way", "hh4")
 
 
 def _p99(values: list[float]) -> float:
@@ -129,8 +131,9 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
           f"SGBM alone {1e3 / sgbm:.1f}; pipeline / SGBM alone {total / sgbm:.2f}, "
           f"after depth / SGBM alone {after / sgbm:.2f}")
     main_cpu = statistics.median(cpu["total"])
+    caveat = " (SGBM's OpenCV worker threads not counted)" if config.depth.sgbm_mode in _PARALLEL_MODES else ""
     print(f"main thread busy {main_cpu:.1f} ms per frame: {1e3 / main_cpu:.1f} fps when it never waits for a core "
-          "(the detector thread on the other one)")
+          f"(the detector thread on the other one){caveat}")
 
 
 def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
