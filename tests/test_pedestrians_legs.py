@@ -7,7 +7,7 @@ import numpy as np
 from people_data import person_cutouts
 
 from camera.frames import Mount, StereoFrame
-from camera.synthetic import Billboard, Box, Scene, oakd_calibration, render
+from camera.synthetic import Billboard, Box, Scene, SceneObject, oakd_calibration, render
 from mowerd.config import Config
 from perception.fusion import overlap
 from perception.pedestrians.ssd import SSDDetector, pad_window
@@ -49,6 +49,24 @@ def test_standing_legs_at_2_m_need_the_blurred_window() -> None:
     sharp_only.pedestrians.legs_blur_sigma_px = 0.0
     assert _labelled(sharp_only, frame) == (False, False)
     assert _labelled(Config(), frame) == (True, True)
+
+
+def test_the_wide_legs_window_labels_the_legs_not_a_post_far_behind_inside_it() -> None:
+    img = person_cutouts()[0]
+    post_lateral_m = (236 - CALIB.cx) / CALIB.fx * 8.3
+    objs: list[SceneObject] = [Billboard(2.0, 0.35, 1.75 * img.shape[1] / img.shape[0], 1.75, texture=img, pedestrian=True, name="person"),
+            Box(8.3, post_lateral_m, 0.12, 0.12, 1.2, texture="plastic", name="post")]
+    frame = render(Scene(objs, seed=3), CALIB, supersample=1, timestamp_ns=0)
+    perception = Perception(Config(), CALIB)
+    r = perception.process(frame)
+    legs = min(r.obstacles, key=lambda o: o.distance_m)
+    post = max(r.obstacles, key=lambda o: o.distance_m)
+    assert legs.distance_m < 2.5 and post.distance_m > 6.0
+    # the SSD's box on the legs window does cover the post (the case this guards) ...
+    raw = perception.pedestrians.detector.detect_legs(frame.left, [legs.bbox])  # type: ignore[union-attr]
+    assert any(overlap(b.bbox, post.bbox) >= 0.5 for b in raw)
+    # ... but only the legs become a pedestrian
+    assert legs.pedestrian and not post.pedestrian
 
 
 def test_close_bin_and_wall_cut_by_the_image_top_get_the_second_look_and_stay_obstacles() -> None:

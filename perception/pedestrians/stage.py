@@ -101,8 +101,9 @@ class PedestrianStages:
         ][: max(0, pc.legs_max_candidates)]
 
     def detect_legs(self, image: np.ndarray, obstacles: Sequence[Obstacle], found: Sequence[PersonBox]) -> list[PersonBox]:
-        """The detector's second look at the ``legs_candidates``; only boxes on their candidate are kept
-        (they are for fusion, never a sighting of their own)."""
+        """The detector's second look at the ``legs_candidates``: a candidate on which it finds a person
+        becomes a person box of the candidate's own extent (the window is wide: its box may also cover
+        a post further away, which must not be fused with it); nothing else is kept."""
         pc = self.config.pedestrians
         if self.detector is None or not pc.legs_second_look:
             return []
@@ -110,7 +111,12 @@ class PedestrianStages:
         if not candidates:
             return []
         boxes = self._in_image(image, candidates, self.detector.detect_legs)
-        return [b for b in boxes if any(overlap(b.bbox, c) >= pc.fusion_min_overlap for c in candidates)]
+        confirmed = []
+        for c in candidates:
+            scores = [b.score for b in boxes if overlap(b.bbox, c) >= pc.fusion_min_overlap]
+            if scores:
+                confirmed.append(PersonBox(*c, max(scores)))
+        return confirmed
 
     def _in_image(
         self, image: np.ndarray, rois: list[Box], run: Callable[[np.ndarray, list[Box]], list[PersonBox]]
