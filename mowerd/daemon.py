@@ -411,7 +411,6 @@ class Daemon:
         try:
             while worker.is_alive() and not self._stopping.wait(_TICK_S):
                 pass
-            worker.join(timeout=_PERCEPTION_JOIN_S)
         finally:
             self._stopping.set()
             self.notifier.stopping("shutting down")  # first: the service manager learns it at once
@@ -424,7 +423,9 @@ class Daemon:
                 state=encode.STATE_DEGRADED if last.state == encode.STATE_OK else last.state,
             )
             if self.connection is not None:
-                self._send_status(final)
+                self._send_status(final)  # at once: the controller learns it before the frame in progress ends
+            worker.join(timeout=_PERCEPTION_JOIN_S)
+            if self.connection is not None:
                 self.connection.close(flush_timeout_s=_FLUSH_S)
             if worker.is_alive():  # still inside a frame: the process exit releases the source
                 log.info("perception still busy with a frame: exiting without waiting for it")

@@ -68,10 +68,15 @@ def test_stop_request_in_a_slow_frame_ends_the_daemon_within_2_s_with_a_final_st
             assert not runner.is_alive() and rc == [0]
             assert took < 2.0, took
 
-            def shutdown_status() -> bool:
-                return any(m.stop_reason & encode.REASON_SHUTDOWN for m in peer.of_type("MOWER_PERCEPTION_STATUS"))
+            def shutdown_status_at() -> float | None:
+                for m, t in zip(list(peer.msgs), list(peer.times), strict=False):
+                    if m.get_type() == "MOWER_PERCEPTION_STATUS" and m.stop_reason & encode.REASON_SHUTDOWN:
+                        return t
+                return None
 
-            assert wait_until(shutdown_status, 1.0)
+            assert wait_until(lambda: shutdown_status_at() is not None, 1.0)
+            at = shutdown_status_at()
+            assert at is not None and at - t_stop < 0.5  # sent at once, not after the frame in progress
         finally:
             release.set()
             peer.close()
