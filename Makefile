@@ -37,6 +37,7 @@ bench: venv
 	$(BIN)/mowerd bench accuracy
 	$(BIN)/mowerd bench speed
 	$(BIN)/mowerd bench pedestrians
+	$(BIN)/mowerd bench link
 
 # Install as a systemd service (as root, on the mower): a venv in $(PREFIX), the mowerd system user
 # (groups dialout + plugdev), the unit, the OAK udev rule and $(CONFIG_DIR)/mowerd.toml (an existing one

@@ -54,7 +54,7 @@ import time
 import urllib.parse
 from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -803,21 +803,30 @@ class SyntheticSource(FrameSource):
         for key in params:
             if key not in known:
                 raise ConfigError(f"synthetic source: unknown parameter '{key}' (known: {', '.join(sorted(known))})")
-        try:
-            fps = float(params.get("fps", config.camera.fps if config and config.camera.fps > 0 else 10.0))
-            return cls(
-                name or "demo",
-                frames=int(params["frames"]) if "frames" in params else None,
-                seed=int(params.get("seed", 0)),
-                fps=fps,
-                width=int(params.get("width", 640)),
-                height=int(params.get("height", 400)),
-                supersample=int(params.get("supersample", 2)),
-                loop=params.get("loop", "0") not in ("0", "", "false"),
-                pace=params.get("pace", "0") not in ("0", "", "false"),
-            )
-        except ValueError as exc:
-            raise ConfigError(f"synthetic source '{arg}': {exc}") from exc
+        def number(key: str, default: float, kind: type = int, minimum: float = 1) -> Any:
+            text = params.get(key)
+            if text is None:
+                return default
+            try:
+                value = kind(text)
+            except ValueError:
+                raise ConfigError(f"synthetic source '{arg}': parameter '{key}' must be a number, got '{text}'") from None
+            if not value >= minimum:  # also refuses nan
+                raise ConfigError(f"synthetic source '{arg}': parameter '{key}' must be >= {minimum}, got {text}")
+            return value
+
+        default_fps = config.camera.fps if config and config.camera.fps > 0 else 10.0
+        return cls(
+            name or "demo",
+            frames=number("frames", None),
+            seed=number("seed", 0, minimum=0),
+            fps=number("fps", default_fps, float, minimum=0.1),
+            width=number("width", 640, minimum=16),
+            height=number("height", 400, minimum=16),
+            supersample=number("supersample", 2),
+            loop=params.get("loop", "0") not in ("0", "", "false"),
+            pace=params.get("pace", "0") not in ("0", "", "false"),
+        )
 
     def read(self, timeout_s: float | None = None) -> StereoFrame | None:
         if self.frames and self._i >= self.frames:

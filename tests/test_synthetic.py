@@ -330,3 +330,13 @@ def test_right_gain_changes_only_the_right_view():
     assert np.array_equal(a.left, b.left)
     ratio = b.right.astype(float).mean() / a.right.astype(float).mean()
     assert ratio == pytest.approx(1.1, abs=0.01)
+
+
+@pytest.mark.parametrize(
+    ("query", "named"),
+    [("width=0", "'width' must be >= 16"), ("frames=-1", "'frames' must be >= 1"),
+     ("frames=x", "'frames' must be a number"), ("fps=nan", "'fps' must be >= 0.1"), ("colour=1", "unknown parameter")],
+)
+def test_synthetic_source_spec_errors_name_the_parameter(query: str, named: str) -> None:
+    with pytest.raises(ConfigError, match=named):
+        SyntheticSource.from_spec(f"empty?{query}")
