@@ -803,7 +803,7 @@ class SyntheticSource(FrameSource):
         for key in params:
             if key not in known:
                 raise ConfigError(f"synthetic source: unknown parameter '{key}' (known: {', '.join(sorted(known))})")
-        def number(key: str, default: float, kind: type = int, minimum: float = 1) -> Any:
+        def number(key: str, default: float | None, kind: type = int, minimum: float = 1) -> Any:
             text = params.get(key)
             if text is None:
                 return default
