@@ -24,7 +24,7 @@ generate:
 	$(BIN)/python -m protocol.build --if-stale --lang C --out build/mavlink-c
 
 demo: venv
-	$(BIN)/python -m mowerd.demo --recording $(DEMO_RECORDING)
+	$(BIN)/mowerd demo --recording $(DEMO_RECORDING)
 
 lint: venv
 	$(BIN)/ruff check .

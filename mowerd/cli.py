@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "config": "mowerd.config_loader:main",
     "bench": "mowerd.bench_cmd:main",
     "make-recording": "camera.synthetic:main",
+    "demo": "mowerd.demo:main",
 }
 
 
@@ -94,6 +95,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("which", choices=["accuracy", "pedestrians", "speed", "link"])
     p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
     p.add_argument("--log-level", metavar="LEVEL")
+
+    p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")
+    p.add_argument("--recording", default="var/demo-recording", metavar="DIR",
+                   help="recording to replay (rendered first when missing)")
+    p.add_argument("--frames", type=int, metavar="N", help="frames to render when generating (default 30)")
+    p.add_argument("--json", action="store_true", help="print the JSON objects instead of readable lines")
+    _add_common(p)
 
     p = sub.add_parser("make-recording", help="write a synthetic recording (for demos and tests)")
     p.add_argument("out", metavar="DIR")

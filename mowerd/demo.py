@@ -18,12 +18,10 @@ import logging
 import os
 import shutil
 import sys
-from collections.abc import Sequence
 from pathlib import Path
 
 from camera.replay import ReplaySource
 from camera.synthetic import write_recording
-from mowerd.errors import MowerdError
 
 log = logging.getLogger("mowerd.demo")
 
@@ -105,29 +103,12 @@ def run(recording: str, frames: int = DEMO_FRAMES, as_json: bool = False, config
     return int(daemon.returncode != 0)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m mowerd.demo", description=__doc__.splitlines()[0])
-    parser.add_argument("--recording", default="var/demo-recording", metavar="DIR")
-    parser.add_argument("--frames", type=int, default=DEMO_FRAMES, help="frames to render when generating")
-    parser.add_argument("--json", action="store_true", help="print the JSON objects instead of readable lines")
-    parser.add_argument("--config", metavar="FILE")
-    parser.add_argument("--log-level", default="INFO", metavar="LEVEL")
-    args = parser.parse_args(argv)
-    logging.basicConfig(
-        level=getattr(logging, args.log_level.upper(), logging.INFO),
-        stream=sys.stderr,
-        format="%(asctime)s %(levelname)s %(name)s: %(message)s",
-    )
-    try:
-        return run(args.recording, args.frames, args.json, args.config)
-    except MowerdError as exc:
-        sys.stderr.write(f"mowerd demo: error: {exc}\n")
-        return 2
-    except KeyboardInterrupt:
-        return 130
-    except BrokenPipeError:
-        return 0
+def main(args: argparse.Namespace) -> int:
+    """``mowerd demo`` (sub-command of ``mowerd.cli``, which handles logging and errors)."""
+    return run(args.recording, args.frames or DEMO_FRAMES, args.json, args.config)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    from mowerd.cli import main as cli_main
+
+    sys.exit(cli_main(["demo", *sys.argv[1:]]))
