@@ -104,6 +104,14 @@ class DepthConfig:
     #: the face refinement blurs both images with this Gaussian sigma (px) to widen its convergence basin;
     #: 0.5 px keeps SGBM's start (within ~0.3 px) inside it and costs the least accuracy (bench/accuracy.py)
     refine_blur_px: float = 0.5
+    #: ... and beyond far_texture_range_m this lower one: there a face's texture is finer than the
+    #: pixels (a brick face at 10.6 m, 640x400: median 2.2, 70 % of it below 2.5, so SGBM's component
+    #: splits into fragments or is lost); 2.0 is still 1.5x the noise floor, and near faces (where
+    #: the lower value would let SGBM spread into weak surroundings, costing height accuracy) keep 2.5
+    min_texture_far: float = 2.0
+    #: where "far" begins: at 8 m only a fifth of such a face is below 2.5 (and 2.0 everywhere gave a
+    #: false obstacle on a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py)
+    far_texture_range_m: float = 8.5
 
 
 @dataclass

@@ -60,8 +60,9 @@ def num_disparities(calib: Calibration, min_range_m: float, downscale: int = 1) 
     return max(16, int(math.ceil(d / 16.0)) * 16)
 
 
-def texture_mask(gray: np.ndarray, min_texture: float, window_px: int) -> np.ndarray:
-    """True where the mean absolute horizontal gradient over the window reaches ``min_texture``."""
+def texture_mask(gray: np.ndarray, min_texture: float | np.ndarray, window_px: int) -> np.ndarray:
+    """True where the mean absolute horizontal gradient over the window reaches ``min_texture``
+    (one threshold, or one per pixel)."""
     gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.25)  # Sobel 3x3 sums 4x the central difference
     mean = cv2.blur(np.abs(gx), (window_px, window_px))
     return np.asarray(mean >= min_texture)
@@ -129,6 +130,17 @@ class StereoDepth:
         disp[cols - disp < self.config.block_size_px // 2 + 1] = -1.0
         return disp
 
+    def texture_threshold(self, disp: np.ndarray, downscale: int = 1) -> float | np.ndarray:
+        """The texture mask's threshold per pixel of SGBM's disparity (in images ``downscale`` times
+        smaller): ``min_texture``, and ``min_texture_far`` beyond ``far_texture_range_m``, where a
+        face's texture is finer than the pixels and its gradient weaker (a brick face at 10.6 m:
+        70 % of it below 2.5 at 640x400, split into fragments or lost; see tests/test_depth.py)."""
+        c = self.config
+        if c.min_texture_far == c.min_texture:
+            return c.min_texture
+        far_px = self.calib.fx * self.calib.baseline_m / c.far_texture_range_m / downscale
+        return np.where(disp < far_px, np.float32(c.min_texture_far), np.float32(c.min_texture))
+
     def compute(self, left_gray: np.ndarray, right_gray: np.ndarray) -> DepthMap:
         if left_gray.shape != right_gray.shape:
             raise ConfigError(f"stereo pair: left {left_gray.shape} and right {right_gray.shape} differ")
@@ -142,7 +154,7 @@ class StereoDepth:
             left_s, right_s = left_gray, right_gray
         disp = self.raw_disparity(left_s, right_s)
         keep = disp >= self.min_disparity_px / k
-        keep &= texture_mask(left_s, self.config.min_texture, self.config.block_size_px)
+        keep &= texture_mask(left_s, self.texture_threshold(disp, k), self.config.block_size_px)
         disp[~keep] = 0.0
         if k > 1:
             disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST) * np.float32(k)

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from camera.frames import Calibration, Mount
-from camera.synthetic import Scene, oakd_calibration, render
+from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
 from perception.depth import PointSampler, StereoDepth, num_disparities, refine_face_disparity
@@ -173,3 +173,42 @@ def test_downscaled_sgbm_gives_full_size_depth() -> None:
     near = dm.valid & (truth > 0) & (truth < 6.0)
     assert near.sum() > 0.3 * ((truth > 0) & (truth < 6.0)).sum()
     assert float(np.median(np.abs(dm.depth_m[near] - truth[near]) / truth[near])) < 0.02
+
+
+@pytest.mark.parametrize("lateral_m", [-0.6, 0.0, 0.45])
+def test_far_face_keeps_its_depth_with_the_far_texture_threshold(lateral_m: float) -> None:
+    # the paper's box in brick at its farthest distance (10.556 m, 640x400): its texture is finer
+    # than the pixels, and with the near threshold (2.5) most of the face loses its depth, which
+    # splits the obstacle into fragments or loses it (bench/accuracy.py)
+    calib = oakd_calibration(mount=Mount(0.35, 8.0))
+    box = Box.at_distance(10.556, lateral_m, 0.589, 0.40, 0.558, texture="brick")
+    frame = render(Scene((box,), seed=1), calib)
+    assert frame.truth is not None and frame.truth.depth_m is not None
+    bbox = frame.truth.obstacles[0].bbox
+    assert bbox is not None
+    x, y, w, h = bbox
+    face = (slice(y + 2, y + h - 2), slice(x + 2, x + w - 2))
+
+    def face_depth(cfg: DepthConfig) -> np.ndarray:
+        dm = StereoDepth(cfg, calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+        return dm.depth_m[face]
+
+    far = face_depth(DepthConfig())
+    near_only = face_depth(DepthConfig(min_texture_far=DepthConfig().min_texture))
+    assert (far > 0).mean() > 0.6
+    assert (near_only > 0).mean() < 0.55
+    truth = frame.truth.depth_m[face]
+    ok = (far > 0) & (truth > 0)
+    assert float(np.median(np.abs(far[ok] - truth[ok]) / truth[ok])) < 0.08
+
+
+def test_far_texture_threshold_applies_beyond_its_range_only() -> None:
+    calib = oakd_calibration(mount=Mount(0.35, 8.0))
+    cfg = DepthConfig()
+    sd = StereoDepth(cfg, calib)
+    far_px = calib.fx * calib.baseline_m / cfg.far_texture_range_m
+    disp = np.array([[far_px * 0.9, far_px * 1.1, -1.0]], dtype=np.float32)
+    np.testing.assert_array_equal(sd.texture_threshold(disp), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
+    # in images twice smaller the same range is half the disparity
+    np.testing.assert_array_equal(sd.texture_threshold(disp / 2, 2), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
+    assert StereoDepth(DepthConfig(min_texture_far=cfg.min_texture), calib).texture_threshold(disp) == cfg.min_texture
