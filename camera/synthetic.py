@@ -818,7 +818,7 @@ class SyntheticSource(FrameSource):
         default_fps = config.camera.fps if config and config.camera.fps > 0 else 10.0
         return cls(
             name or "demo",
-            frames=number("frames", None),
+            frames=number("frames", None, minimum=0),  # 0 = endless
             seed=number("seed", 0, minimum=0),
             fps=number("fps", default_fps, float, minimum=0.1),
             width=number("width", 640, minimum=16),

@@ -31,7 +31,6 @@ from collections.abc import Callable
 from typing import Any
 
 from mowerd.config import LinkConfig, StopConfig
-from mowerd.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -63,10 +62,6 @@ class StopCommander:
         stop: StopConfig,
         link: LinkConfig,
     ) -> None:
-        if stop.stop_command not in ("mode", "pause"):
-            raise ConfigError(f'stop.stop_command: "{stop.stop_command}" is not "mode" or "pause"')
-        if stop.command_retry_hz <= 0:
-            raise ConfigError(f"stop.command_retry_hz: must be positive, got {stop.command_retry_hz}")
         self.mav = mav
         self.send = send
         self.stop_cfg = stop

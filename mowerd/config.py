@@ -12,6 +12,13 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 
+def _require(ok: bool, message: str) -> None:
+    """A section's range check: ``ValueError(message)``, which the loader reports with the file and key
+    (``ok`` is written so that NaN fails it)."""
+    if not ok:
+        raise ValueError(message)
+
+
 @dataclass
 class CameraConfig:
     #: frame source spec: replay:PATH, synthetic:NAME, depthai or depthai:MXID_OR_IP
@@ -58,6 +65,9 @@ class CameraConfig:
     #: an OAK boots and streams in 2-5 s, so 15 s means it is not there (later losses are waited for)
     record_first_frame_timeout_s: float = 15.0
 
+    def __post_init__(self) -> None:
+        _require(self.fps >= 0, f"fps: must not be negative (0 = as recorded), got {self.fps}")
+
 
 @dataclass
 class DepthConfig:
@@ -66,7 +76,8 @@ class DepthConfig:
     min_range_m: float = 0.5
     #: depth beyond this is treated as unknown: at 12 m an OAK-D (fx 441 px, 7.5 cm) sees 2.8 px of disparity
     max_range_m: float = 12.0
-    #: SGBM matching: "sgbm" (5 directions), "3way" (faster, same quality on grass) or "hh" (8 directions, slow)
+    #: SGBM matching: "sgbm" (5 directions), "3way" (on 2 cores ~0.6x the time, distance medians 0.05-0.1
+    #: points worse at 3-6 m, bench/speed.py and bench/accuracy.py), "hh4" or "hh" (8 directions, slow)
     sgbm_mode: str = "sgbm"
     #: run SGBM on images this many times smaller and only the obstacles' face refinement on the full
     #: images: 2 with a 1280x800 camera costs about what 640x400 costs and keeps 1280x800's sub-pixel
@@ -93,6 +104,16 @@ class DepthConfig:
     #: grass 8-15, cardboard 2-4 (less when far), smooth plastic 2-3; 2.5 (about twice the noise floor)
     #: keeps SGBM from spreading a face into weakly textured surroundings (measured: bench/accuracy.py)
     min_texture: float = 2.5
+    #: ... and beyond far_texture_range_m this lower one: there a face's texture is finer than the
+    #: pixels (a brick face at 10.6 m, 640x400: median 2.2, 70 % of it below 2.5, so SGBM's component
+    #: splits into fragments or is lost); 2.0 is still 1.5x the noise floor, and near faces (where
+    #: the lower value would let SGBM spread into weak surroundings, costing height accuracy) keep 2.5
+    min_texture_far: float = 2.0
+    #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
+    #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
+    #: a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py), and 17 m,
+    #: beyond max_range_m, at 1280x800, whose finer pixels keep enough texture
+    far_texture_mm_per_px: float = 19.0
     #: refine each obstacle's disparity by direct photometric alignment of its face (a linear disparity
     #: model, Gauss-Newton); removes SGBM's pixel-locking bias, up to 0.2-0.3 px (see tests/test_depth.py)
     refine_faces: bool = True
@@ -104,14 +125,15 @@ class DepthConfig:
     #: the face refinement blurs both images with this Gaussian sigma (px) to widen its convergence basin;
     #: 0.5 px keeps SGBM's start (within ~0.3 px) inside it and costs the least accuracy (bench/accuracy.py)
     refine_blur_px: float = 0.5
-    #: ... and beyond far_texture_range_m this lower one: there a face's texture is finer than the
-    #: pixels (a brick face at 10.6 m, 640x400: median 2.2, 70 % of it below 2.5, so SGBM's component
-    #: splits into fragments or is lost); 2.0 is still 1.5x the noise floor, and near faces (where
-    #: the lower value would let SGBM spread into weak surroundings, costing height accuracy) keep 2.5
-    min_texture_far: float = 2.0
-    #: where "far" begins: at 8 m only a fifth of such a face is below 2.5 (and 2.0 everywhere gave a
-    #: false obstacle on a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py)
-    far_texture_range_m: float = 8.5
+    #: the error of SGBM's start on a face (pixel locking, up to ~0.2 px): the refinement's move away
+    #: from it is weighted by their variances, so a small far face whose photometric fit is no surer
+    #: than this (~200 pixels in sensor noise at 10 m) is not moved far by a noisy minimum; 0 = off
+    refine_prior_sd_px: float = 0.15
+
+    def __post_init__(self) -> None:
+        _require(self.min_range_m > 0, f"min_range_m: must be positive, got {self.min_range_m}")
+        _require(self.max_range_m > self.min_range_m,
+                 f"max_range_m: must be larger than min_range_m ({self.min_range_m}), got {self.max_range_m}")
 
 
 @dataclass
@@ -141,6 +163,10 @@ class GroundConfig:
     min_inlier_fraction: float = 0.3
     #: random seed of the RANSAC draws (a fixed seed makes replays reproducible)
     seed: int = 0
+
+    def __post_init__(self) -> None:
+        _require(0 <= self.min_height_m < self.max_height_m,
+                 f"min_height_m/max_height_m: need 0 <= min < max, got {self.min_height_m}/{self.max_height_m}")
 
 
 @dataclass
@@ -272,6 +298,17 @@ class StopConfig:
     #: (from when the perception is built): the first frames carry the warm-up (SGBM buffers, the ONNX
     #: session), up to ~1.5 s on two busy cores, and a needless HOLD at every start needs an operator
     startup_grace_ms: float = 3000.0
+
+    def __post_init__(self) -> None:
+        _require(self.stop_distance_m > 0, f"stop_distance_m: must be positive, got {self.stop_distance_m}")
+        _require(1 <= self.enter_frames <= self.window_frames,
+                 f"enter_frames/window_frames: need 1 <= N <= M, got {self.enter_frames}/{self.window_frames}")
+        _require(self.resume_after_s >= 0, f"resume_after_s: must not be negative, got {self.resume_after_s}")
+        _require(self.stop_command in ("mode", "pause"),
+                 f'stop_command: expected "mode" or "pause", got "{self.stop_command}"')
+        _require(self.command_retry_hz > 0, f"command_retry_hz: must be positive, got {self.command_retry_hz}")
+        _require(self.camera_lost_after_ms > 0 and self.startup_grace_ms >= 0,
+                 "camera_lost_after_ms must be positive and startup_grace_ms not negative")
 
 
 @dataclass

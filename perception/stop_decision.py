@@ -13,22 +13,12 @@ from collections import deque
 from collections.abc import Iterable
 
 from mowerd.config import StopConfig
-from mowerd.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
 
 class StopDecision:
     def __init__(self, config: StopConfig) -> None:
-        if config.enter_frames < 1:
-            raise ConfigError(f"stop.enter_frames must be at least 1, got {config.enter_frames}")
-        if config.window_frames < config.enter_frames:
-            raise ConfigError(
-                f"stop.window_frames ({config.window_frames}) must be at least stop.enter_frames "
-                f"({config.enter_frames})"
-            )
-        if config.resume_after_s < 0:
-            raise ConfigError(f"stop.resume_after_s must not be negative, got {config.resume_after_s}")
         self.config = config
         self._window: deque[bool] = deque(maxlen=config.window_frames)
         self.stopped = False

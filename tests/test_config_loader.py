@@ -85,6 +85,13 @@ def test_explicit_path_must_exist(tmp_path: Path) -> None:
         ("[lnk]\nbaud = 9600\n", "unknown section [lnk]"),
         ("baud = 9600\n", "unknown top-level key 'baud'"),
         ('[service]\nlog_level = "LOUD"\n', "[service] log_level: expected DEBUG, INFO, WARNING or ERROR, got 'LOUD'"),
+        ("[depth]\nmin_range_m = 0\n", "[depth] min_range_m: must be positive, got 0"),
+        ("[depth]\nmax_range_m = 0.4\n", "[depth] max_range_m: must be larger than min_range_m"),
+        ("[ground]\nmin_height_m = 4.0\n", "[ground] min_height_m/max_height_m: need 0 <= min < max"),
+        ("[stop]\nstop_distance_m = -1\n", "[stop] stop_distance_m: must be positive, got -1"),
+        ("[stop]\nenter_frames = 3\n", "[stop] enter_frames/window_frames: need 1 <= N <= M, got 3/2"),
+        ('[stop]\nstop_command = "halt"\n', '[stop] stop_command: expected "mode" or "pause", got "halt"'),
+        ("[camera]\nfps = -1\n", "[camera] fps: must not be negative"),
     ],
 )
 def test_bad_file_names_file_and_key(tmp_path: Path, text: str, message: str) -> None:

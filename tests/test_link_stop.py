@@ -8,7 +8,6 @@ import pytest
 
 from firmware_bridge.stop_command import CLEAR, RESUMING, ROVER_MODE_HOLD, STOPPED, STOPPING, StopCommander
 from mowerd.config import LinkConfig, StopConfig
-from mowerd.errors import ConfigError
 from protocol.codec import Codec
 
 AUTO = 10
@@ -130,6 +129,8 @@ def test_pause_variant_sends_do_pause_continue() -> None:
     assert (msg.command, msg.param1) == (d.MAV_CMD_DO_PAUSE_CONTINUE, 1.0)
 
 
-def test_unknown_stop_command_is_a_config_error() -> None:
-    with pytest.raises(ConfigError, match="stop.stop_command"):
-        _commander(stop_command="brake")
+@pytest.mark.parametrize("bad", [{"stop_command": "brake"}, {"command_retry_hz": 0.0}])
+def test_unknown_stop_command_is_a_config_error(bad: dict[str, Any]) -> None:
+    # StopConfig checks itself; from a file the loader turns this into a ConfigError naming file and key
+    with pytest.raises(ValueError, match=next(iter(bad))):
+        _commander(**bad)

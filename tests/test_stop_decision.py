@@ -7,7 +7,6 @@ from people_data import person_cutouts
 
 from camera.synthetic import Billboard, Box, Scene, oakd_calibration, render
 from mowerd.config import Config, StopConfig
-from mowerd.errors import ConfigError
 from perception.pipeline import Perception
 from perception.stop_decision import StopDecision
 
@@ -80,11 +79,12 @@ def test_time_going_backwards_keeps_the_stop() -> None:
 
 @pytest.mark.parametrize(
     ("kw", "field"),
-    [({"enter_frames": 0}, "stop.enter_frames"), ({"enter_frames": 3, "window_frames": 2}, "stop.window_frames"),
-     ({"resume_after_s": -1.0}, "stop.resume_after_s")],
+    [({"enter_frames": 0}, "enter_frames"), ({"enter_frames": 3, "window_frames": 2}, "window_frames"),
+     ({"resume_after_s": -1.0}, "resume_after_s")],
 )
 def test_invalid_hysteresis_is_a_config_error(kw: dict[str, float], field: str) -> None:
-    with pytest.raises(ConfigError, match=field):
+    # StopConfig checks itself; from a file the loader turns this into a ConfigError naming file and key
+    with pytest.raises(ValueError, match=field):
         StopDecision(StopConfig(**kw))  # type: ignore[arg-type]
 
 

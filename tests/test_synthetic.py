@@ -334,7 +334,7 @@ def test_right_gain_changes_only_the_right_view():
 
 @pytest.mark.parametrize(
     ("query", "named"),
-    [("width=0", "'width' must be >= 16"), ("frames=-1", "'frames' must be >= 1"),
+    [("width=0", "'width' must be >= 16"), ("frames=-1", "'frames' must be >= 0"),
      ("frames=x", "'frames' must be a number"), ("fps=nan", "'fps' must be >= 0.1"), ("colour=1", "unknown parameter")],
 )
 def test_synthetic_source_spec_errors_name_the_parameter(query: str, named: str) -> None:
