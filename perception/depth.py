@@ -130,15 +130,17 @@ class StereoDepth:
         disp[cols - disp < self.config.block_size_px // 2 + 1] = -1.0
         return disp
 
-    def texture_threshold(self, disp: np.ndarray, downscale: int = 1) -> float | np.ndarray:
-        """The texture mask's threshold per pixel of SGBM's disparity (in images ``downscale`` times
-        smaller): ``min_texture``, and ``min_texture_far`` beyond ``far_texture_range_m``, where a
-        face's texture is finer than the pixels and its gradient weaker (a brick face at 10.6 m:
-        70 % of it below 2.5 at 640x400, split into fragments or lost; see tests/test_depth.py)."""
+    def texture_threshold(self, disp: np.ndarray) -> float | np.ndarray:
+        """The texture mask's threshold per pixel of SGBM's disparity (at whatever size SGBM runs):
+        ``min_texture``, and ``min_texture_far`` where a pixel spans more than
+        ``far_texture_mm_per_px`` of the surface it sees (``Z / fx = baseline / disparity``, in the
+        images SGBM matches): there a face's texture is finer than the pixels and its gradient weaker
+        (a brick face at 10.6 m, 640x400: 70 % of it below 2.5, split into fragments or lost; see
+        tests/test_depth.py); at 1280x800 the same face has pixels half that size and keeps 2.5."""
         c = self.config
         if c.min_texture_far == c.min_texture:
             return c.min_texture
-        far_px = self.calib.fx * self.calib.baseline_m / c.far_texture_range_m / downscale
+        far_px = self.calib.baseline_m / (c.far_texture_mm_per_px * 1e-3)
         return np.where(disp < far_px, np.float32(c.min_texture_far), np.float32(c.min_texture))
 
     def compute(self, left_gray: np.ndarray, right_gray: np.ndarray) -> DepthMap:
@@ -154,7 +156,7 @@ class StereoDepth:
             left_s, right_s = left_gray, right_gray
         disp = self.raw_disparity(left_s, right_s)
         keep = disp >= self.min_disparity_px / k
-        keep &= texture_mask(left_s, self.texture_threshold(disp, k), self.config.block_size_px)
+        keep &= texture_mask(left_s, self.texture_threshold(disp), self.config.block_size_px)
         disp[~keep] = 0.0
         if k > 1:
             disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST) * np.float32(k)
@@ -334,6 +336,7 @@ def refine_face_disparity(
     if init is None:
         return None
     coef, keep = init
+    start = coef.copy()
     u, v, basis = u[keep], v[keep], basis[keep]
     u0, v0 = float(u.mean()), float(v.mean())
     centre = model.basis(np.array([u0]), np.array([v0]))[0]
@@ -387,8 +390,9 @@ def refine_face_disparity(
         # d r / d disp = +R_x(u - disp); d r / d beta = -1
         jac = np.concatenate([gv[:, None] * basis, -np.ones((u.size, 1))], axis=1)
         jw = jac * weights[:, None]
+        normal = jac.T @ jw + np.eye(k + 1) * 1e-6
         try:
-            step = np.linalg.solve(jac.T @ jw + np.eye(k + 1) * 1e-6, -(jw.T @ r))
+            step = np.linalg.solve(normal, -(jw.T @ r))
         except np.linalg.LinAlgError:
             return None
         # accept only steps that lower the robust cost (halving up to 4 times): sharp textures
@@ -412,4 +416,23 @@ def refine_face_disparity(
     n_in = int((weights > 0).sum())
     if n_in < max(10, u.size // 4):
         return None
-    return FaceFit(model, params[:k].copy(), u0, v0, rms, n_in)
+    coef = params[:k].copy()
+    prior = config.refine_prior_sd_px
+    if prior > 0:
+        coef = start + _shrinkage(normal, centre, rms, prior) * (coef - start)
+    return FaceFit(model, coef, u0, v0, rms, n_in)
+
+
+def _shrinkage(normal: np.ndarray, centre: np.ndarray, rms: float, prior_sd_px: float) -> float:
+    """How much of the refinement's move away from its start to keep (0-1): the inverse-variance
+    weight of the photometric estimate of the centre's disparity (Gauss-Newton's covariance
+    ``rms^2 (J^T W J)^-1``) against the start's own error ``prior_sd_px``.  A near face's fit is
+    certain to a few thousandths of a pixel (weight ~1); a small far face in sensor noise only to
+    ~0.1 px, where a lone noisy minimum must not move it far from SGBM's estimate."""
+    k = centre.size
+    try:
+        cov = np.linalg.inv(normal)[:k, :k] * rms * rms
+    except np.linalg.LinAlgError:
+        return 0.0
+    var = max(0.0, float(centre @ cov @ centre))
+    return prior_sd_px * prior_sd_px / (prior_sd_px * prior_sd_px + var)

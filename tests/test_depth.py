@@ -206,9 +206,43 @@ def test_far_texture_threshold_applies_beyond_its_range_only() -> None:
     calib = oakd_calibration(mount=Mount(0.35, 8.0))
     cfg = DepthConfig()
     sd = StereoDepth(cfg, calib)
-    far_px = calib.fx * calib.baseline_m / cfg.far_texture_range_m
+    far_px = calib.baseline_m / (cfg.far_texture_mm_per_px * 1e-3)
+    assert 8.0 < calib.fx * calib.baseline_m / far_px < 9.0  # 640x400: beyond ~8.4 m
     disp = np.array([[far_px * 0.9, far_px * 1.1, -1.0]], dtype=np.float32)
     np.testing.assert_array_equal(sd.texture_threshold(disp), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
-    # in images twice smaller the same range is half the disparity
-    np.testing.assert_array_equal(sd.texture_threshold(disp / 2, 2), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
+    # a pixel's footprint is baseline / disparity in the images SGBM matches, whatever their size
+    np.testing.assert_array_equal(StereoDepth(DepthConfig(sgbm_downscale=2), calib).texture_threshold(disp), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
+    hires = StereoDepth(cfg, oakd_calibration(1280, 800, mount=Mount(0.35, 8.0)))
+    at_10m = np.float32(hires.calib.fx * hires.calib.baseline_m / 10.0)
+    assert hires.texture_threshold(np.array([at_10m])) == cfg.min_texture  # finer pixels: not far yet
     assert StereoDepth(DepthConfig(min_texture_far=cfg.min_texture), calib).texture_threshold(disp) == cfg.min_texture
+
+
+def test_refinement_of_an_uncertain_face_stays_near_its_start() -> None:
+    # a small, faint face in sensor noise (a far obstacle): its photometric minimum is no surer than
+    # SGBM's start, so the refinement keeps only part of its move (depth.refine_prior_sd_px) ...
+    true_d, start_d = 3.3, 3.5
+    left, right = _band_limited_pair(true_d, seed=3)
+    rng = np.random.default_rng(7)
+
+    def faint(img: np.ndarray) -> np.ndarray:
+        out = (img.astype(np.float64) - 128.0) * 0.06 + 128.0 + rng.normal(0.0, 2.0, img.shape)
+        return np.clip(out, 0, 255).astype(np.uint8)
+
+    fl, fr = faint(left), faint(right)
+    vv, uu = np.mgrid[50:64, 150:164]
+    u, v = uu.ravel().astype(float), vv.ravel().astype(float)
+    start = np.full(u.size, start_d)
+    free = refine_face_disparity(fl, fr, u, v, start, DepthConfig(refine_prior_sd_px=0.0))
+    held = refine_face_disparity(fl, fr, u, v, start, DepthConfig())
+    assert free is not None and held is not None
+    assert abs(free.c - start_d) > 0.02  # the free fit moves
+    assert 0.0 < (held.c - start_d) / (free.c - start_d) < 0.9
+    # ... while a large textured face's fit is certain and keeps all of it
+    vv, uu = np.mgrid[30:90, 110:240]
+    u, v = uu.ravel().astype(float), vv.ravel().astype(float)
+    start = np.full(u.size, start_d)
+    free = refine_face_disparity(left, right, u, v, start, DepthConfig(refine_prior_sd_px=0.0))
+    held = refine_face_disparity(left, right, u, v, start, DepthConfig())
+    assert free is not None and held is not None
+    assert abs(held.c - free.c) < 0.002 and abs(held.c - true_d) < 0.03
