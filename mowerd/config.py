@@ -104,8 +104,8 @@ class DepthConfig:
     #: grass 8-15, cardboard 2-4 (less when far), smooth plastic 2-3; 2.5 (about twice the noise floor)
     #: keeps SGBM from spreading a face into weakly textured surroundings (measured: bench/accuracy.py)
     min_texture: float = 2.5
-    #: ... and beyond far_texture_range_m this lower one: there a face's texture is finer than the
-    #: pixels (a brick face at 10.6 m, 640x400: median 2.2, 70 % of it below 2.5, so SGBM's component
+    #: ... and this lower one where a pixel spans more than far_texture_mm_per_px: there a face's texture
+    #: is finer than the pixels (a brick face at 10.6 m, 640x400: median 2.2, 70 % of it below 2.5, so SGBM's component
     #: splits into fragments or is lost); 2.0 is still 1.5x the noise floor, and near faces (where
     #: the lower value would let SGBM spread into weak surroundings, costing height accuracy) keep 2.5
     min_texture_far: float = 2.0
