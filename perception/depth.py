@@ -12,7 +12,9 @@ on an exact band-limited texture, ~6 % of the disparity at 10 m, see tests/test_
 since every pixel of a flat face shares the same fractional disparity, a median over the face
 does not remove it.  Directly aligning the face's pixels between the two images with a linear
 disparity model (a coarse offset search, then Gauss-Newton on the photometric error with Tukey
-weights; hundreds to thousands of pixels for 1-3 parameters) does: < 0.03 px.
+weights; hundreds to thousands of pixels for 1-3 parameters) does: < 0.03 px.  On a small far face
+in sensor noise (~200 pixels at 10 m, 640x400) the photometric fit itself is only good to ~0.1 px,
+so its move away from SGBM's start is weighted by its variance against ``refine_prior_sd_px``.
 """
 
 from __future__ import annotations
