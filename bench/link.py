@@ -22,14 +22,12 @@ import tempfile
 import threading
 import time
 from pathlib import Path
-from typing import Any
-
-import serial
 
 from camera.frames import Calibration, Mount
 from firmware_bridge.connection import Connection
 from firmware_bridge.link import open_link
 from firmware_bridge.null_modem import NullModem
+from firmware_bridge.peer import CablePeer
 from mowerd.config import LinkConfig
 from perception.result import FrameResult, Obstacle
 from protocol import encode
@@ -41,35 +39,6 @@ BAUD = 115200
 #: 8N1: 10 bits on the wire per byte
 BYTES_PER_S = BAUD / 10
 CALIB = Calibration(640, 400, 441.0, 441.0, 320.0, 200.0, 0.075, Mount(0.3))
-
-
-class _Peer:
-    def __init__(self, port: str, watch: str) -> None:
-        self.ser = serial.Serial(port, BAUD, timeout=0.02)
-        self.codec = Codec(1, 1)
-        self.watch = watch
-        self.arrivals: list[tuple[float, Any]] = []
-        self._stop = threading.Event()
-        self._thread = threading.Thread(target=self._run, daemon=True)
-        self._thread.start()
-
-    def _run(self) -> None:
-        while not self._stop.is_set():
-            try:
-                data = self.ser.read(1)
-                if data and self.ser.in_waiting:
-                    data += self.ser.read(self.ser.in_waiting)
-            except serial.SerialException:
-                return
-            now = time.monotonic()
-            for msg in self.codec.parse(data):
-                if msg.get_type() == self.watch:
-                    self.arrivals.append((now, msg))
-
-    def close(self) -> None:
-        self._stop.set()
-        self._thread.join()
-        self.ser.close()
 
 
 def _frame(n_obstacles: int) -> FrameResult:
@@ -90,7 +59,8 @@ def stop_latency(root: Path, lane: str, loaded: bool, samples: int) -> list[floa
     """``lane``: "priority" (as shipped), "unpaced" (priority lane, telemetry not paced to the wire)
     or "fifo" (the command queued behind the telemetry, unpaced)."""
     with NullModem(root / f"{lane}-{loaded}", baud=BAUD) as nm:
-        peer = _Peer(nm.port_a, "COMMAND_LONG")
+        peer = CablePeer(nm.port_a, baud=BAUD)
+        watch = "COMMAND_LONG"
         codec = Codec(1, 196)
         paced = LinkConfig().paced_backlog_ms / 1000.0 if lane == "priority" else 1e9
         conn = Connection(open_link(nm.port_b), codec, telemetry_queue_messages=64, paced_backlog_s=paced)
@@ -113,17 +83,17 @@ def stop_latency(root: Path, lane: str, loaded: bool, samples: int) -> list[floa
                 time.sleep(0.2)
             for i in range(samples):
                 msg = codec.mav.command_long_encode(1, 1, 176, i % 256, 1, 4, 0, 0, 0, 0, 0)
-                n = len(peer.arrivals)
+                n = len(peer.arrivals(watch))
                 t0 = time.monotonic()
                 if lane == "priority":
                     conn.send_priority("command", msg)
                 else:
                     conn.queue.put_telemetry(codec.pack(msg))
                 deadline = t0 + 2.0
-                while len(peer.arrivals) == n and time.monotonic() < deadline:
+                while len(peer.arrivals(watch)) == n and time.monotonic() < deadline:
                     time.sleep(0.0002)
                 # a command not decoded within 2 s counts as 2000 ms (a lower bound), not as missing
-                latencies.append((peer.arrivals[n][0] - t0) * 1000.0 if len(peer.arrivals) > n else 2000.0)
+                latencies.append((peer.arrivals(watch)[n][0] - t0) * 1000.0 if len(peer.arrivals(watch)) > n else 2000.0)
                 time.sleep(0.01)
             stop_feed.set()
             if loaded:
@@ -135,7 +105,8 @@ def stop_latency(root: Path, lane: str, loaded: bool, samples: int) -> list[floa
 def reconnect_times(root: Path, outages_s: list[float]) -> list[tuple[float, float]]:
     rows = []
     with NullModem(root / "replug") as nm:
-        peer = _Peer(nm.port_a, "MOWER_PERCEPTION_STATUS")
+        peer = CablePeer(nm.port_a, baud=BAUD)
+        watch = "MOWER_PERCEPTION_STATUS"
         codec = Codec(1, 196)
         conn: Connection
 
@@ -149,12 +120,12 @@ def reconnect_times(root: Path, outages_s: list[float]) -> list[tuple[float, flo
             for outage in outages_s:
                 nm.unplug("b")
                 time.sleep(outage)
-                n = len(peer.arrivals)
+                n = len(peer.arrivals(watch))
                 nm.replug("b")
                 t0 = time.monotonic()
-                while len(peer.arrivals) == n and time.monotonic() - t0 < 3.0:
+                while len(peer.arrivals(watch)) == n and time.monotonic() - t0 < 3.0:
                     time.sleep(0.001)
-                rows.append((outage, (peer.arrivals[n][0] - t0) * 1000.0 if len(peer.arrivals) > n else float("nan")))
+                rows.append((outage, (peer.arrivals(watch)[n][0] - t0) * 1000.0 if len(peer.arrivals(watch)) > n else float("nan")))
         peer.close()
     return rows
 
