@@ -104,7 +104,8 @@ def test_mowerd_run_sends_ready_watchdog_status_and_stopping(tmp_path: Path, lis
             peer.close()
     assert proc.returncode == 0, err
     assert took < 2.0
-    assert listener.messages("STOPPING=1")
+    # the datagram was sent before the exit; the listener thread may not have read it yet
+    assert wait_until(lambda: listener.messages("STOPPING=1"), 2.0), listener.got
     assert listener.times("STOPPING=1")[-1] >= t_term
 
 
@@ -177,7 +178,7 @@ def test_a_stuck_perception_loop_stops_the_watchdog(listener: Listener) -> None:
         source.release.set()
         thread.join(5)
     assert not thread.is_alive()
-    assert listener.messages("STOPPING=1")
+    assert wait_until(lambda: listener.messages("STOPPING=1"), 2.0), listener.got
 
 
 def test_the_camera_lost_state_keeps_the_watchdog_alive(listener: Listener) -> None:
