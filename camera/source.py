@@ -8,14 +8,14 @@ Modelled on python-can's ``BusABC``: ``open_source("replay:/data/run1")``,
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from types import TracebackType
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from camera.frames import Calibration, StereoFrame
 from mowerd.errors import ConfigError
+from mowerd.lazy_import import load
 
 if TYPE_CHECKING:
     from mowerd.config import Config
@@ -83,10 +83,8 @@ def resolve_backend(name: str) -> type[FrameSource]:
     except KeyError:
         known = ", ".join(sorted(BACKENDS))
         raise ConfigError(f"camera source '{name}': unknown backend (known: {known})") from None
-    module_name, _, class_name = target.partition(":")
-    module = importlib.import_module(module_name)
-    cls: Any = getattr(module, class_name)
-    return cls  # type: ignore[no-any-return]
+    cls: type[FrameSource] = load(target)
+    return cls
 
 
 def open_source(spec: str, config: Config | None = None) -> FrameSource:

@@ -10,11 +10,11 @@ a pyserial URL) goes to the ``serial`` backend, which uses pyserial's
 
 from __future__ import annotations
 
-import importlib
 from abc import ABC, abstractmethod
 from typing import Any
 
 from mowerd.errors import ConfigError
+from mowerd.lazy_import import load
 
 #: backend name -> "module:Class"; the module is imported on first use
 BACKENDS: dict[str, str] = {
@@ -74,7 +74,6 @@ def open_link(spec: str, baud: int = 115200, **options: Any) -> Link:
         backend, port = name, rest
     else:
         backend, port = "serial", spec
-    module_name, _, class_name = BACKENDS[backend].partition(":")
-    cls: Any = getattr(importlib.import_module(module_name), class_name)
+    cls: Any = load(BACKENDS[backend])
     link: Link = cls(port, baud=baud, **options)
     return link

@@ -8,7 +8,6 @@ can cause ends in a traceback.
 from __future__ import annotations
 
 import argparse
-import importlib
 import io
 import logging
 import os
@@ -18,6 +17,7 @@ from typing import NoReturn, TextIO
 
 from mowerd import __version__
 from mowerd.errors import MowerdError
+from mowerd.lazy_import import load
 
 log = logging.getLogger("mowerd")
 
@@ -144,8 +144,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     _setup_logging(getattr(args, "log_level", None))
     try:
-        module_name, _, func_name = COMMANDS[args.command].partition(":")
-        func: Callable[[argparse.Namespace], int] = getattr(importlib.import_module(module_name), func_name)
+        func: Callable[[argparse.Namespace], int] = load(COMMANDS[args.command])
         return int(func(args) or 0)
     except MowerdError as exc:
         print(f"mowerd {args.command}: error: {exc}", file=sys.stderr)

@@ -7,10 +7,10 @@ only when the SSD is asked for.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 from mowerd.errors import ConfigError
+from mowerd.lazy_import import load
 from perception.pedestrians.base import PersonBox, PersonDetector
 
 if TYPE_CHECKING:
@@ -37,9 +37,8 @@ def resolve_detector(name: str) -> type[PersonDetector]:
     except KeyError:
         known = ", ".join(sorted([*DETECTORS, "none"]))
         raise ConfigError(f"pedestrians.detector '{name}': unknown detector (known: {known})") from None
-    module_name, _, class_name = target.partition(":")
-    cls: Any = getattr(importlib.import_module(module_name), class_name)
-    return cls  # type: ignore[no-any-return]
+    cls: type[PersonDetector] = load(target)
+    return cls
 
 
 def make_detector(name: str, config: PedestrianConfig) -> PersonDetector | None:
