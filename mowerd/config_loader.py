@@ -23,7 +23,7 @@ import sys
 import tomllib
 import types
 import typing
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -219,6 +219,25 @@ def _read_toml(path: str) -> dict[str, Any]:
         raise ConfigError(f"{path}: not UTF-8 text: {exc.reason}") from exc
 
 
+def _coerce_flag(raw: object, tp: Any) -> object:
+    """A command-line value: text is parsed like an environment value (unless the field is text), the rest is typed."""
+    if isinstance(raw, str) and _split_optional(tp)[0] is not str:
+        return _coerce_text(raw, tp)
+    return _coerce_typed(raw, tp)
+
+
+def _set_value(
+    values: dict[str, dict[str, object]], sources: dict[str, str], section: str, key: str, raw: Any, tp: Any,
+    coerce: Callable[[Any, Any], object], *, where: str, source: str,
+) -> None:
+    """One layer's value for ``section.key``, coerced to the field's type; a bad one is an error naming ``where``."""
+    try:
+        values[section][key] = coerce(raw, tp)
+    except _BadValue:
+        raise ConfigError(f"{where}: expected {_describe(tp)}, got {_show_value(raw)}") from None
+    sources[f"{section}.{key}"] = source
+
+
 def _apply_file(
     data: Mapping[str, Any], path: str, values: dict[str, dict[str, object]], sources: dict[str, str],
     schema: type,
@@ -240,13 +259,8 @@ def _apply_file(
                 raise ConfigError(
                     f"{path}: [{section}] unknown key '{key}' (known: {', '.join(fields)})"
                 )
-            try:
-                values[section][key] = _coerce_typed(raw, fields[key])
-            except _BadValue:
-                raise ConfigError(
-                    f"{path}: [{section}] {key}: expected {_describe(fields[key])}, got {_show_value(raw)}"
-                ) from None
-            sources[f"{section}.{key}"] = path
+            _set_value(values, sources, section, key, raw, fields[key], _coerce_typed,
+                       where=f"{path}: [{section}] {key}", source=path)
 
 
 def _apply_environ(
@@ -267,15 +281,8 @@ def _apply_environ(
             raise ConfigError(
                 f"environment {name}: [{section}] has no key '{key}' (known: {', '.join(fields)})"
             )
-        raw = environ[name]
-        try:
-            values[section][key] = _coerce_text(raw, fields[key])
-        except _BadValue:
-            raise ConfigError(
-                f"environment {name}: [{section}] {key}: expected {_describe(fields[key])}, "
-                f"got {_show_value(raw)}"
-            ) from None
-        sources[f"{section}.{key}"] = name
+        _set_value(values, sources, section, key, environ[name], fields[key], _coerce_text,
+                   where=f"environment {name}: [{section}] {key}", source=name)
 
 
 def _apply_overrides(
@@ -289,17 +296,8 @@ def _apply_overrides(
         fields = _section_fields(sections[section])
         if key not in fields:
             raise ConfigError(f"command line {dotted}: [{section}] has no key '{key}'")
-        tp = fields[key]
-        try:
-            if isinstance(raw, str) and _split_optional(tp)[0] is not str:
-                values[section][key] = _coerce_text(raw, tp)
-            else:
-                values[section][key] = _coerce_typed(raw, tp)
-        except _BadValue:
-            raise ConfigError(
-                f"command line {dotted}: expected {_describe(tp)}, got {_show_value(raw)}"
-            ) from None
-        sources[dotted] = COMMAND_LINE
+        _set_value(values, sources, section, key, raw, fields[key], _coerce_flag,
+                   where=f"command line {dotted}", source=COMMAND_LINE)
 
 
 def _build(values: dict[str, dict[str, object]], sources: dict[str, str], schema: type) -> Any:
