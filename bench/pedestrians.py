@@ -302,7 +302,7 @@ def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], Non
             t0 = time.perf_counter()
             det.detect(f.left, r if det.uses_rois else None)
             res.detector_ms.append((time.perf_counter() - t0) * 1e3)
-    perception.pedestrians.close()
+    perception.close()
     return res
 
 

@@ -108,7 +108,7 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
                 perception.stereo.matcher().compute(f.left_gray, right)
                 times["sgbm alone"].append((time.perf_counter() - t0) * 1e3)
                 cpu.setdefault("sgbm alone", []).append((time.thread_time() - c0) * 1e3)
-    perception.pedestrians.close()
+    perception.close()
 
     w, h = calibration.image_size
     sgbm = statistics.median(times["sgbm alone"])

@@ -83,6 +83,15 @@ class DepthConfig:
     #: images: 2 with a 1280x800 camera costs about what 640x400 costs and keeps 1280x800's sub-pixel
     #: accuracy for distance and size (bench/accuracy.py prints both); 1 = SGBM on the full images
     sgbm_downscale: int = 1
+    #: SGBM matches the image in this many horizontal bands at once, one on the perception thread and
+    #: the others on the perception's worker threads (OpenCV's "sgbm" mode runs on one core); 2 on a
+    #: 2-core board takes the depth stage from ~52 to ~32 ms at 640x400 with the SSD queued on the
+    #: worker behind the band (bench/speed.py); 1 = the whole image on the perception thread
+    bands: int = 2
+    #: each band is matched this many rows beyond its own edges and those rows are dropped: SGBM's
+    #: cost paths come from the rows above, and 32 rows leave < 0.01 % of pixels differing by > 0.25 px
+    #: from one whole-image match (tests/test_depth.py)
+    band_overlap_px: int = 32
     #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)
     pad_left: bool = True
@@ -134,6 +143,8 @@ class DepthConfig:
         _require(self.min_range_m > 0, f"min_range_m: must be positive, got {self.min_range_m}")
         _require(self.max_range_m > self.min_range_m,
                  f"max_range_m: must be larger than min_range_m ({self.min_range_m}), got {self.max_range_m}")
+        _require(1 <= self.bands <= 16, f"bands: must be 1 to 16, got {self.bands}")
+        _require(self.band_overlap_px >= 0, f"band_overlap_px: must be 0 or more, got {self.band_overlap_px}")
 
 
 @dataclass

@@ -19,8 +19,11 @@ so its move away from SGBM's start is weighted by its variance against ``refine_
 
 from __future__ import annotations
 
+import itertools
 import logging
 import math
+import threading
+from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
 import cv2
@@ -39,6 +42,36 @@ _MODES = {
     "hh": cv2.STEREO_SGBM_MODE_HH,
     "hh4": cv2.STEREO_SGBM_MODE_HH4,
 }
+
+
+@dataclass(frozen=True)
+class Band:
+    """Rows ``match`` = [a, b) of the image are matched; rows ``keep`` = [k0, k1) of them are kept."""
+
+    match: tuple[int, int]
+    keep: tuple[int, int]
+
+
+def band_rows(height: int, bands: int, overlap_px: int) -> list[Band]:
+    """``bands`` horizontal bands of equal height covering ``height`` rows, each matched ``overlap_px``
+    rows beyond its edges (SGBM's paths from above need rows to settle; the window needs its half)."""
+    bands = max(1, min(bands, height))
+    cuts = [round(i * height / bands) for i in range(bands + 1)]
+    return [
+        Band((max(0, k0 - overlap_px), min(height, k1 + overlap_px)), (k0, k1)) for k0, k1 in itertools.pairwise(cuts)
+    ]
+
+
+@dataclass
+class PendingDepth:
+    """A pair whose depth ``StereoDepth.start`` began: the (possibly downscaled) images, the first band
+    (matched by ``finish`` on its caller's thread) and the other bands' futures."""
+
+    size: tuple[int, int]  # (width, height) of the full images
+    left: np.ndarray
+    right: np.ndarray
+    first: Band
+    others: list[Future[np.ndarray]]
 
 
 @dataclass
@@ -88,11 +121,14 @@ class StereoDepth:
         self.downscale = int(config.sgbm_downscale)
         self.num_disparities = num_disparities(calib, config.min_range_m, self.downscale)
         self.min_disparity_px = calib.fx * calib.baseline_m / config.max_range_m
-        self._matchers: dict[int, cv2.StereoSGBM] = {}
+        #: one matcher per (thread, channels): a StereoSGBM keeps its work buffers in the object, so
+        #: two bands matched at once on one matcher corrupt each other
+        self._matchers: dict[tuple[int, int], cv2.StereoSGBM] = {}
         log.debug("SGBM: %d disparities for fx=%.1f B=%.3f", self.num_disparities, calib.fx, calib.baseline_m)
 
     def matcher(self, channels: int = 1) -> cv2.StereoSGBM:
-        m = self._matchers.get(channels)
+        key = (threading.get_ident(), channels)
+        m = self._matchers.get(key)
         if m is None:
             c = self.config
             area = channels * c.block_size_px * c.block_size_px
@@ -109,7 +145,7 @@ class StereoDepth:
                 speckleRange=c.speckle_range_px,
                 mode=_MODES[c.sgbm_mode],
             )
-            self._matchers[channels] = m
+            self._matchers[key] = m
         return m
 
     def raw_disparity(self, left_gray: np.ndarray, right_gray: np.ndarray) -> np.ndarray:
@@ -145,24 +181,41 @@ class StereoDepth:
         far_px = self.calib.baseline_m / (c.far_texture_mm_per_px * 1e-3)
         return np.where(disp < far_px, np.float32(c.min_texture_far), np.float32(c.min_texture))
 
-    def compute(self, left_gray: np.ndarray, right_gray: np.ndarray) -> DepthMap:
+    def start(self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None) -> PendingDepth:
+        """Begin the depth of a pair: with a ``pool`` and ``depth.bands`` > 1, every band but the first is
+        submitted to it now (work the caller submits to a one-thread pool afterwards queues behind them);
+        ``finish`` matches the first band on the calling thread and joins the others."""
         if left_gray.shape != right_gray.shape:
             raise ConfigError(f"stereo pair: left {left_gray.shape} and right {right_gray.shape} differ")
         k = self.downscale
         h, w = left_gray.shape
         if k > 1:
             size = (w // k, h // k)
-            left_s = cv2.resize(left_gray, size, interpolation=cv2.INTER_AREA)
-            right_s = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
-        else:
-            left_s, right_s = left_gray, right_gray
-        disp = self.raw_disparity(left_s, right_s)
-        keep = disp >= self.min_disparity_px / k
-        keep &= texture_mask(left_s, self.texture_threshold(disp), self.config.block_size_px)
-        disp[~keep] = 0.0
-        if k > 1:
-            disp = cv2.resize(disp, (w, h), interpolation=cv2.INTER_NEAREST) * np.float32(k)
+            left_gray = cv2.resize(left_gray, size, interpolation=cv2.INTER_AREA)
+            right_gray = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
+        rows = band_rows(left_gray.shape[0], self.config.bands if pool is not None else 1, self.config.band_overlap_px)
+        others = [pool.submit(self._band, left_gray, right_gray, band) for band in rows[1:]] if pool else []
+        return PendingDepth((w, h), left_gray, right_gray, rows[0], others)
+
+    def finish(self, pending: PendingDepth) -> DepthMap:
+        disp = self._band(pending.left, pending.right, pending.first)
+        if pending.others:
+            disp = np.vstack([disp] + [f.result() for f in pending.others])
+        if self.downscale > 1:
+            disp = cv2.resize(disp, pending.size, interpolation=cv2.INTER_NEAREST) * np.float32(self.downscale)
         return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m))
+
+    def compute(self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None) -> DepthMap:
+        return self.finish(self.start(left_gray, right_gray, pool))
+
+    def _band(self, left: np.ndarray, right: np.ndarray, band: Band) -> np.ndarray:
+        """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and texture masks)."""
+        (a, b), (k0, k1) = band.match, band.keep
+        disp = self.raw_disparity(left[a:b], right[a:b])
+        keep = disp >= self.min_disparity_px / self.downscale
+        keep &= texture_mask(left[a:b], self.texture_threshold(disp), self.config.block_size_px)
+        disp[~keep] = 0.0
+        return disp[k0 - a : k1 - a]
 
     def from_device_depth(self, depth_m: np.ndarray) -> DepthMap:
         """Wrap on-device depth (float32 metres, 0 unknown), applying the same range limits."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -20,7 +21,7 @@ import numpy as np
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from mowerd.errors import ConfigError
-from perception.depth import DepthMap, StereoDepth
+from perception.depth import DepthMap, PendingDepth, StereoDepth
 from perception.geometry import GroundPlane, back_project
 from perception.ground import GroundEstimator, GroundFit
 from perception.obstacles import ObstacleExtractor
@@ -37,6 +38,7 @@ class FrameContext:
     frame: StereoFrame
     left_gray: np.ndarray
     right_gray: np.ndarray | None
+    pending_depth: PendingDepth | None = None
     depth: DepthMap | None = None
     points: np.ndarray | None = None  # (H, W, 3) camera-frame points
     ground: GroundFit | None = None
@@ -76,7 +78,11 @@ class Perception:
         self.stereo = StereoDepth(config.depth, self.calibration)
         self.ground_estimator = GroundEstimator(config.ground, self.calibration)
         self.extractor = ObstacleExtractor(config.obstacles, config.ground, config.depth, self.calibration)
+        #: the worker threads beside the perception thread: SGBM's other bands (depth.bands), then the
+        #: person detector's whole-frame look, queued in that order ("depth_start" runs first)
+        self.worker = ThreadPoolExecutor(max(1, config.depth.bands - 1), thread_name_prefix="perception-worker")
         self.stages: list[tuple[str, Stage]] = [
+            ("depth_start", self.stage_depth_start),
             ("depth", self.stage_depth),
             ("ground", self.stage_ground),
             ("obstacles", self.stage_obstacles),
@@ -97,13 +103,24 @@ class Perception:
                 return
         raise ValueError(f"no stage named {after!r}")
 
+    def close(self) -> None:
+        """Stop the worker threads (after the work they have been given)."""
+        self.worker.shutdown(wait=True)
+
     # -- the stages --------------------------------------------------------------------------
+    def stage_depth_start(self, ctx: FrameContext) -> None:
+        f = ctx.frame
+        if f.depth_m is None and ctx.right_gray is not None:
+            pool = self.worker if self.config.depth.bands > 1 else None
+            ctx.pending_depth = self.stereo.start(ctx.left_gray, ctx.right_gray, pool)
+
     def stage_depth(self, ctx: FrameContext) -> None:
         f = ctx.frame
         if f.depth_m is not None:
             ctx.depth = self.stereo.from_device_depth(f.depth_m)
-        elif ctx.right_gray is not None:
-            ctx.depth = self.stereo.compute(ctx.left_gray, ctx.right_gray)
+        elif ctx.pending_depth is not None:
+            ctx.depth = self.stereo.finish(ctx.pending_depth)
+            ctx.pending_depth = None
         else:
             raise ConfigError(f"frame {f.index}: neither a right image nor on-device depth")
         ctx.points = back_project(ctx.depth.depth_m, self.calibration)

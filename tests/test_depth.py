@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import cv2
 import numpy as np
 import pytest
@@ -10,7 +12,7 @@ from camera.frames import Calibration, Mount
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
-from perception.depth import PointSampler, StereoDepth, num_disparities, refine_face_disparity
+from perception.depth import PointSampler, StereoDepth, band_rows, num_disparities, refine_face_disparity
 
 H, W = 120, 260  # SGBM leaves the first num_disparities (80) columns unknown
 
@@ -246,3 +248,29 @@ def test_refinement_of_an_uncertain_face_stays_near_its_start() -> None:
     held = refine_face_disparity(left, right, u, v, start, DepthConfig())
     assert free is not None and held is not None
     assert abs(held.c - free.c) < 0.002 and abs(held.c - true_d) < 0.03
+
+
+def test_band_rows_cover_the_image_once_with_overlap() -> None:
+    bands = band_rows(400, 3, 32)
+    assert [b.keep for b in bands] == [(0, 133), (133, 267), (267, 400)]
+    assert [b.match for b in bands] == [(0, 165), (101, 299), (235, 400)]
+    assert [b.keep for b in band_rows(5, 8, 2)] == [(i, i + 1) for i in range(5)]  # never an empty band
+
+
+@pytest.mark.parametrize(("downscale", "bands"), [(1, 2), (2, 2), (1, 3)])
+def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: int) -> None:
+    size = (640, 400) if downscale == 1 else (1280, 800)
+    calib = oakd_calibration(*size, mount=Mount(0.35, 8.0))
+    frame = render(Scene(seed=7), calib, supersample=1)
+    assert frame.right_gray is not None
+    whole = StereoDepth(DepthConfig(bands=1, sgbm_downscale=downscale), calib).compute(frame.left_gray, frame.right_gray)
+    banded = StereoDepth(DepthConfig(bands=bands, sgbm_downscale=downscale), calib)
+    with ThreadPoolExecutor(bands - 1) as pool:
+        runs = [banded.compute(frame.left_gray, frame.right_gray, pool) for _ in range(4)]
+    assert runs[0].depth_m.shape == whole.depth_m.shape
+    both = whole.valid & runs[0].valid
+    assert abs(float(runs[0].valid.mean()) - float(whole.valid.mean())) < 1e-3
+    assert float((np.abs(runs[0].disparity_px - whole.disparity_px)[both] > 0.25).mean()) < 1e-3
+    # the bands run at once, each on its own matcher (a shared StereoSGBM corrupts its buffers): repeatable
+    for r in runs[1:]:
+        np.testing.assert_array_equal(r.disparity_px, runs[0].disparity_px)

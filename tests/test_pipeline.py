@@ -81,3 +81,22 @@ def test_config_mount_override_is_applied(frame: StereoFrame) -> None:
     cfg.camera.mount_pitch_deg = 2.0
     p = Perception(cfg, frame.calibration)
     assert p.calibration.mount == Mount(MOUNT.height_m, 2.0, 0.0)
+
+
+def test_the_person_detector_queues_behind_the_stereo_band_and_both_branches_agree(frame: StereoFrame) -> None:
+    banded = Perception(Config(), frame.calibration)
+    # the worker matches the lower band first, then the whole-frame SSD: the perception thread
+    # waits for the band after its own and for the SSD only after the obstacles
+    assert [n for n, _ in banded.stages][:3] == ["depth_start", "pedestrians_start", "depth"]
+    whole_cfg = Config()
+    whole_cfg.depth.bands = 1
+    whole_cfg.pedestrians.concurrent = False
+    whole = Perception(whole_cfg, frame.calibration)
+    assert "pedestrians_start" not in [n for n, _ in whole.stages]
+    a, b = banded.process(frame), whole.process(frame)
+    banded.close()
+    assert len(a.obstacles) == len(b.obstacles) == 1
+    assert a.obstacles[0].distance_m == pytest.approx(b.obstacles[0].distance_m, rel=0.005)
+    assert a.obstacles[0].height_m == pytest.approx(b.obstacles[0].height_m, abs=0.01)
+    with pytest.raises(RuntimeError):  # closed: the worker takes no more frames
+        banded.process(frame)

@@ -11,16 +11,18 @@ and that no person box explains get a second look (``detect_legs``: the SSD
 on a window with room above the legs) before the fusion.
 
 A detector that needs no obstacle candidates (the SSD looks at the whole
-frame) starts at the beginning of the frame in a worker thread, so it runs
-while the stereo matches (onnxruntime and OpenCV release the GIL); the
-"pedestrians" stage then only waits for it and fuses.
+frame) starts at the beginning of the frame on the perception's worker
+thread, queued behind the stereo's other bands, so it runs while the
+perception thread matches its band and extracts the obstacles (onnxruntime
+and OpenCV release the GIL); the "pedestrians" stage then only waits for it
+and fuses.
 """
 
 from __future__ import annotations
 
 import logging
 from collections.abc import Callable, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Executor, Future
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -68,12 +70,18 @@ class PedestrianStages:
         #: the last frame's person boxes (left-image pixels) and where they are
         self.sightings: list[PersonSighting] = []
         self.concurrent = self.detector is not None and not self.detector.uses_rois and pc.concurrent
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix="person-detector") if self.concurrent else None
+        #: the perception's worker threads (``install``), where the whole-frame detection runs
+        self._pool: Executor | None = None
         self._pending: tuple[int, Future[list[PersonBox]]] | None = None
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
         if self.concurrent:
-            perception.stages.insert(0, ("pedestrians_start", self.stage_start))
+            # queued behind the stereo's bands on the perception's workers: the bands hold up the
+            # perception thread, the detection only the "pedestrians" stage after the obstacles
+            self._pool = perception.worker
+            names = [n for n, _ in perception.stages]
+            at = names.index("depth_start") + 1 if "depth_start" in names else 0
+            perception.stages.insert(at, ("pedestrians_start", self.stage_start))
         perception.insert_stage("pedestrians", self.stage_pedestrians, after=after)
         perception.insert_stage("tracking", self.stage_tracking, after="pedestrians")
         perception.insert_stage("stop", self.stage_stop, after="tracking")
@@ -139,10 +147,6 @@ class PedestrianStages:
         self.stop_decision = StopDecision(self.config.stop)
         self.sightings = []
         self._pending = None
-
-    def close(self) -> None:
-        if self._pool is not None:
-            self._pool.shutdown(wait=True)
 
     # -- the stages ---------------------------------------------------------------------------
     @staticmethod
