@@ -27,6 +27,7 @@ import time
 import urllib.parse
 import zlib
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -135,6 +136,9 @@ class ReplaySource(FrameSource):
         self._pos = 0
         self._loops = 0
         self._t0: float | None = None
+        #: the next frame, decoded on a thread while the caller processes this one (imdecode releases the GIL)
+        self._reader: ThreadPoolExecutor | None = None
+        self._ahead: tuple[int, Future[tuple[np.ndarray, np.ndarray, np.ndarray | None]]] | None = None
         self._n = 0
         ts = [f.timestamp_ns for f in self.files]
         self._period_ns = int(np.median(np.diff(ts))) if len(ts) > 1 else DEFAULT_FRAME_INTERVAL_NS
@@ -316,6 +320,18 @@ class ReplaySource(FrameSource):
             color = self._imread("color", f.name)
         return left, right, color
 
+    def _load_rectified(self, f: FrameFile) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        left, right, color = self._load(f)
+        if self._rectifier is not None:
+            left, right = self._rectifier.rectify(left, right)
+        return left, right, color
+
+    def _next_position(self) -> int | None:
+        """Where the frame after the current position is, or None at the end of a recording without loop."""
+        if self._pos + 1 < len(self.files):
+            return self._pos + 1
+        return 0 if self.loop else None
+
     def read(self, timeout_s: float | None = None) -> StereoFrame | None:
         if self._pos >= len(self.files):
             if not self.loop:
@@ -323,9 +339,14 @@ class ReplaySource(FrameSource):
             self._pos = 0
             self._loops += 1
         f = self.files[self._pos]
-        left, right, color = self._load(f)
-        if self._rectifier is not None:
-            left, right = self._rectifier.rectify(left, right)
+        ahead, self._ahead = self._ahead, None
+        # the frame read ahead (decoded while the caller processed the last one), or this one now
+        left, right, color = ahead[1].result() if ahead is not None and ahead[0] == self._pos else self._load_rectified(f)
+        nxt = self._next_position()
+        if nxt is not None:
+            if self._reader is None:
+                self._reader = ThreadPoolExecutor(1, thread_name_prefix="replay-read-ahead")
+            self._ahead = (nxt, self._reader.submit(self._load_rectified, self.files[nxt]))
         ts = f.timestamp_ns + self._loops * self._span_ns
         if self.pace:
             self._wait(ts)
@@ -340,6 +361,12 @@ class ReplaySource(FrameSource):
             calibration=self.calibration,
             color=color,
         )
+
+    def close(self) -> None:
+        self._ahead = None
+        if self._reader is not None:
+            self._reader.shutdown(wait=True)
+            self._reader = None
 
     def _wait(self, ts: int) -> None:
         now = self._clock()

@@ -180,3 +180,29 @@ def test_make_recording_matches_the_synthetic_source(tmp_path):
     assert main(["make-recording", str(out), "--scene", "empty", "--frames", "2"]) == 2  # refuses to overwrite
     shutil.rmtree(out)
     assert main(["make-recording", str(out), "--scene", "nope"]) == 2
+
+
+def test_read_ahead_delivers_the_same_frames_across_a_loop_and_errors_at_the_damaged_frame(tmp_path):
+    frames = _frames(3)
+    out = tmp_path / "rec"
+    with RecordingWriter(out, SMALL) as writer:
+        for f in frames:
+            writer.write(f)
+    src = ReplaySource(out, loop=True)
+    got = [src.read() for _ in range(7)]  # 0 1 2 0 1 2 0: the read-ahead wraps with the loop
+    src.close()
+    for i, b in enumerate(got):
+        assert b is not None and b.index == i
+        assert np.array_equal(b.left, frames[i % 3].left) and np.array_equal(b.right, frames[i % 3].right)
+    # frame 1's image data damaged (its header intact): frame 0 is delivered, and the error of frame 1's
+    # read-ahead surfaces at frame 1's read, as the one-line error naming the file
+    damaged = out / "right" / "000001.png"
+    data = bytearray(damaged.read_bytes())
+    data[-20] ^= 0xFF  # inside the last IDAT chunk or its CRC
+    damaged.write_bytes(bytes(data))
+    src = ReplaySource(out)
+    first = src.read()
+    assert first is not None and first.index == 0
+    with pytest.raises(RecordingError, match=r"right/000001\.png"):
+        src.read()
+    src.close()
