@@ -88,9 +88,9 @@ class DepthConfig:
     #: 2-core board takes the depth stage from ~52 to ~32 ms at 640x400 with the SSD queued on the
     #: worker behind the band (bench/speed.py); 1 = the whole image on the perception thread
     bands: int = 2
-    #: each band is matched this many rows beyond its own edges and those rows are dropped: SGBM's
-    #: cost paths come from the rows above, and 32 rows leave < 0.01 % of pixels differing by > 0.25 px
-    #: from one whole-image match (tests/test_depth.py)
+    #: each band is matched from this many rows above its top (and a few below its bottom), which are
+    #: then dropped: SGBM's single pass aggregates its costs down from the rows above, and 32 rows leave
+    #: < 0.01 % of pixels differing by > 0.25 px from one whole-image match (tests/test_depth.py)
     band_overlap_px: int = 32
     #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)

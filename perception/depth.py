@@ -52,14 +52,14 @@ class Band:
     keep: tuple[int, int]
 
 
-def band_rows(height: int, bands: int, overlap_px: int) -> list[Band]:
-    """``bands`` horizontal bands of equal height covering ``height`` rows, each matched ``overlap_px``
-    rows beyond its edges (SGBM's paths from above need rows to settle; the window needs its half)."""
+def band_rows(height: int, bands: int, overlap_px: int, tail_px: int) -> list[Band]:
+    """``bands`` horizontal bands of equal height covering ``height`` rows.  Each is matched from
+    ``overlap_px`` rows above its top (SGBM's single pass aggregates its costs down from the rows
+    above: they need rows to settle) to ``tail_px`` rows below its bottom (the matching window's half
+    and the speckle filter are all a row's result owes to the rows below it)."""
     bands = max(1, min(bands, height))
     cuts = [round(i * height / bands) for i in range(bands + 1)]
-    return [
-        Band((max(0, k0 - overlap_px), min(height, k1 + overlap_px)), (k0, k1)) for k0, k1 in itertools.pairwise(cuts)
-    ]
+    return [Band((max(0, k0 - overlap_px), min(height, k1 + tail_px)), (k0, k1)) for k0, k1 in itertools.pairwise(cuts)]
 
 
 @dataclass
@@ -120,6 +120,8 @@ class StereoDepth:
         #: SGBM runs on images this many times smaller (the face refinement uses the full images)
         self.downscale = int(config.sgbm_downscale)
         self.num_disparities = num_disparities(calib, config.min_range_m, self.downscale)
+        #: rows a band is matched below its own: the window's half, and as many again for the speckle filter
+        self.band_tail_px = 2 * (config.block_size_px // 2 + 1)
         self.min_disparity_px = calib.fx * calib.baseline_m / config.max_range_m
         #: one matcher per (thread, channels): a StereoSGBM keeps its work buffers in the object, so
         #: two bands matched at once on one matcher corrupt each other
@@ -193,7 +195,8 @@ class StereoDepth:
             size = (w // k, h // k)
             left_gray = cv2.resize(left_gray, size, interpolation=cv2.INTER_AREA)
             right_gray = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
-        rows = band_rows(left_gray.shape[0], self.config.bands if pool is not None else 1, self.config.band_overlap_px)
+        bands = self.config.bands if pool is not None else 1
+        rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px)
         others = [pool.submit(self._band, left_gray, right_gray, band) for band in rows[1:]] if pool else []
         return PendingDepth((w, h), left_gray, right_gray, rows[0], others)
 

@@ -251,10 +251,10 @@ def test_refinement_of_an_uncertain_face_stays_near_its_start() -> None:
 
 
 def test_band_rows_cover_the_image_once_with_overlap() -> None:
-    bands = band_rows(400, 3, 32)
+    bands = band_rows(400, 3, 32, 6)
     assert [b.keep for b in bands] == [(0, 133), (133, 267), (267, 400)]
-    assert [b.match for b in bands] == [(0, 165), (101, 299), (235, 400)]
-    assert [b.keep for b in band_rows(5, 8, 2)] == [(i, i + 1) for i in range(5)]  # never an empty band
+    assert [b.match for b in bands] == [(0, 139), (101, 273), (235, 400)]
+    assert [b.keep for b in band_rows(5, 8, 2, 1)] == [(i, i + 1) for i in range(5)]  # never an empty band
 
 
 @pytest.mark.parametrize(("downscale", "bands"), [(1, 2), (2, 2), (1, 3)])
