@@ -383,7 +383,7 @@ def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) 
     for rep in range(repeats):
         for i, f in enumerate(frames):
             t0 = time.perf_counter()
-            pipelines["none"].stereo.compute(f.left_gray, f.right_gray)  # type: ignore[arg-type]
+            pipelines["none"].stereo.matcher().compute(f.left_gray, f.right_gray)  # type: ignore[arg-type]
             ms["sgbm"].append((time.perf_counter() - t0) * 1e3)
             for name, p in pipelines.items():
                 f.timestamp_ns = (rep * len(frames) + i) * FRAME_NS
@@ -524,8 +524,8 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
         rows.append(["PD-DL (SSD), not beside the stereo", "", f"{total:.1f}", f"{1e3 / total:.1f}",
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     table(
-        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs beside the stereo in a worker "
-        f"thread; SGBM alone {sgbm:.1f} ms = {1e3 / sgbm:.1f} fps)",
+        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs on the worker thread behind "
+        f"the stereo's second band; OpenCV SGBM alone {sgbm:.1f} ms = {1e3 / sgbm:.1f} fps)",
         ["pipeline", "detector alone ms", "pipeline ms", "pipeline fps", "fps / SGBM-alone fps",
          f">= {TARGET_FPS:.0f} fps"],
         rows,

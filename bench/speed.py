@@ -10,7 +10,7 @@ It prints median and p99 per stage (wall clock), each stage's median relative to
 the main thread's CPU milliseconds (what a stage costs itself, nearly independent of other load on
 a shared machine; OpenCV's worker threads, used by the "3way" and "hh4" modes, are not counted),
 then frames per second; once with the SSD person detector (``pedestrians.detector = "ssd"``,
-which runs in a worker thread beside the depth stage and shares the cores) and once without
+which runs on the perception's worker thread behind the stereo's second band, ``depth.bands``) and once without
 (``"none"``).  The full run adds SGBM alone and the depth stage per matching mode, with the
 process's CPU milliseconds (all threads).
 """
@@ -133,7 +133,7 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
     main_cpu = statistics.median(cpu["total"])
     caveat = " (SGBM's OpenCV worker threads not counted)" if config.depth.sgbm_mode in _PARALLEL_MODES else ""
     print(f"main thread busy {main_cpu:.1f} ms per frame: {1e3 / main_cpu:.1f} fps when it never waits for a core "
-          f"(the detector thread on the other one){caveat}")
+          f"(the worker thread, SGBM band and detector, on the other one){caveat}")
 
 
 def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:

@@ -225,7 +225,8 @@ class PedestrianConfig:
     #: the SSD looks at the frame through this many square windows spread across it (2 for 640x400);
     #: squashing the whole 640x400 frame into 300x300 narrows people by 0.6 and loses the far ones
     ssd_tiles: int = 2
-    #: run the SSD in a worker thread while the stereo matches (SGBM leaves the second core mostly idle)
+    #: run the SSD on the perception's worker thread, queued behind the stereo's other band, while the
+    #: perception thread matches its band and extracts the obstacles (bench/speed.py, bench/pedestrians.py)
     concurrent: bool = True
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300
