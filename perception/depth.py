@@ -324,12 +324,29 @@ class FaceFit:
     inliers: int
 
     def disparity(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        return np.asarray(self.model.basis(u, v) @ self.coef)
+        return _matvec(self.model.basis(u, v), self.coef)
 
     @property
     def c(self) -> float:
         """Disparity at the centre of the fitted pixels."""
         return float(self.disparity(np.array([self.u0]), np.array([self.v0]))[0])
+
+
+def median(values: np.ndarray) -> float:
+    """``np.median`` of finite values, the same number at under half the cost (one partition and no
+    NaN checks: 6 vs 15 us at N = 2000; a face's fit takes a dozen)."""
+    a = np.asarray(values).ravel()
+    half = a.size // 2
+    if a.size % 2:
+        return float(np.partition(a, half)[half])
+    part = np.partition(a, (half - 1, half))
+    return float((part[half - 1] + part[half]) / 2)
+
+
+def _matvec(basis: np.ndarray, coef: np.ndarray) -> np.ndarray:
+    """``basis @ coef`` for an (N, k) basis: ``np.dot`` gives the same values, several times faster
+    than ``@`` for a single column (1 vs 10 us at N = 2000: matmul does not hand k = 1 to BLAS)."""
+    return np.asarray(np.dot(basis, coef))
 
 
 def _solve_normal(basis: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -352,8 +369,8 @@ def robust_lstsq(basis: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.
         if keep.sum() < max(10, 3 * k):
             return None
         coef = _solve_normal(basis[keep], d[keep])
-        res = np.abs(basis @ coef - d)
-        mad = float(np.median(res[keep])) * 1.4826 + 0.05
+        res = np.abs(_matvec(basis, coef) - d)
+        mad = median(res[keep]) * 1.4826 + 0.05
         keep = res < 3.0 * mad
     return coef, keep
 
@@ -403,7 +420,7 @@ def refine_face_disparity(
     x0, x1 = int(u.min()), int(u.max())
     y0, y1 = int(v.min()), int(v.max())
     h, w = left_gray.shape
-    dmax = float(np.max(basis @ coef)) + 4.0
+    dmax = float(np.max(_matvec(basis, coef))) + 4.0
     rx0 = max(0, int(x0 - dmax - 4))
     rx1 = min(w, x1 + 4)
     ry0, ry1 = max(0, y0 - 2), min(h, y1 + 3)
@@ -418,13 +435,10 @@ def refine_face_disparity(
     rgrad = cv2.Sobel(rpatch, cv2.CV_32F, 1, 0, ksize=1) * np.float32(0.5)
     sampler = PointSampler(v - ry0)
 
-    def residual(par: np.ndarray, with_gradient: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        disp = basis @ par[:k]
-        mapx = u - disp - rx0
-        inside = (mapx >= 0) & (mapx <= rpatch.shape[1] - 1)
-        rv = sampler.sample(rpatch, mapx).astype(np.float64)
-        gv = sampler.sample(rgrad, mapx).astype(np.float64) if with_gradient else None
-        return lval - rv - par[k], inside, gv
+    def residual(par: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The photometric residuals under ``par`` and the right-patch columns they were sampled at."""
+        mapx = u - _matvec(basis, par[:k]) - rx0
+        return lval - sampler.sample(rpatch, mapx).astype(np.float64) - par[k], mapx
 
     def robust_cost(r: np.ndarray) -> float:
         return float(np.mean(np.abs(r - r.mean())))  # the brightness offset does not matter here
@@ -433,15 +447,20 @@ def refine_face_disparity(
     # 0.3 px off (SGBM's locking) can be outside Gauss-Newton's basin
     to_offset = np.append(centre / float(centre @ centre), 0.0)  # moves the centre's disparity by 1 px
     shifts = np.arange(-_SCAN_RANGE_PX, _SCAN_RANGE_PX + 1e-9, _SCAN_STEP_PX) if scan else np.zeros(1)
-    costs = [robust_cost(residual(params + sh * to_offset, False)[0]) for sh in shifts]
-    params += float(shifts[int(np.argmin(costs))]) * to_offset
-    cost = float(min(costs))
+    scanned = [residual(params + sh * to_offset) for sh in shifts]
+    costs = [robust_cost(res) for res, _ in scanned]
+    best = int(np.argmin(costs))
+    params += float(shifts[best]) * to_offset
+    cost = costs[best]
+    # the residuals at the current parameters: each Gauss-Newton step starts where the scan or the
+    # last accepted trial evaluated them
+    r, mapx = scanned[best]
     rms = float("inf")
     weights = np.ones(u.size)
     for _ in range(max(1, config.refine_iterations)):
-        r, inside, gv = residual(params, True)
-        assert gv is not None
-        scale = 1.4826 * float(np.median(np.abs(r[inside]))) + 1e-3 if inside.any() else 1.0
+        inside = (mapx >= 0) & (mapx <= rpatch.shape[1] - 1)
+        gv = sampler.sample(rgrad, mapx).astype(np.float64)
+        scale = 1.4826 * median(np.abs(r[inside])) + 1e-3 if inside.any() else 1.0
         t = r / (4.685 * scale)
         weights = np.where(inside & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
         rms = float(np.sqrt(np.sum(weights * r * r) / max(1.0, float(weights.sum()))))
@@ -461,9 +480,10 @@ def refine_face_disparity(
             if abs(moved) < _CONVERGED_PX:
                 break
             trial = params + step
-            trial_cost = robust_cost(residual(trial, False)[0])
+            trial_r, trial_mapx = residual(trial)
+            trial_cost = robust_cost(trial_r)
             if trial_cost <= cost:
-                params, cost = trial, trial_cost
+                params, cost, r, mapx = trial, trial_cost, trial_r, trial_mapx
                 break
             step = step * 0.5
             moved *= 0.5
