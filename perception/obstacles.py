@@ -25,7 +25,14 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
-from perception.depth import DepthMap, FaceFit, UprightModel, fit_disparity_plane, refine_face_disparity
+from perception.depth import (
+    DepthMap,
+    FaceFit,
+    UprightModel,
+    fit_disparity_plane,
+    median,
+    refine_face_disparity,
+)
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
 from perception.result import Obstacle
 
@@ -89,6 +96,19 @@ class FrameViews:
     right_gray: np.ndarray | None
 
 
+def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.nonzero`` of a 2-D bool or uint8 mask: (rows, columns) in row-major order, ``np.intp``.
+
+    ``cv2.findNonZero`` lists the same pixels in the same order several times faster (0.1 vs 0.7 ms
+    on a 640x400 mask).
+    """
+    pts = cv2.findNonZero(np.ascontiguousarray(mask).view(np.uint8))
+    if pts is None:  # no pixel set
+        return np.zeros(0, dtype=np.intp), np.zeros(0, dtype=np.intp)
+    yx = pts.reshape(-1, 2)[:, ::-1].T.astype(np.intp)
+    return yx[0], yx[1]
+
+
 def obstacle_mask(
     depth: DepthMap, plane: GroundPlane, calib: Calibration, ground: GroundConfig, obstacles: ObstacleConfig
 ) -> np.ndarray:
@@ -102,7 +122,7 @@ def obstacle_mask(
     zn = z * ray_dot(calib, plane.normal)  # the height above the ground minus the camera's
     off = np.float32(plane.offset_m)
     m = (z > 0) & (zn > np.float32(ground.min_height_m) - off) & (zn < np.float32(ground.max_height_m) - off)
-    ys, xs = np.nonzero(m)
+    ys, xs = nonzero_pixels(m)
     pts = back_project_pixels(xs, ys, z[ys, xs], calib)
     fwd, right, _ = plane.ground_coordinates(pts)
     far = (fwd <= 0) | (fwd * fwd + right * right >= obstacles.max_distance_m**2)
@@ -216,7 +236,7 @@ def face_silhouette(
 def filled_hull(sub: np.ndarray) -> np.ndarray:
     """uint8 mask of the filled convex hull of a boolean mask."""
     out = np.zeros(sub.shape, dtype=np.uint8)
-    ys, xs = np.nonzero(sub)
+    ys, xs = nonzero_pixels(sub)
     if xs.size:
         pts = np.stack([xs, ys], axis=1).astype(np.int32)
         cv2.fillConvexPoly(out, cv2.convexHull(pts), 1)
@@ -252,7 +272,7 @@ def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio
     least = max(min_pixels, int(_SPLIT_MIN_SHARE * vals.size))
     if near.sum() < least or far.sum() < least:
         return [sub]
-    if float(np.median(disp[near])) < (1.0 + min_ratio) * float(np.median(disp[far])):
+    if median(disp[near]) < (1.0 + min_ratio) * median(disp[far]):
         return [sub]
     return [near, far]
 
@@ -276,7 +296,7 @@ class ObstacleExtractor:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
         if self.config.close_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
-        ys, xs = np.nonzero(m)
+        ys, xs = nonzero_pixels(m)
         cut = far_side_of_jumps(depth.disparity_px, ys, xs, self.config.split_disparity_ratio, self.config.split_min_jump_px)
         m[ys[cut], xs[cut]] = 0
         return m
@@ -319,7 +339,7 @@ class ObstacleExtractor:
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]
-        vy, vx = np.nonzero(sub & (disp > 0))
+        vy, vx = nonzero_pixels(sub & (disp > 0))
         if vx.size < self.config.min_pixels:
             return None
         d = disp[vy, vx].astype(np.float64)
@@ -332,13 +352,13 @@ class ObstacleExtractor:
         hull = filled_hull(sub)  # weak texture leaves holes in the mask; the face has none
         eroded = cv2.erode(hull, self._erode, borderType=cv2.BORDER_CONSTANT, borderValue=0)
         inner = eroded.astype(bool)
-        iy, ix = np.nonzero(inner)
+        iy, ix = nonzero_pixels(inner)
         if ix.size > _FIT_MAX_PIXELS:  # a near face has tens of thousands: an even subsample is as good
             keep = np.linspace(0, ix.size - 1, _FIT_MAX_PIXELS).astype(np.intp)
             iy, ix = iy[keep], ix[keep]
         # weakly textured pixels have no SGBM disparity but still take part in the photometric fit
         # (they carry little gradient, so little weight); they start from the component's median
-        d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], float(np.median(d)))
+        d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], median(d))
         plane_d: np.ndarray | None = None
         silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
@@ -422,7 +442,7 @@ class ObstacleExtractor:
         other_face = (sgbm > 0) & (np.abs(sgbm - model) > _FACE_TOL_PX + _FACE_TOL_FRACTION * model)
         out = []
         for sil in (sil_l & ~other_face, sil_r & ~other_face):
-            sy, sx = np.nonzero(sil)
+            sy, sx = nonzero_pixels(sil)
             # too weak a texture (or too small a disparity step) to tell the face from its background
             if sx.size < max(self.config.min_pixels, _SILHOUETTE_MIN_SHARE * float(sub.sum())):
                 return None
@@ -444,7 +464,7 @@ class ObstacleExtractor:
         pts = self._face_points(views, sub, box)
         if pts is None:
             return None
-        z_med = float(np.median(np.hypot(pts.forward_m, pts.right_m)))
+        z_med = median(np.hypot(pts.forward_m, pts.right_m))
         area_m2 = float(sub.sum()) * (z_med / self.calib.fx) * (z_med / self.calib.fy)
         if area_m2 < c.min_area_m2:
             return None
@@ -472,7 +492,7 @@ class ObstacleExtractor:
         top = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0))
         height = top + (0.5 - fat_px) * z_med / self.calib.fy
         mid = 0.5 * (lo + hi)
-        fwd_face = float(np.median(pts.forward_m[face]))
+        fwd_face = median(pts.forward_m[face])
         centre = float(bearing_deg(fwd_face, mid))
         b_lo = float(bearing_deg(fwd_face, mid - 0.5 * width))
         b_hi = float(bearing_deg(fwd_face, mid + 0.5 * width))
