@@ -353,7 +353,7 @@ def _solve_normal(basis: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Least squares ``basis @ coef ~ d`` by the normal equations: 1-3 parameters over thousands of
     rows, where the SVD of ``np.linalg.lstsq`` costs ten times more for the same answer."""
     try:
-        return np.asarray(np.linalg.solve(basis.T @ basis, basis.T @ d))
+        return np.asarray(np.linalg.solve(np.dot(basis.T, basis), np.dot(basis.T, d)))  # np.dot: see _matvec
     except np.linalg.LinAlgError:  # degenerate pixels (one row or column): the minimum-norm solution
         return np.asarray(np.linalg.lstsq(basis, d, rcond=None)[0])
 

@@ -158,12 +158,14 @@ def far_side_of_jumps(disparity: np.ndarray, ys: np.ndarray, xs: np.ndarray, rat
     of the full-image test.
     """
     d = np.pad(np.asarray(disparity, dtype=np.float32), 1)  # 0 beyond the border: never a cut
-    y1, x1 = ys + 1, xs + 1
-    p = d[y1, x1]
+    width = d.shape[1]
+    flat = d.ravel()
+    at = (ys + 1) * width + (xs + 1)  # flat indices: a neighbour is one offset away
+    p = flat[at]
     r, mj = np.float32(ratio), np.float32(min_jump_px)
     cut = np.zeros(p.shape, dtype=bool)
     for dy, dx in _NEIGHBOURS:
-        cut |= _far_side(p, d[y1 + dy, x1 + dx], r, mj)
+        cut |= _far_side(p, flat[at + (dy * width + dx)], r, mj)
     return cut
 
 
@@ -186,7 +188,7 @@ def face_silhouette(
     calib: Calibration,
     region: tuple[int, int, int, int],
     floor_px: float,
-) -> tuple[np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which pixels of ``region`` (x0, y0, x1, y1) show the face rather than the ground or sky behind.
 
     SGBM's window smears a face ~half a window into its background ("foreground fattening"), which
@@ -194,51 +196,54 @@ def face_silhouette(
     3x3 photometric error: the face's refined disparity plane, and the background (the ground
     plane's disparity, or ``floor_px`` above the horizon).  Returns two masks in left-view pixels:
     from the left-reference test (trusted for the right edge) and from the right-reference test
-    (trusted for the left edge); occlusions spoil each test on the other side.
+    (trusted for the left edge); occlusions spoil each test on the other side.  The third array is
+    the face's disparity at the region's pixels.
     """
     x0, y0, x1, y1 = region
     # the warps stay on the region's rows (horizontal shifts only): only those rows are needed
     lf, rf = left_gray[y0:y1].astype(np.float32), right_gray[y0:y1].astype(np.float32)
+    # the right reference (pixel u of the right view shows the face's left-view pixel u + d) looks
+    # d pixels further left: one grid (and background disparity) from there serves both tests
+    c = fit.c
+    rx0 = max(0, x0 - int(np.ceil(max(c, 0.0))) - 2)
+    vv, uu = np.mgrid[y0:y1, rx0:x1].astype(np.float64)
+    bg_all = ground_disparity(uu, vv, plane, calib, floor_px)
+    rows_all = (vv - y0).astype(np.float32)
 
-    def verdict(ref: np.ndarray, other: np.ndarray, cx0: int, cx1: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
-        """Face-better-than-background per pixel of ``ref[:, cx0:cx1]``, and the face disparity there."""
-        vv, uu = np.mgrid[y0:y1, cx0:cx1].astype(np.float64)
+    def verdict(ref: np.ndarray, other: np.ndarray, cx0: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+        """Face-better-than-background per pixel of ``ref[:, cx0:x1]``, and the face disparity there."""
+        cols = slice(cx0 - rx0, None)
+        u, v, rows = uu[:, cols], vv[:, cols], rows_all[:, cols]
         # the face's disparity at the matching left-view pixel (the plane varies slowly: one
         # evaluation at the reference pixel, shifted by the centre disparity, is enough)
-        d_face = fit.disparity(uu + fit.c, vv) if sign > 0 else fit.disparity(uu, vv)
-        d_bg = ground_disparity(uu, vv, plane, calib, floor_px)
-        patch = ref[:, cx0:cx1]
-        rows = (vv - y0).astype(np.float32)
+        d_face = fit.disparity(u + c, v) if sign > 0 else fit.disparity(u, v)
+        patch = ref[:, cx0:x1]
 
         def error(disp: np.ndarray) -> np.ndarray:
-            mx = (uu + sign * disp).astype(np.float32)
+            mx = (u + sign * disp).astype(np.float32)
             warped = cv2.remap(other, mx, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
             return np.asarray(cv2.blur(np.abs(patch - warped), (3, 3)))
 
-        return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(d_bg), d_face
+        return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(bg_all[:, cols]), d_face
 
     # left reference: background just left of a face is occluded in the right view, so this test
     # is trusted for the face's right edge only ...
-    left_ref, _ = verdict(lf, rf, x0, x1, -1.0)
-    # ... and the right reference (pixel u of the right view shows the face's left-view pixel
-    # u + d) for its left edge; the face sits d pixels further left in the right view
-    shift = int(np.ceil(max(fit.c, 0.0))) + 2
-    rx0 = max(0, x0 - shift)
-    right_ref, d_r = verdict(rf, lf, rx0, x1, 1.0)
+    left_ref, d_l = verdict(lf, rf, x0, -1.0)
+    # ... and the right reference for its left edge; the face sits d pixels further left there
+    right_ref, d_r = verdict(rf, lf, rx0, 1.0)
     shifted = np.zeros_like(left_ref)
     cols = np.rint(np.arange(rx0, x1)[None, :] + d_r).astype(np.intp) - x0
     rows = np.broadcast_to(np.arange(y1 - y0)[:, None], cols.shape)
     ok = right_ref & (cols >= 0) & (cols < x1 - x0)
     shifted[rows[ok], cols[ok]] = True
-    return np.asarray(left_ref), shifted
+    return np.asarray(left_ref), shifted, d_l
 
 
 def filled_hull(sub: np.ndarray) -> np.ndarray:
     """uint8 mask of the filled convex hull of a boolean mask."""
     out = np.zeros(sub.shape, dtype=np.uint8)
-    ys, xs = nonzero_pixels(sub)
-    if xs.size:
-        pts = np.stack([xs, ys], axis=1).astype(np.int32)
+    pts = cv2.findNonZero(np.ascontiguousarray(sub).view(np.uint8))  # (x, y) int32, row-major
+    if pts is not None:
         cv2.fillConvexPoly(out, cv2.convexHull(pts), 1)
     return out
 
@@ -413,8 +418,9 @@ class ObstacleExtractor:
 
     def _silhouette_masks(
         self, views: FrameViews, fit: FaceFit, sub: np.ndarray, box: tuple[int, int, int, int]
-    ) -> tuple[tuple[int, int], np.ndarray, np.ndarray]:
-        """(region origin, left-reference mask, right-reference mask), both within the grown component."""
+    ) -> tuple[tuple[int, int], np.ndarray, np.ndarray, np.ndarray]:
+        """(region origin, left-reference mask, right-reference mask), both within the grown component,
+        and the face's disparity in the region."""
         left_gray, right_gray = views.left_gray, views.right_gray
         assert left_gray is not None and right_gray is not None, "the silhouette needs both views"
         x, y, w, h = box
@@ -422,20 +428,18 @@ class ObstacleExtractor:
         hh_img, ww_img = left_gray.shape
         x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
         # above the horizon the background is sky, infinitely far: disparity 0
-        sil_l, sil_r = face_silhouette(left_gray, right_gray, fit, views.plane, self.calib, (x0, y0, x1, y1), 0.0)
+        sil_l, sil_r, model = face_silhouette(left_gray, right_gray, fit, views.plane, self.calib, (x0, y0, x1, y1), 0.0)
         comp = np.zeros(sil_l.shape, dtype=np.uint8)
         comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
         grown = comp > 0  # SGBM fattens outwards: the true face lies within the component
-        return (x0, y0), sil_l & grown, sil_r & grown
+        return (x0, y0), sil_l & grown, sil_r & grown, model
 
     def _silhouette(
         self, views: FrameViews, fit: FaceFit, sub: np.ndarray, box: tuple[int, int, int, int]
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        (x0, y0), sil_l, sil_r = self._silhouette_masks(views, fit, sub, box)
+        (x0, y0), sil_l, sil_r, model = self._silhouette_masks(views, fit, sub, box)
         plane, sgbm_px = views.plane, views.depth.disparity_px
         hh, ww = sil_l.shape
-        vv, uu = np.mgrid[y0 : y0 + hh, x0 : x0 + ww]
-        model = fit.disparity(uu.astype(np.float64), vv.astype(np.float64))
         sgbm = sgbm_px[y0 : y0 + hh, x0 : x0 + ww]
         # a side face seen at an angle passes the photometric test near its corner but SGBM puts it
         # clearly behind the front face: it is not part of the width across the heading
