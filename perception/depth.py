@@ -247,10 +247,11 @@ class PointSampler:
         self.mapy = self._layout(np.asarray(y, dtype=np.float32))
 
     def _layout(self, values: np.ndarray) -> np.ndarray:
-        out = np.zeros(self.rows * self.cols, dtype=np.float32)
+        if self.n == self.rows * self.cols:  # no padding (up to one full row): the values as they are
+            return values.reshape(self.rows, self.cols)
+        out = np.empty(self.rows * self.cols, dtype=np.float32)
         out[: self.n] = values
-        if self.n:
-            out[self.n :] = values[0]
+        out[self.n :] = values[0] if self.n else 0.0
         return out.reshape(self.rows, self.cols)
 
     def sample(self, image: np.ndarray, x: np.ndarray, interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
@@ -341,6 +342,12 @@ def median(values: np.ndarray) -> float:
         return float(np.partition(a, half)[half])
     part = np.partition(a, (half - 1, half))
     return float((part[half - 1] + part[half]) / 2)
+
+
+def _mean(values: np.ndarray) -> float:
+    """``np.mean`` of a float64 array: the same sum and division, without the wrapper (a face's fit
+    takes about forty of them)."""
+    return float(np.add.reduce(values, axis=None) / values.size)
 
 
 def _matvec(basis: np.ndarray, coef: np.ndarray) -> np.ndarray:
@@ -441,7 +448,8 @@ def refine_face_disparity(
         return lval - sampler.sample(rpatch, mapx).astype(np.float64) - par[k], mapx
 
     def robust_cost(r: np.ndarray) -> float:
-        return float(np.mean(np.abs(r - r.mean())))  # the brightness offset does not matter here
+        # the brightness offset does not matter here; _mean: np.mean without its wrapper's overhead
+        return _mean(np.abs(r - _mean(r)))
 
     # coarse search of the disparity offset first: on a sharp or repetitive texture (brick) a start
     # 0.3 px off (SGBM's locking) can be outside Gauss-Newton's basin
