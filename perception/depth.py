@@ -33,6 +33,7 @@ from camera.frames import Calibration
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
 from perception.geometry import depth_from_disparity, disparity_from_depth
+from perception.order_stats import median
 
 log = logging.getLogger(__name__)
 
@@ -331,17 +332,6 @@ class FaceFit:
     def c(self) -> float:
         """Disparity at the centre of the fitted pixels."""
         return float(self.disparity(np.array([self.u0]), np.array([self.v0]))[0])
-
-
-def median(values: np.ndarray) -> float:
-    """``np.median`` of finite values, the same number at under half the cost (one partition and no
-    NaN checks: 6 vs 15 us at N = 2000; a face's fit takes a dozen)."""
-    a = np.asarray(values).ravel()
-    half = a.size // 2
-    if a.size % 2:
-        return float(np.partition(a, half)[half])
-    part = np.partition(a, (half - 1, half))
-    return float((part[half - 1] + part[half]) / 2)
 
 
 def _mean(values: np.ndarray) -> float:

@@ -30,10 +30,10 @@ from perception.depth import (
     FaceFit,
     UprightModel,
     fit_disparity_plane,
-    median,
     refine_face_disparity,
 )
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
+from perception.order_stats import median, percentiles
 from perception.result import Obstacle
 
 log = logging.getLogger(__name__)
@@ -474,25 +474,25 @@ class ObstacleExtractor:
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
         face = pts.on_face if pts.on_face.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
-        distance = float(np.percentile(dist[face], c.distance_percentile))
+        (distance,) = percentiles(dist[face], [c.distance_percentile])
         if distance > c.max_distance_m:
             return None
         p = c.extent_percentile
         if pts.silhouette is not None:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette
-            lo = float(np.percentile(left_edge_pts, p))
-            hi = float(np.percentile(right_edge_pts, 100.0 - p))
+            (lo,) = percentiles(left_edge_pts, [p])
+            (hi,) = percentiles(right_edge_pts, [100.0 - p])
             fat_px = _SILHOUETTE_FAT_PX
         else:
             sel = pts.consistent if pts.consistent.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
             ext_height = pts.height_m[sel]
-            lo, hi = (float(v) for v in np.percentile(pts.right_m[sel], [p, 100.0 - p]))
+            lo, hi = percentiles(pts.right_m[sel], [p, 100.0 - p])
             fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
         # percentiles of a uniform spread cut p % off each side; the outermost pixel centres lie half
         # a pixel inside the edges, and the mask is fattened by fat_px on each side
         pixel_m = z_med / self.calib.fx
         width = float(hi - lo) / (1.0 - 2.0 * p / 100.0) + (1.0 - 2.0 * fat_px) * pixel_m
-        h_lo, h_hi = np.percentile(ext_height, [p, 100.0 - p])
+        h_lo, h_hi = percentiles(ext_height, [p, 100.0 - p])
         top = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0))
         height = top + (0.5 - fat_px) * z_med / self.calib.fy
         mid = 0.5 * (lo + hi)
