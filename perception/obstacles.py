@@ -240,10 +240,19 @@ def face_silhouette(
 
 
 def filled_hull(sub: np.ndarray) -> np.ndarray:
-    """uint8 mask of the filled convex hull of a boolean mask."""
+    """uint8 mask of the filled convex hull of a boolean mask.
+
+    Only each row's first and last pixel can be hull vertices (the rest lie between them): the hull
+    of those ~2 h points is the same polygon as that of all the mask's pixels, at a twentieth of
+    the cost on a near face.
+    """
     out = np.zeros(sub.shape, dtype=np.uint8)
-    pts = cv2.findNonZero(np.ascontiguousarray(sub).view(np.uint8))  # (x, y) int32, row-major
-    if pts is not None:
+    rows = np.flatnonzero(sub.any(axis=1))
+    if rows.size:
+        ends = sub[rows]
+        first = np.argmax(ends, axis=1)
+        last = ends.shape[1] - 1 - np.argmax(ends[:, ::-1], axis=1)
+        pts = np.concatenate([np.stack([first, rows], axis=1), np.stack([last, rows], axis=1)]).astype(np.int32)
         cv2.fillConvexPoly(out, cv2.convexHull(pts), 1)
     return out
 
