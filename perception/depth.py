@@ -230,25 +230,28 @@ class StereoDepth:
 
 
 #: cv2.remap needs maps narrower than SHRT_MAX (32767) pixels each way: a face's pixels are laid
-#: out in rows of this many (any width below the limit works; 1024 keeps the padding small)
-_REMAP_ROW_PX = 1024
+#: out in as few rows as fit under this width
+_REMAP_ROW_PX = 32766
 
 
 class PointSampler:
     """Sub-pixel samples of an image at N points ``(x, y)`` with one ``cv2.remap`` call.
 
     The points are laid out row by row in a 2-D map of at most ``_REMAP_ROW_PX`` columns (a single
-    row would hit OpenCV's 32767-pixel limit on a near face); the padding samples pixel (0, y0).
+    row would hit OpenCV's 32767-pixel limit on a near face); the padding (fewer points than rows)
+    samples pixel (0, y0).  A map of one row (up to 32766 points: any fitted face) is sampled on
+    the calling thread: OpenCV splits a remap by rows, and waking its pool for a 2000-point map
+    doubles the CPU time without saving any wall time.
     """
 
     def __init__(self, y: np.ndarray) -> None:
         self.n = int(y.size)
-        self.cols = max(1, min(self.n, _REMAP_ROW_PX))
-        self.rows = max(1, -(-self.n // self.cols))
+        self.rows = max(1, -(-self.n // _REMAP_ROW_PX))
+        self.cols = max(1, -(-self.n // self.rows))
         self.mapy = self._layout(np.asarray(y, dtype=np.float32))
 
     def _layout(self, values: np.ndarray) -> np.ndarray:
-        if self.n == self.rows * self.cols:  # no padding (up to one full row): the values as they are
+        if self.n == self.rows * self.cols:  # no padding: the values as they are
             return values.reshape(self.rows, self.cols)
         out = np.empty(self.rows * self.cols, dtype=np.float32)
         out[: self.n] = values

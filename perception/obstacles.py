@@ -222,7 +222,7 @@ def face_silhouette(
         def error(disp: np.ndarray) -> np.ndarray:
             mx = (u + sign * disp).astype(np.float32)
             warped = cv2.remap(other, mx, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            return np.asarray(cv2.blur(np.abs(patch - warped), (3, 3)))
+            return np.asarray(cv2.blur(cv2.absdiff(patch, warped), (3, 3)))
 
         return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(bg_all[:, cols]), d_face
 

@@ -94,7 +94,7 @@ def test_face_refinement_of_a_near_face_with_more_than_32767_pixels() -> None:
 def test_point_sampler_matches_direct_interpolation_beyond_one_row() -> None:
     rng = np.random.default_rng(5)
     img = rng.uniform(0, 255, (50, 60)).astype(np.float32)
-    n = 3000  # three rows of the sampler's layout, the last one padded
+    n = 40001  # two rows of the sampler's layout (32766 columns at most), the last one padded
     x = rng.uniform(0, 58, n)
     y = rng.integers(0, 50, n).astype(np.float64)
     got = PointSampler(y).sample(img, x, cv2.INTER_LINEAR)
