@@ -258,10 +258,12 @@ class PointSampler:
         out[self.n :] = values[0] if self.n else 0.0
         return out.reshape(self.rows, self.cols)
 
-    def sample(self, image: np.ndarray, x: np.ndarray, interpolation: int = cv2.INTER_CUBIC) -> np.ndarray:
+    def sample(
+        self, image: np.ndarray, x: np.ndarray, interpolation: int = cv2.INTER_CUBIC, border: int = cv2.BORDER_CONSTANT
+    ) -> np.ndarray:
         """float32 (N,) values of ``image`` at the points' ``x`` (and their fixed ``y``)."""
         mapx = self._layout(np.asarray(x, dtype=np.float32))
-        return np.asarray(cv2.remap(image, mapx, self.mapy, interpolation)).ravel()[: self.n]
+        return np.asarray(cv2.remap(image, mapx, self.mapy, interpolation, borderMode=border)).ravel()[: self.n]
 
 
 #: the face refinement scans the disparity offset over +-this range before Gauss-Newton (SGBM's

@@ -28,6 +28,7 @@ from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
 from perception.depth import (
     DepthMap,
     FaceFit,
+    PointSampler,
     UprightModel,
     fit_disparity_plane,
     refine_face_disparity,
@@ -218,11 +219,12 @@ def face_silhouette(
         # evaluation at the reference pixel, shifted by the centre disparity, is enough)
         d_face = fit.disparity(u + c, v) if sign > 0 else fit.disparity(u, v)
         patch = ref[:, cx0:x1]
+        # the region's pixels as sampler points (one remap row on the calling thread when they fit)
+        sampler = PointSampler(rows.ravel())
 
         def error(disp: np.ndarray) -> np.ndarray:
-            mx = (u + sign * disp).astype(np.float32)
-            warped = cv2.remap(other, mx, rows, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            return np.asarray(cv2.blur(cv2.absdiff(patch, warped), (3, 3)))
+            warped = sampler.sample(other, (u + sign * disp).ravel(), cv2.INTER_LINEAR, cv2.BORDER_REPLICATE)
+            return np.asarray(cv2.blur(cv2.absdiff(patch, warped.reshape(patch.shape)), (3, 3)))
 
         return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(bg_all[:, cols]), d_face
 
