@@ -351,6 +351,12 @@ def _matvec(basis: np.ndarray, coef: np.ndarray) -> np.ndarray:
     return np.asarray(np.dot(basis, coef))
 
 
+def _rows(basis: np.ndarray, keep: np.ndarray) -> np.ndarray:
+    """``basis[keep]`` for an (N, k) basis and an (N,) mask: ``np.compress`` selects the same rows
+    in under half the time (7 vs 18 us at N = 2000)."""
+    return np.compress(keep, basis, axis=0)
+
+
 def _solve_normal(basis: np.ndarray, d: np.ndarray) -> np.ndarray:
     """Least squares ``basis @ coef ~ d`` by the normal equations: 1-3 parameters over thousands of
     rows, where the SVD of ``np.linalg.lstsq`` costs ten times more for the same answer."""
@@ -370,7 +376,7 @@ def robust_lstsq(basis: np.ndarray, d: np.ndarray, rounds: int = 3) -> tuple[np.
     for _ in range(rounds):
         if keep.sum() < max(10, 3 * k):
             return None
-        coef = _solve_normal(basis[keep], d[keep])
+        coef = _solve_normal(_rows(basis, keep), d[keep])
         res = np.abs(_matvec(basis, coef) - d)
         mad = median(res[keep]) * 1.4826 + 0.05
         keep = res < 3.0 * mad
@@ -414,7 +420,7 @@ def refine_face_disparity(
         return None
     coef, keep = init
     start = coef.copy()
-    u, v, basis = u[keep], v[keep], basis[keep]
+    u, v, basis = u[keep], v[keep], _rows(basis, keep)
     u0, v0 = float(u.mean()), float(v.mean())
     centre = model.basis(np.array([u0]), np.array([v0]))[0]
     k = basis.shape[1]
@@ -460,6 +466,8 @@ def refine_face_disparity(
     r, mapx = scanned[best]
     rms = float("inf")
     weights = np.ones(u.size)
+    minus_ones = -np.ones((u.size, 1))  # d r / d beta
+    damping = np.eye(k + 1) * 1e-6
     for _ in range(max(1, config.refine_iterations)):
         inside = (mapx >= 0) & (mapx <= rpatch.shape[1] - 1)
         gv = sampler.sample(rgrad, mapx).astype(np.float64)
@@ -468,11 +476,11 @@ def refine_face_disparity(
         weights = np.where(inside & (np.abs(t) < 1.0), (1.0 - t * t) ** 2, 0.0)
         rms = float(np.sqrt(np.sum(weights * r * r) / max(1.0, float(weights.sum()))))
         # d r / d disp = +R_x(u - disp); d r / d beta = -1
-        jac = np.concatenate([gv[:, None] * basis, -np.ones((u.size, 1))], axis=1)
+        jac = np.concatenate([gv[:, None] * basis, minus_ones], axis=1)
         jw = jac * weights[:, None]
-        normal = jac.T @ jw + np.eye(k + 1) * 1e-6
+        normal = np.dot(jac.T, jw) + damping
         try:
-            step = np.linalg.solve(normal, -(jw.T @ r))
+            step = np.linalg.solve(normal, -np.dot(jw.T, r))
         except np.linalg.LinAlgError:
             return None
         # accept only steps that lower the robust cost (halving up to 4 times): sharp textures
