@@ -281,8 +281,7 @@ class PlaneModel:
         self.u0, self.v0 = u0, v0
 
     def basis(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        u = np.asarray(u, dtype=np.float64)
-        v = np.asarray(v, dtype=np.float64)
+        u, v = np.broadcast_arrays(np.asarray(u, dtype=np.float64), np.asarray(v, dtype=np.float64))
         return np.stack([u - self.u0, v - self.v0, np.ones_like(u)], axis=-1)
 
 
@@ -346,9 +345,11 @@ def _mean(values: np.ndarray) -> float:
 
 
 def _matvec(basis: np.ndarray, coef: np.ndarray) -> np.ndarray:
-    """``basis @ coef`` for an (N, k) basis: ``np.dot`` gives the same values, several times faster
-    than ``@`` for a single column (1 vs 10 us at N = 2000: matmul does not hand k = 1 to BLAS)."""
-    return np.asarray(np.dot(basis, coef))
+    """``basis @ coef``.  For an (N, k) basis ``np.dot`` gives the same values several times faster
+    for a single column (1 vs 10 us at N = 2000: matmul does not hand k = 1 to BLAS); a grid's
+    (H, W, k) basis stays with matmul (one product per row: np.dot there is slower, and its
+    summation differs in the last bit)."""
+    return np.asarray(np.dot(basis, coef) if basis.ndim == 2 else basis @ coef)
 
 
 def _rows(basis: np.ndarray, keep: np.ndarray) -> np.ndarray:

@@ -207,14 +207,16 @@ def face_silhouette(
     # d pixels further left: one grid (and background disparity) from there serves both tests
     c = fit.c
     rx0 = max(0, x0 - int(np.ceil(max(c, 0.0))) - 2)
-    vv, uu = np.mgrid[y0:y1, rx0:x1].astype(np.float64)
+    # pixel coordinates as a row and a column: the per-pixel arithmetic broadcasts to the grid
+    uu = np.arange(rx0, x1, dtype=np.float64)[None, :]
+    vv = np.arange(y0, y1, dtype=np.float64)[:, None]
     bg_all = ground_disparity(uu, vv, plane, calib, floor_px)
-    rows_all = (vv - y0).astype(np.float32)
+    rows_all = np.broadcast_to((vv - y0).astype(np.float32), bg_all.shape)
 
     def verdict(ref: np.ndarray, other: np.ndarray, cx0: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
         """Face-better-than-background per pixel of ``ref[:, cx0:x1]``, and the face disparity there."""
         cols = slice(cx0 - rx0, None)
-        u, v, rows = uu[:, cols], vv[:, cols], rows_all[:, cols]
+        u, v, rows = uu[:, cols], vv, rows_all[:, cols]
         # the face's disparity at the matching left-view pixel (the plane varies slowly: one
         # evaluation at the reference pixel, shifted by the centre disparity, is enough)
         d_face = fit.disparity(u + c, v) if sign > 0 else fit.disparity(u, v)
