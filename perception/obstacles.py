@@ -339,19 +339,30 @@ class ObstacleExtractor:
             disp = depth.disparity_px[y : y + h, x : x + w]
             parts = split_by_depth(sub, disp, self.config.min_pixels, 2.0 * self.config.split_disparity_ratio)
             for part in parts:
-                n, plabels, pstats, _ = cv2.connectedComponentsWithStats(part.astype(np.uint8), connectivity=8)
-                for pl in range(1, n):
-                    px, py, pw, ph, parea = (int(v) for v in pstats[pl])
-                    if parea < self.config.min_pixels:
-                        continue
-                    psub = plabels[py : py + ph, px : px + pw] == pl
-                    ob = self._measure(views, psub, (x + px, y + py, pw, ph))
+                for psub, box in self._pieces(part, x, y, whole=part is sub):
+                    ob = self._measure(views, psub, box)
                     if ob is not None:
                         found.append(ob)
         found.sort(key=lambda o: o.distance_m)
         for i, ob in enumerate(found, start=1):
             ob.id = i
         return found
+
+    def _pieces(
+        self, part: np.ndarray, x: int, y: int, whole: bool
+    ) -> list[tuple[np.ndarray, tuple[int, int, int, int]]]:
+        """The 8-connected pieces (of at least ``min_pixels``) of a part of the component whose box
+        starts at (x, y), with their boxes.  An unsplit (``whole``) component is 4-connected, so
+        it is one 8-connected piece filling its own box: no labelling needed."""
+        if whole:
+            return [(part, (x, y, part.shape[1], part.shape[0]))]
+        n, plabels, pstats, _ = cv2.connectedComponentsWithStats(part.astype(np.uint8), connectivity=8)
+        pieces = []
+        for pl in range(1, n):
+            px, py, pw, ph, parea = (int(v) for v in pstats[pl])
+            if parea >= self.config.min_pixels:
+                pieces.append((plabels[py : py + ph, px : px + pw] == pl, (x + px, y + py, pw, ph)))
+        return pieces
 
     def _face_points(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Measured | None:
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
@@ -481,11 +492,11 @@ class ObstacleExtractor:
         pts = self._face_points(views, sub, box)
         if pts is None:
             return None
-        z_med = median(np.hypot(pts.forward_m, pts.right_m))
+        dist = np.hypot(pts.forward_m, pts.right_m)
+        z_med = median(dist)
         area_m2 = float(sub.sum()) * (z_med / self.calib.fx) * (z_med / self.calib.fy)
         if area_m2 < c.min_area_m2:
             return None
-        dist = np.hypot(pts.forward_m, pts.right_m)
         face = pts.on_face if pts.on_face.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
         (distance,) = percentiles(dist[face], [c.distance_percentile])
         if distance > c.max_distance_m:
