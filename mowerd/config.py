@@ -92,6 +92,11 @@ class DepthConfig:
     #: then dropped: SGBM's single pass aggregates its costs down from the rows above, and 32 rows leave
     #: < 0.01 % of pixels differing by > 0.25 px from one whole-image match (tests/test_depth.py)
     band_overlap_px: int = 32
+    #: the share of the rows the perception thread matches itself (the top band; the other bands split the
+    #: rest on the workers); 0 = auto: 0.7 when the SSD is queued on the worker behind the bands (it costs
+    #: about what a band does: 640x400 with the SSD went from 15.5 fps at an even split to 18.1 at 0.7,
+    #: 17.3 at 0.65 and 0.75, bench/speed.py), else an even split
+    first_band_share: float = 0.0
     #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)
     pad_left: bool = True
@@ -145,6 +150,8 @@ class DepthConfig:
                  f"max_range_m: must be larger than min_range_m ({self.min_range_m}), got {self.max_range_m}")
         _require(1 <= self.bands <= 16, f"bands: must be 1 to 16, got {self.bands}")
         _require(self.band_overlap_px >= 0, f"band_overlap_px: must be 0 or more, got {self.band_overlap_px}")
+        _require(0.0 <= self.first_band_share < 1.0,
+                 f"first_band_share: must be 0 (auto) or between 0 and 1, got {self.first_band_share}")
 
 
 @dataclass

@@ -53,13 +53,16 @@ class Band:
     keep: tuple[int, int]
 
 
-def band_rows(height: int, bands: int, overlap_px: int, tail_px: int) -> list[Band]:
-    """``bands`` horizontal bands of equal height covering ``height`` rows.  Each is matched from
+def band_rows(height: int, bands: int, overlap_px: int, tail_px: int, first_share: float | None = None) -> list[Band]:
+    """``bands`` horizontal bands covering ``height`` rows: the first (top) one ``first_share`` of them
+    (``None``: all bands of equal height), the others splitting the rest evenly.  Each is matched from
     ``overlap_px`` rows above its top (SGBM's single pass aggregates its costs down from the rows
     above: they need rows to settle) to ``tail_px`` rows below its bottom (the matching window's half
     and the speckle filter are all a row's result owes to the rows below it)."""
     bands = max(1, min(bands, height))
-    cuts = [round(i * height / bands) for i in range(bands + 1)]
+    first = height / bands if first_share is None or bands == 1 else height * first_share
+    first = min(max(first, 1.0), height - (bands - 1.0))  # every band keeps at least one row
+    cuts = [0] + [round(first + i * (height - first) / (bands - 1)) for i in range(bands)] if bands > 1 else [0, height]
     return [Band((max(0, k0 - overlap_px), min(height, k1 + tail_px)), (k0, k1)) for k0, k1 in itertools.pairwise(cuts)]
 
 
@@ -184,10 +187,13 @@ class StereoDepth:
         far_px = self.calib.baseline_m / (c.far_texture_mm_per_px * 1e-3)
         return np.where(disp < far_px, np.float32(c.min_texture_far), np.float32(c.min_texture))
 
-    def start(self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None) -> PendingDepth:
+    def start(
+        self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None, first_share: float | None = None
+    ) -> PendingDepth:
         """Begin the depth of a pair: with a ``pool`` and ``depth.bands`` > 1, every band but the first is
         submitted to it now (work the caller submits to a one-thread pool afterwards queues behind them);
-        ``finish`` matches the first band on the calling thread and joins the others."""
+        ``finish`` matches the first band, ``first_share`` of the rows (``None``: an even split), on the
+        calling thread and joins the others."""
         if left_gray.shape != right_gray.shape:
             raise ConfigError(f"stereo pair: left {left_gray.shape} and right {right_gray.shape} differ")
         k = self.downscale
@@ -197,7 +203,7 @@ class StereoDepth:
             left_gray = cv2.resize(left_gray, size, interpolation=cv2.INTER_AREA)
             right_gray = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
         bands = self.config.bands if pool is not None else 1
-        rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px)
+        rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px, first_share)
         others = [pool.submit(self._band, left_gray, right_gray, band) for band in rows[1:]] if pool else []
         return PendingDepth((w, h), left_gray, right_gray, rows[0], others)
 
@@ -209,8 +215,10 @@ class StereoDepth:
             disp = cv2.resize(disp, pending.size, interpolation=cv2.INTER_NEAREST) * np.float32(self.downscale)
         return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m))
 
-    def compute(self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None) -> DepthMap:
-        return self.finish(self.start(left_gray, right_gray, pool))
+    def compute(
+        self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None, first_share: float | None = None
+    ) -> DepthMap:
+        return self.finish(self.start(left_gray, right_gray, pool, first_share))
 
     def _band(self, left: np.ndarray, right: np.ndarray, band: Band) -> np.ndarray:
         """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and texture masks)."""

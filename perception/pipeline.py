@@ -30,6 +30,9 @@ from perception.result import FrameResult, Obstacle
 
 log = logging.getLogger(__name__)
 
+#: depth.first_band_share = 0 (auto) with a whole-frame person detector on the worker (bench/speed.py)
+AUTO_SHARE_WITH_DETECTOR = 0.7
+
 
 @dataclass
 class FrameContext:
@@ -90,6 +93,10 @@ class Perception:
         # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
         self.pedestrians = PedestrianStages(config, self.calibration)
         self.pedestrians.install(self)
+        #: the share of SGBM's rows matched on this thread (depth.first_band_share; auto: the whole-frame
+        #: detector queued on the worker behind the other bands costs about a band, so this one takes more)
+        share = config.depth.first_band_share
+        self.first_band_share: float | None = share if share > 0 else (AUTO_SHARE_WITH_DETECTOR if self.pedestrians.concurrent else None)
 
     # -- composition -------------------------------------------------------------------------
     def insert_stage(self, name: str, stage: Stage, after: str | None = None) -> None:
@@ -112,7 +119,7 @@ class Perception:
         f = ctx.frame
         if f.depth_m is None and ctx.right_gray is not None:
             pool = self.worker if self.config.depth.bands > 1 else None
-            ctx.pending_depth = self.stereo.start(ctx.left_gray, ctx.right_gray, pool)
+            ctx.pending_depth = self.stereo.start(ctx.left_gray, ctx.right_gray, pool, self.first_band_share)
 
     def stage_depth(self, ctx: FrameContext) -> None:
         f = ctx.frame

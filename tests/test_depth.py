@@ -255,10 +255,14 @@ def test_band_rows_cover_the_image_once_with_overlap() -> None:
     assert [b.keep for b in bands] == [(0, 133), (133, 267), (267, 400)]
     assert [b.match for b in bands] == [(0, 139), (101, 273), (235, 400)]
     assert [b.keep for b in band_rows(5, 8, 2, 1)] == [(i, i + 1) for i in range(5)]  # never an empty band
+    # the perception thread's own (top) band takes a given share, the workers' bands split the rest
+    assert [b.keep for b in band_rows(400, 2, 32, 6, 0.7)] == [(0, 280), (280, 400)]
+    assert [b.keep for b in band_rows(400, 3, 32, 6, 0.5)] == [(0, 200), (200, 300), (300, 400)]
+    assert [b.keep for b in band_rows(400, 1, 32, 6, 0.7)] == [(0, 400)]
 
 
-@pytest.mark.parametrize(("downscale", "bands"), [(1, 2), (2, 2), (1, 3)])
-def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: int) -> None:
+@pytest.mark.parametrize(("downscale", "bands", "share"), [(1, 2, None), (2, 2, None), (1, 3, None), (1, 2, 0.7)])
+def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: int, share: float | None) -> None:
     size = (640, 400) if downscale == 1 else (1280, 800)
     calib = oakd_calibration(*size, mount=Mount(0.35, 8.0))
     frame = render(Scene(seed=7), calib, supersample=1)
@@ -266,7 +270,7 @@ def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: in
     whole = StereoDepth(DepthConfig(bands=1, sgbm_downscale=downscale), calib).compute(frame.left_gray, frame.right_gray)
     banded = StereoDepth(DepthConfig(bands=bands, sgbm_downscale=downscale), calib)
     with ThreadPoolExecutor(bands - 1) as pool:
-        runs = [banded.compute(frame.left_gray, frame.right_gray, pool) for _ in range(4)]
+        runs = [banded.compute(frame.left_gray, frame.right_gray, pool, share) for _ in range(4)]
     assert runs[0].depth_m.shape == whole.depth_m.shape
     both = whole.valid & runs[0].valid
     assert abs(float(runs[0].valid.mean()) - float(whole.valid.mean())) < 1e-3

@@ -88,11 +88,13 @@ def test_the_person_detector_queues_behind_the_stereo_band_and_both_branches_agr
     # the worker matches the lower band first, then the whole-frame SSD: the perception thread
     # waits for the band after its own and for the SSD only after the obstacles
     assert [n for n, _ in banded.stages][:3] == ["depth_start", "pedestrians_start", "depth"]
+    assert banded.first_band_share == 0.7  # auto: the detector behind the worker's band costs about a band
     whole_cfg = Config()
     whole_cfg.depth.bands = 1
     whole_cfg.pedestrians.concurrent = False
     whole = Perception(whole_cfg, frame.calibration)
     assert "pedestrians_start" not in [n for n, _ in whole.stages]
+    assert whole.first_band_share is None  # auto without a detector on the worker: an even split
     a, b = banded.process(frame), whole.process(frame)
     banded.close()
     assert len(a.obstacles) == len(b.obstacles) == 1
