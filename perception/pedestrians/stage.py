@@ -79,9 +79,7 @@ class PedestrianStages:
             # queued behind the stereo's bands on the perception's workers: the bands hold up the
             # perception thread, the detection only the "pedestrians" stage after the obstacles
             self._pool = perception.worker
-            names = [n for n, _ in perception.stages]
-            at = names.index("depth_start") + 1 if "depth_start" in names else 0
-            perception.stages.insert(at, ("pedestrians_start", self.stage_start))
+            perception.insert_stage("pedestrians_start", self.stage_start, after="depth_start")
         perception.insert_stage("pedestrians", self.stage_pedestrians, after=after)
         perception.insert_stage("tracking", self.stage_tracking, after="pedestrians")
         perception.insert_stage("stop", self.stage_stop, after="tracking")
