@@ -30,7 +30,8 @@ from perception.result import FrameResult, Obstacle
 
 log = logging.getLogger(__name__)
 
-#: depth.first_band_share = 0 (auto) with a whole-frame person detector on the worker (bench/speed.py)
+#: depth.first_band_share = 0 (auto) with two bands and a whole-frame person detector on the one worker
+#: thread (bench/speed.py); with more bands (more cores) the split stays even
 AUTO_SHARE_WITH_DETECTOR = 0.7
 
 
@@ -96,7 +97,8 @@ class Perception:
         #: the share of SGBM's rows matched on this thread (depth.first_band_share; auto: the whole-frame
         #: detector queued on the worker behind the other bands costs about a band, so this one takes more)
         share = config.depth.first_band_share
-        self.first_band_share: float | None = share if share > 0 else (AUTO_SHARE_WITH_DETECTOR if self.pedestrians.concurrent else None)
+        detector_on_worker = self.pedestrians.concurrent and config.depth.bands == 2
+        self.first_band_share: float | None = share if share > 0 else (AUTO_SHARE_WITH_DETECTOR if detector_on_worker else None)
 
     # -- composition -------------------------------------------------------------------------
     def insert_stage(self, name: str, stage: Stage, after: str | None = None) -> None:

@@ -95,6 +95,11 @@ def test_the_person_detector_queues_behind_the_stereo_band_and_both_branches_agr
     whole = Perception(whole_cfg, frame.calibration)
     assert "pedestrians_start" not in [n for n, _ in whole.stages]
     assert whole.first_band_share is None  # auto without a detector on the worker: an even split
+    more_cfg = Config()
+    more_cfg.depth.bands = 4
+    more = Perception(more_cfg, frame.calibration)
+    assert more.first_band_share is None  # 3 workers: the detector does not wait behind a band
+    more.close()
     a, b = banded.process(frame), whole.process(frame)
     banded.close()
     assert len(a.obstacles) == len(b.obstacles) == 1
