@@ -54,6 +54,9 @@ FPS = 10.0
 FRAME_NS = int(1e9 / FPS)
 DETECTORS = ("hog", "cascade", "ssd")
 BRANCH = {"hog": "PD-ML (HOG)", "cascade": "PD-ML (cascade)", "ssd": "PD-DL (SSD)"}
+#: the paper's HOG detector: 41 ms per 320x240 frame (its Fig. 14 setting: the whole frame)
+PAPER_HOG_MS = 41.0
+PAPER_HOG_SIZE = (320, 240)
 #: the issue's targets
 TARGET_RECALL_HEAD = 0.99
 TARGET_RECALL_LEGS = 0.90
@@ -345,6 +348,30 @@ def photo_table(names: Sequence[str]) -> list[list[str]]:
     return rows
 
 
+def paper_hog_rows(frames: Sequence[StereoFrame], hog_roi_ms: float, repeats: int) -> list[list[str]]:
+    """The HOG detector in the paper's setting (sliding over the whole 320x240 frame: the 4:3 middle of
+    each 640x400 frame, resized) against the paper's 41 ms, and over the stereo's candidates at 640x400."""
+    cfg = Config().pedestrians
+    cfg.roi_only = False
+    det = make_detector("hog", cfg)
+    assert det is not None
+    ms = []
+    for _ in range(repeats):
+        for f in frames:
+            h, w = f.left_gray.shape
+            cw = min(w, h * PAPER_HOG_SIZE[0] // PAPER_HOG_SIZE[1])
+            x0 = (w - cw) // 2
+            small = cv2.resize(f.left_gray[:, x0 : x0 + cw], PAPER_HOG_SIZE, interpolation=cv2.INTER_AREA)
+            t0 = time.perf_counter()
+            det.detect(small)
+            ms.append((time.perf_counter() - t0) * 1e3)
+    w, h = PAPER_HOG_SIZE
+    return [
+        [f"whole frame, {w}x{h} (the paper's setting)", f"{PAPER_HOG_MS:.0f}", f"{med(ms):.1f}", f"{med(ms) / PAPER_HOG_MS:.2f}"],
+        ["stereo candidates only, 640x400 (default roi_only)", "", f"{hog_roi_ms:.1f}", f"{hog_roi_ms / PAPER_HOG_MS:.2f}"],
+    ]
+
+
 # --------------------------------------------------------------------------- tables
 
 
@@ -530,6 +557,13 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
          f">= {TARGET_FPS:.0f} fps"],
         rows,
     )
+    hog = next((r for r in results if r.name == "hog"), None)
+    if hog is not None:
+        table(
+            "PD-ML HOG speed against the paper (medians, ms per frame)",
+            ["HOG over", "paper ms", "ms", "x paper"],
+            paper_hog_rows(speed_frames, med(hog.detector_ms), 1 if quick else 3),
+        )
     if "ssd" in names:
         option_rows, crop_rows = ssd_cost(speed_frames[: 4 if quick else 10], 1 if quick else 3)
         table(
