@@ -59,6 +59,9 @@ def _session(path: Path, threads: int, optimization: str = "all", parallel: bool
     opts = ort.SessionOptions()
     if threads > 0:
         opts.intra_op_num_threads = threads
+    # the cores are shared with the stereo: onnxruntime's intra-op threads would otherwise spin after each
+    # run and take the core the SGBM band needs (and the next inference of another session, in the bench)
+    opts.add_session_config_entry("session.intra_op.allow_spinning", "0")
     opts.graph_optimization_level = {
         "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
         "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
