@@ -112,8 +112,10 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
 
     w, h = calibration.image_size
     sgbm = statistics.median(times["sgbm alone"])
+    share = "even" if perception.first_band_share is None else f"{perception.first_band_share:.2f}"
     print(f"\nSpeed, {title}: {w}x{h}, {len(frames)} frames x {repeats} repeats, "
           f"{perception.stereo.num_disparities} disparities, mode {config.depth.sgbm_mode}, "
+          f"{config.depth.bands} bands (this thread's share {share}), "
           f"OpenCV {cv2.__version__}, {cv2.getNumThreads()} threads")
     print(f"{'stage':>17} | {'median ms':>9} | {'p99 ms':>7} | {'x SGBM alone':>12} | {'main-thread cpu ms':>18}")
     order = ["load"] + [n for n, _ in perception.stages] + ["total", "sgbm alone"]
