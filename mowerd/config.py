@@ -252,6 +252,22 @@ class PedestrianConfig:
     full_frame_upscale: float = 1.0
     #: Haar cascade: raw hits that must overlap to report a body (OpenCV's minNeighbors; 3 is its default)
     cascade_min_neighbors: int = 3
+    #: classic detectors (hog, cascade) only: a second look at the stereo candidates that the image's top
+    #: cuts (the stage's legs_candidates: legs_max_distance_m, legs_*_width_m), with the search window's
+    #: part above the image mirrored in and a more permissive detector setting. Measured on
+    #: bench/pedestrians.py scenes of seeds 11+12 (not the bench's seed 0): the people the HOG missed with
+    #: the head in view were all at 4 m, head touching the top edge, SVM margin -0.1..0 (score 0.47-0.5);
+    #: the second look took head-in-view 78/84 -> 84/84, legs-only 2-4 m 0/49 -> 48/49, 0/80 false stops
+    classic_legs_second_look: bool = True
+    #: HOG SVM margin for that second look: -0.3/-0.6/-0.8/-1.0/-1.3 found 10/26/40/48/49 of 49 legs-only
+    #: people (seeds 11+12); -1.3 made the first false stop (1/80 obstacle-only frames), -1.0 none
+    hog_legs_hit_threshold: float = -1.0
+    #: cascade minNeighbors for that second look: 1 took head-in-view 24/84 -> 30/84 (seeds 11+12) with
+    #: no false label; legs-only stays 0/49 (the full-body cascade does not fire on legs)
+    cascade_legs_min_neighbors: int = 1
+    #: the cascade's search window is rescaled to this height; 160/200/240 px found 24/26/22 of 84
+    #: head-in-view people (seeds 11+12): kept at 160 (the cascade mostly does not fire on these people)
+    cascade_roi_height_px: int = 160
     #: fusion: an obstacle is a pedestrian when this fraction of its image box lies inside a person box
     #: (or of the person box inside it); 0.5 keeps a carton beside a person, half outside the box, unlabelled
     fusion_min_overlap: float = 0.5

@@ -11,8 +11,15 @@ from people_data import BASKETBALL_MAN, VTEST_WALKERS, load
 
 from mowerd.config import PedestrianConfig
 from mowerd.errors import ConfigError, ModelError
+from perception.fusion import overlap
 from perception.pedestrians import make_detector
-from perception.pedestrians.base import box_iou, person_search_window
+from perception.pedestrians.base import (
+    PersonBox,
+    box_iou,
+    detect_in_windows,
+    person_search_window,
+    unclipped_search_window,
+)
 from perception.pedestrians.cascade import CascadeDetector
 from perception.pedestrians.hog import HOGDetector
 
@@ -81,3 +88,46 @@ def test_classic_detectors_do_not_import_onnxruntime() -> None:
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def _top_cut_man() -> tuple[object, tuple[int, int, int, int]]:
+    # basketball1 with its top 185 rows cut off: the man's head is above the image, as for a person
+    # close to the low mower camera; his stereo candidate starts at the image's top edge
+    gray = load("basketball1.png", cv2.IMREAD_GRAYSCALE)[185:]
+    x, _, w, h = BASKETBALL_MAN
+    return gray, (x, 0, w, h - 100)
+
+
+def test_hog_second_look_finds_a_top_cut_person_the_first_look_misses() -> None:
+    gray, cand = _top_cut_man()
+    hog = HOGDetector(roi_only=True, legs_second_look=True, legs_hit_threshold=-1.0)
+    assert hog.detect(gray, [cand]) == []
+    legs = hog.detect_legs(gray, [cand])
+    assert legs and max(overlap(b.bbox, cand) for b in legs) >= PedestrianConfig().fusion_min_overlap
+    # the wall and the door beside him, cut by the same edge, get no box
+    assert hog.detect_legs(gray, [(250, 0, 120, 250), (180, 0, 200, 120)]) == []
+
+
+def test_classic_second_look_is_off_unless_configured() -> None:
+    gray, cand = _top_cut_man()
+    assert HOGDetector(roi_only=True, legs_hit_threshold=-1.0).detect_legs(gray, [cand]) == []
+    cfg = PedestrianConfig()
+    det = make_detector("hog", cfg)
+    assert isinstance(det, HOGDetector) and det.legs_second_look == cfg.classic_legs_second_look
+    assert det.legs_hit_threshold == cfg.hog_legs_hit_threshold
+
+
+def test_search_window_past_the_top_keeps_its_size_and_maps_boxes_back() -> None:
+    # a candidate at the top edge: the unclipped window reaches above the image by the margin
+    assert unclipped_search_window((300, 0, 40, 100), 0.2) == (280, -20, 80, 140)
+    gray, cand = _top_cut_man()
+    seen: list[tuple[int, int]] = []
+
+    def whole_crop(crop):  # type: ignore[no-untyped-def]
+        seen.append(crop.shape)
+        return [PersonBox(0, 0, crop.shape[1], crop.shape[0], 1.0)]
+
+    (box,) = detect_in_windows(gray, [cand], 0.2, 128, (64, 128), whole_crop, fill_outside=True)
+    x0, y0, w, h = unclipped_search_window(cand, 0.2)
+    assert seen[0][0] == 128 and y0 < 0
+    assert abs(box.x - x0) <= 1 and abs(box.y - y0) <= 1 and abs(box.h - h) <= 2

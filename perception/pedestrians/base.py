@@ -20,6 +20,9 @@ if TYPE_CHECKING:
     from mowerd.config import PedestrianConfig
 
 Box = tuple[int, int, int, int]  # x, y, w, h in pixels
+#: how a search window's part outside the image is filled (``detect_in_windows``'s ``fill_outside``):
+#: cv2.BORDER_REFLECT_101, the image mirrored (no constant band of replicated rows)
+OUTSIDE_BORDER = 4
 
 
 @dataclass(frozen=True)
@@ -81,6 +84,7 @@ class SlidingWindowDetector(PersonDetector):
         scale_step: float = 1.05,
         full_frame_upscale: float = 1.0,
         nms_iou: float = 0.4,
+        legs_second_look: bool = False,
     ) -> None:
         self.roi_only = roi_only
         self.uses_rois = roi_only
@@ -88,6 +92,7 @@ class SlidingWindowDetector(PersonDetector):
         self.scale_step = float(scale_step)
         self.full_frame_upscale = float(full_frame_upscale)
         self.nms_iou = float(nms_iou)
+        self.legs_second_look = bool(legs_second_look)
 
     @staticmethod
     def window_options(config: PedestrianConfig) -> dict[str, Any]:
@@ -96,6 +101,7 @@ class SlidingWindowDetector(PersonDetector):
             "roi_only": config.roi_only,
             "roi_margin_frac": config.roi_margin_frac,
             "full_frame_upscale": config.full_frame_upscale,
+            "legs_second_look": config.classic_legs_second_look,
         }
 
     @abstractmethod
@@ -123,6 +129,23 @@ class SlidingWindowDetector(PersonDetector):
         else:
             boxes = detect_upscaled(gray, self.full_frame_upscale, self.detect_frame)
         return merge_overlapping(boxes, self.nms_iou)
+
+    def detect_legs(self, image: np.ndarray, candidates: Sequence[Box]) -> list[PersonBox]:
+        """The second look at candidates the image's top cuts (``legs_second_look``): the search window
+        keeps its part above the image (mirrored: ``detect_in_windows``'s ``fill_outside``) and the
+        detector runs at its more permissive setting (``detect_crop_legs``); the stage keeps only hits
+        on the candidates themselves (``PedestrianStages.detect_legs``)."""
+        if not self.legs_second_look:
+            return []
+        boxes = detect_in_windows(
+            self.prepare(image), candidates, self.roi_margin_frac, self.roi_height_px(), self.window,
+            self.detect_crop_legs, True,
+        )
+        return merge_overlapping(boxes, self.nms_iou)
+
+    def detect_crop_legs(self, gray: np.ndarray) -> list[PersonBox]:
+        """Hits in a rescaled top-cut candidate window (the detector's more permissive setting)."""
+        return self.detect_crop(gray)
 
 
 def to_bgr(image: np.ndarray) -> np.ndarray:
@@ -160,15 +183,21 @@ def person_search_window(roi: Box, image_w: int, image_h: int, margin_frac: floa
     height on every side and widened to at least half its height (a standing
     person's box is about 1:2), then clipped to the image.
     """
+    x0, y0, w, h = unclipped_search_window(roi, margin_frac)
+    x1, y1 = min(image_w, x0 + w), min(image_h, y0 + h)
+    x0, y0 = max(0, x0), max(0, y0)
+    return (x0, y0, max(0, x1 - x0), max(0, y1 - y0))
+
+
+def unclipped_search_window(roi: Box, margin_frac: float) -> Box:
+    """``person_search_window`` before the clipping: it may reach past the image's edges."""
     x, y, w, h = roi
     pad = int(round(margin_frac * max(h, w)))
     cx = x + w / 2.0
     half_w = max(w / 2.0 + pad, (h + 2 * pad) / 4.0)
-    x0 = max(0, int(np.floor(cx - half_w)))
-    x1 = min(image_w, int(np.ceil(cx + half_w)))
-    y0 = max(0, y - pad)
-    y1 = min(image_h, y + h + pad)
-    return (x0, y0, max(0, x1 - x0), max(0, y1 - y0))
+    x0 = int(np.floor(cx - half_w))
+    x1 = int(np.ceil(cx + half_w))
+    return (x0, y - pad, x1 - x0, h + 2 * pad)
 
 
 def box_iou(a: Box, b: Box) -> float:
@@ -201,6 +230,7 @@ def detect_in_windows(
     target_height_px: int,
     min_window: tuple[int, int],
     detect_crop: Callable[[np.ndarray], list[PersonBox]],
+    fill_outside: bool = False,
 ) -> list[PersonBox]:
     """Run a sliding-window detector only around obstacle candidates.
 
@@ -208,19 +238,33 @@ def detect_in_windows(
     and rescaled so that the window is ``target_height_px`` tall (at least
     ``min_window`` = (w, h) of the detector's window, padding with replicated
     borders); ``detect_crop`` gets the rescaled crop and returns boxes in its
-    pixels, which are mapped back to the image.
+    pixels, which are mapped back to the image.  With ``fill_outside`` a window
+    reaching past the image's edges keeps its full size, the part outside filled
+    by mirroring the image (a person whose head touches the top edge keeps the
+    margin above the head that the detector's training windows had).
     """
     import cv2
 
     img_h, img_w = gray.shape[:2]
     found: list[PersonBox] = []
     for roi in rois:
-        x0, y0, w, h = person_search_window(roi, img_w, img_h, margin_frac)
+        if fill_outside:
+            x0, y0, w, h = unclipped_search_window(roi, margin_frac)
+            cx0, cy0, cw_, ch_ = person_search_window(roi, img_w, img_h, margin_frac)
+            if cw_ < 4 or ch_ < 8:
+                continue
+            region = cv2.copyMakeBorder(
+                gray[cy0 : cy0 + ch_, cx0 : cx0 + cw_], cy0 - y0, y0 + h - cy0 - ch_, cx0 - x0,
+                x0 + w - cx0 - cw_, OUTSIDE_BORDER,
+            )
+        else:
+            x0, y0, w, h = person_search_window(roi, img_w, img_h, margin_frac)
+            region = gray[y0 : y0 + h, x0 : x0 + w]
         if w < 4 or h < 8:
             continue
         scale = target_height_px / float(h)
         cw, ch = max(1, int(round(w * scale))), max(1, int(round(h * scale)))
-        crop = cv2.resize(gray[y0 : y0 + h, x0 : x0 + w], (cw, ch), interpolation=cv2.INTER_LINEAR)
+        crop = cv2.resize(region, (cw, ch), interpolation=cv2.INTER_LINEAR)
         pad_x, pad_y = max(0, min_window[0] - cw), max(0, min_window[1] - ch)
         if pad_x or pad_y:
             crop = cv2.copyMakeBorder(

@@ -29,8 +29,12 @@ class CascadeDetector(SlidingWindowDetector):
     name = "cascade"
     window = WINDOW
 
-    def __init__(self, min_neighbors: int = 3, cascade_path: str | Path | None = None, **window: Any) -> None:
-        """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...)."""
+    def __init__(
+        self, min_neighbors: int = 3, cascade_path: str | Path | None = None, legs_min_neighbors: int = 3,
+        roi_height_px: int = ROI_HEIGHT_PX, **window: Any,
+    ) -> None:
+        """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...);
+        ``legs_min_neighbors``: minNeighbors for the second look at top-cut candidates."""
         path = Path(cascade_path) if cascade_path else Path(cv2.data.haarcascades) / CASCADE_FILE  # type: ignore[attr-defined]
         try:
             self.cascade = cv2.CascadeClassifier(str(path))
@@ -41,15 +45,21 @@ class CascadeDetector(SlidingWindowDetector):
             raise ModelError(f"pedestrian cascade {path}: missing or not a cascade file")
         super().__init__(**window)
         self.min_neighbors = int(min_neighbors)
+        self.legs_min_neighbors = int(legs_min_neighbors)
+        self._roi_height_px = int(roi_height_px)
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> CascadeDetector:
-        return cls(min_neighbors=config.cascade_min_neighbors, **cls.window_options(config))
+        return cls(
+            min_neighbors=config.cascade_min_neighbors, legs_min_neighbors=config.cascade_legs_min_neighbors,
+            roi_height_px=config.cascade_roi_height_px, **cls.window_options(config),
+        )
 
-    def _run(self, gray: np.ndarray, min_height_px: int) -> list[PersonBox]:
+    def _run(self, gray: np.ndarray, min_height_px: int, min_neighbors: int | None = None) -> list[PersonBox]:
         min_size = (max(WINDOW[0], min_height_px // 2), max(WINDOW[1], min_height_px))
         rects, neighbors = self.cascade.detectMultiScale2(
-            gray, scaleFactor=self.scale_step, minNeighbors=self.min_neighbors, minSize=min_size
+            gray, scaleFactor=self.scale_step,
+            minNeighbors=self.min_neighbors if min_neighbors is None else min_neighbors, minSize=min_size,
         )
         out = []
         for (x, y, w, h), n in zip(np.asarray(rects).reshape(-1, 4), np.asarray(neighbors).reshape(-1), strict=True):
@@ -62,10 +72,16 @@ class CascadeDetector(SlidingWindowDetector):
         return cv2.equalizeHist(to_gray(image))
 
     def roi_height_px(self) -> int:
-        return ROI_HEIGHT_PX
+        return self._roi_height_px
+
+    def _min_height_px(self) -> int:
+        return int(self._roi_height_px / (1 + 3 * self.roi_margin_frac))
 
     def detect_crop(self, gray: np.ndarray) -> list[PersonBox]:
-        return self._run(gray, int(ROI_HEIGHT_PX / (1 + 3 * self.roi_margin_frac)))
+        return self._run(gray, self._min_height_px())
+
+    def detect_crop_legs(self, gray: np.ndarray) -> list[PersonBox]:
+        return self._run(gray, self._min_height_px(), self.legs_min_neighbors)
 
     def detect_frame(self, gray: np.ndarray) -> list[PersonBox]:
         return self._run(gray, WINDOW[1] * 2)

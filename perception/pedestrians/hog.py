@@ -35,23 +35,28 @@ class HOGDetector(SlidingWindowDetector):
     name = "hog"
     window = WINDOW
 
-    def __init__(self, hit_threshold: float = 0.0, **window: Any) -> None:
-        """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...)."""
+    def __init__(self, hit_threshold: float = 0.0, legs_hit_threshold: float = 0.0, **window: Any) -> None:
+        """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...);
+        ``legs_hit_threshold``: the SVM margin for the second look at top-cut candidates."""
         super().__init__(**window)
         self.hit_threshold = float(hit_threshold)
+        self.legs_hit_threshold = float(legs_hit_threshold)
         self.hog = cv2.HOGDescriptor()  # the defaults are the 64x128 people window
         self.hog.setSVMDetector(np.asarray(cv2.HOGDescriptor.getDefaultPeopleDetector(), dtype=np.float32))
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> HOGDetector:
-        return cls(hit_threshold=config.hog_hit_threshold, **cls.window_options(config))
+        return cls(
+            hit_threshold=config.hog_hit_threshold, legs_hit_threshold=config.hog_legs_hit_threshold,
+            **cls.window_options(config),
+        )
 
-    def _windows(self, gray: np.ndarray, stride: int) -> list[PersonBox]:
+    def _windows(self, gray: np.ndarray, stride: int, hit_threshold: float | None = None) -> list[PersonBox]:
         if gray.shape[0] < WINDOW[1] or gray.shape[1] < WINDOW[0]:
             return []
         rects, weights = self.hog.detectMultiScale(
             gray,
-            hitThreshold=self.hit_threshold,
+            hitThreshold=self.hit_threshold if hit_threshold is None else hit_threshold,
             winStride=(stride, stride),
             padding=(8, 8),
             scale=self.scale_step,
@@ -68,6 +73,9 @@ class HOGDetector(SlidingWindowDetector):
 
     def detect_crop(self, gray: np.ndarray) -> list[PersonBox]:
         return self._windows(gray, 4)
+
+    def detect_crop_legs(self, gray: np.ndarray) -> list[PersonBox]:
+        return self._windows(gray, 4, self.legs_hit_threshold)
 
     def detect_frame(self, gray: np.ndarray) -> list[PersonBox]:
         return self._windows(gray, 8)
