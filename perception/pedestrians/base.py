@@ -20,9 +20,6 @@ if TYPE_CHECKING:
     from mowerd.config import PedestrianConfig
 
 Box = tuple[int, int, int, int]  # x, y, w, h in pixels
-#: how a search window's part outside the image is filled (``detect_in_windows``'s ``fill_outside``):
-#: cv2.BORDER_REFLECT_101, the image mirrored (no constant band of replicated rows)
-OUTSIDE_BORDER = 4
 
 
 @dataclass(frozen=True)
@@ -255,7 +252,7 @@ def detect_in_windows(
                 continue
             region = cv2.copyMakeBorder(
                 gray[cy0 : cy0 + ch_, cx0 : cx0 + cw_], cy0 - y0, y0 + h - cy0 - ch_, cx0 - x0,
-                x0 + w - cx0 - cw_, OUTSIDE_BORDER,
+                x0 + w - cx0 - cw_, cv2.BORDER_REFLECT_101,  # mirrored: no constant band of replicated rows
             )
         else:
             x0, y0, w, h = person_search_window(roi, img_w, img_h, margin_frac)
