@@ -17,9 +17,9 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from hil_recording import write_frames
 
 from camera.frames import Calibration, SceneTruth
-from camera.recording import RecordingWriter
 from camera.synthetic import DEFAULT_MOUNT, Scene, SyntheticSource, oakd_calibration, render
 
 #: the console script of the project's venv (tests run the real command, as a user would)
@@ -32,23 +32,15 @@ def write_scene_recording(
     out: Path, scene: Scene | str, frames: int = 3, seed: int = 0, calib: Calibration | None = None
 ) -> list[SceneTruth]:
     """Render ``frames`` frames into ``out`` (recording format); return their ground truth."""
-    truths: list[SceneTruth] = []
     if isinstance(scene, str):
         src = SyntheticSource(scene, frames=frames, seed=seed)
-        with RecordingWriter(out, src.calibration) as writer:
-            for frame in src:
-                writer.write(frame)
-                assert frame.truth is not None
-                truths.append(frame.truth)
-        return truths
+        return write_frames(out, src.calibration, src)
     cal = calib or oakd_calibration(mount=scene.mount or DEFAULT_MOUNT)
-    with RecordingWriter(out, cal) as writer:
-        for i in range(frames):
-            frame = render(dataclasses.replace(scene, seed=seed * 1000 + i), cal, index=i, timestamp_ns=i * 100_000_000)
-            writer.write(frame)
-            assert frame.truth is not None
-            truths.append(frame.truth)
-    return truths
+    rendered = (
+        render(dataclasses.replace(scene, seed=seed * 1000 + i), cal, index=i, timestamp_ns=i * 100_000_000)
+        for i in range(frames)
+    )
+    return write_frames(out, cal, rendered)
 
 
 @pytest.fixture

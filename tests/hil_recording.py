@@ -2,9 +2,10 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterable
 from pathlib import Path
 
-from camera.frames import SceneTruth
+from camera.frames import Calibration, SceneTruth, StereoFrame
 from camera.recording import RecordingWriter
 from camera.synthetic import SyntheticSource
 
@@ -12,12 +13,17 @@ from camera.synthetic import SyntheticSource
 WIDTH, HEIGHT = 320, 200
 
 
-def write_small_recording(out: Path, scenario: str = "demo", frames: int = 8) -> list[SceneTruth]:
-    src = SyntheticSource(scenario, frames=frames, width=WIDTH, height=HEIGHT)
+def write_frames(out: Path, calibration: Calibration, frames: Iterable[StereoFrame]) -> list[SceneTruth]:
+    """Write rendered ``frames`` into ``out`` (recording format); return their ground truth."""
     truths = []
-    with RecordingWriter(out, src.calibration) as writer:
-        for frame in src:
+    with RecordingWriter(out, calibration) as writer:
+        for frame in frames:
             writer.write(frame)
             assert frame.truth is not None
             truths.append(frame.truth)
     return truths
+
+
+def write_small_recording(out: Path, scenario: str = "demo", frames: int = 8) -> list[SceneTruth]:
+    src = SyntheticSource(scenario, frames=frames, width=WIDTH, height=HEIGHT)
+    return write_frames(out, src.calibration, src)
