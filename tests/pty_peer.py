@@ -1,7 +1,10 @@
-"""Test helpers: waiting for a condition, and the far end of a pseudo-terminal cable (firmware_bridge.peer)."""
+"""Test helpers: waiting for a condition, stopping a daemon process as systemd does, and the far end of a
+pseudo-terminal cable (firmware_bridge.peer)."""
 
 from __future__ import annotations
 
+import signal
+import subprocess
 import time
 from typing import Any
 
@@ -15,6 +18,14 @@ def wait_until(predicate: Any, timeout_s: float = 3.0) -> bool:
             return True
         time.sleep(0.01)
     return bool(predicate())
+
+
+def terminate(proc: subprocess.Popen[str], timeout_s: float = 10.0) -> tuple[str, str, float]:
+    """SIGTERM to ``proc``, then its stdout, its stderr and the seconds it took to exit."""
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=timeout_s)
+    return out or "", err or "", time.monotonic() - t0
 
 
 #: the far end of the cable, as the daemon's tests use it

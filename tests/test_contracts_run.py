@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -20,7 +19,7 @@ from pathlib import Path
 import pytest
 from conftest import MOWERD
 from hil_recording import write_small_recording
-from pty_peer import Peer, wait_until
+from pty_peer import Peer, terminate, wait_until
 from test_sdnotify_daemon import Listener
 
 from camera.replay import ReplaySource
@@ -108,8 +107,7 @@ def test_run_depthai_json_without_a_camera_keeps_stdout_clean(tmp_path: Path) ->
     )
     try:
         assert wait_until(lambda: any("camera lost" in m for m in listener.messages("STATUS=")), 60.0), listener.got
-        proc.send_signal(signal.SIGTERM)
-        out, err = proc.communicate(timeout=10)
+        out, err, _ = terminate(proc)
     finally:
         proc.kill()
         listener.close()

@@ -9,14 +9,13 @@ with exit 0 within 2 s.
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import time
 from pathlib import Path
 
 import pytest
 from conftest import MOWERD
-from pty_peer import Peer, wait_until
+from pty_peer import Peer, terminate, wait_until
 from test_sdnotify_daemon import Listener
 
 from firmware_bridge.null_modem import NullModem
@@ -47,10 +46,7 @@ def test_run_without_a_camera_reports_camera_lost_and_keeps_running(tmp_path: Pa
             assert last.state == lost and last.stop and last.stop_reason & encode.REASON_CAMERA_LOST
             pings = [t for t in listener.times("WATCHDOG=1") if t > t_lost]
             assert len(pings) >= 3  # the camera-lost loop keeps the watchdog alive
-            t_term = time.monotonic()
-            proc.send_signal(signal.SIGTERM)
-            _, err = proc.communicate(timeout=5)
-            took = time.monotonic() - t_term
+            _, err, took = terminate(proc, 5)
         finally:
             proc.kill()
             peer.close()

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -24,7 +23,7 @@ from typing import Any
 import numpy as np
 import pytest
 from hil_recording import write_small_recording
-from pty_peer import Peer, wait_until
+from pty_peer import Peer, terminate, wait_until
 from pymavlink.dialects.v20 import common as std_common
 
 from camera.frames import SceneTruth, StereoFrame
@@ -400,10 +399,8 @@ def test_a_port_that_never_existed_one_line_and_the_daemon_keeps_perceiving(
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env(),
     )
     time.sleep(4.0)
-    proc.send_signal(signal.SIGTERM)
-    t = time.monotonic()
-    out, err = proc.communicate(timeout=10)
-    assert time.monotonic() - t < 2.0
+    out, err, took = terminate(proc)
+    assert took < 2.0
     assert proc.returncode == 0, err
     lines = [ln for ln in err.splitlines() if "usb-never-there" in ln]
     assert len(lines) == 1 and "cannot open" in lines[0], err
@@ -422,10 +419,8 @@ def test_sigterm_sends_a_final_status_and_exits_0_then_the_controller_fail_safe_
         )
         assert ctl.wait_for(lambda s: s.received["OBSTACLE_DISTANCE"] >= 3, 10.0)
         assert ctl.wait_for(lambda s: s.blades_on, 2.0)
-        proc.send_signal(signal.SIGTERM)
-        t = time.monotonic()
-        _, err = proc.communicate(timeout=10)
-        assert time.monotonic() - t < 2.0 and proc.returncode == 0, err
+        _, err, took = terminate(proc)
+        assert took < 2.0 and proc.returncode == 0, err
         assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].stop_reason & encode.REASON_SHUTDOWN, 1.0)
         assert ctl.state.last["MOWER_PERCEPTION_STATUS"].stop == 1
         # nothing more comes: the controller's own fail-safe stops the blades

@@ -8,7 +8,6 @@ a lost one) and the real ``Notifier``.
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import subprocess
 import threading
@@ -19,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from conftest import MOWERD
-from pty_peer import Peer, wait_until
+from pty_peer import Peer, terminate, wait_until
 
 from camera.frames import StereoFrame
 from camera.source import FrameSource
@@ -96,9 +95,7 @@ def test_mowerd_run_sends_ready_watchdog_status_and_stopping(tmp_path: Path, lis
             assert float(np.median(gaps)) <= 0.5 and float(gaps.max()) < 1.0, gaps
             assert peer.of_type("MOWER_PERCEPTION_STATUS")
             t_term = time.monotonic()
-            proc.send_signal(signal.SIGTERM)
-            _, err = proc.communicate(timeout=5)
-            took = time.monotonic() - t_term
+            _, err, took = terminate(proc, 5)
         finally:
             proc.kill()
             peer.close()
