@@ -113,16 +113,27 @@ class DepthConfig:
     #: speckle_range_px are removed; 100 px is a 10x10 patch, far smaller than a 20 cm stone at 5 m (~300 px)
     speckle_window_px: int = 100
     speckle_range_px: int = 2
-    #: texture mask: mean absolute horizontal gradient (grey levels per pixel) over the matching window
-    #: below which no disparity is trusted; sensor noise alone (sigma 2, sky, flat paint) gives 1.0-1.4,
-    #: grass 8-15, cardboard 2-4 (less when far), smooth plastic 2-3; 2.5 (about twice the noise floor)
-    #: keeps SGBM from spreading a face into weakly textured surroundings (measured: bench/accuracy.py)
-    min_texture: float = 2.5
-    #: ... and this lower one where a pixel spans more than far_texture_mm_per_px: there a face's texture
-    #: is finer than the pixels (a brick face at 10.6 m, 640x400: median 2.2, 70 % of it below 2.5, so SGBM's component
-    #: splits into fragments or is lost); 2.0 is still 1.5x the noise floor, and near faces (where
-    #: the lower value would let SGBM spread into weak surroundings, costing height accuracy) keep 2.5
-    min_texture_far: float = 2.0
+    #: texture mask: a matching window is trusted only where its texture (mean absolute horizontal gradient)
+    #: exceeds what the frame's own noise gives in all but 1 - this share of windows (the noise sigma is
+    #: estimated from every frame, perception/noise.py; white noise's texture quantiles are measured, not
+    #: assumed): 0.999 vetoes sky, flat paint and a covered lens in any camera (1.28 sigma at 5 px: 2.4
+    #: grey levels in a noisy outdoor frame, 0.4 in a clean studio photograph) and keeps real texture
+    texture_noise_quantile: float = 0.999
+    #: ... and this laxer one where a pixel spans more than far_texture_mm_per_px: there a face's texture
+    #: is finer than the pixels (a brick face at 10.6 m, 640x400, splits into fragments or is lost at the
+    #: near threshold); 0.99 (1.11 sigma at 5 px) still rejects all but 1 % of pure-noise windows
+    texture_noise_quantile_far: float = 0.99
+    #: a window whose texture does not stand out is still trusted when a window this wide (and as high as
+    #: the block) around it does, at the same confidence (white noise's texture varies less over more
+    #: pixels): SGBM aggregates its matching costs along whole rows, so faint but real texture over a longer
+    #: stretch matches; only what is flat over this width too (sky, paint, a covered lens) is vetoed; 0 = off.
+    #: Off by default: 15 px took Middlebury Wood2 from 74 to 83 % density (plain SGBM 77 %) but lends an
+    #: obstacle's edge texture to the flat sky or ground beside it (the paper's box at 4.1 m: +3.6 cm
+    #: width, distance error 1.0 -> 2.3 %); an edge-robust statistic is the open work
+    texture_wide_window_px: int = 0
+    #: absolute floors of the two texture thresholds (grey levels; 0 = the noise-derived threshold alone)
+    min_texture: float = 0.0
+    min_texture_far: float = 0.0
     #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
     #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
     #: a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py), and 17 m,
@@ -150,6 +161,8 @@ class DepthConfig:
                  f"max_range_m: must be larger than min_range_m ({self.min_range_m}), got {self.max_range_m}")
         _require(1 <= self.bands <= 16, f"bands: must be 1 to 16, got {self.bands}")
         _require(self.band_overlap_px >= 0, f"band_overlap_px: must be 0 or more, got {self.band_overlap_px}")
+        for name in ("texture_noise_quantile", "texture_noise_quantile_far"):
+            _require(0.0 < getattr(self, name) < 1.0, f"{name}: must be between 0 and 1, got {getattr(self, name)}")
         _require(0.0 <= self.first_band_share < 1.0,
                  f"first_band_share: must be 0 (auto) or between 0 and 1, got {self.first_band_share}")
 
@@ -206,6 +219,14 @@ class ObstacleConfig:
     #: distances, width from the low/high lateral percentiles, height from the high percentile
     distance_percentile: float = 2.0
     extent_percentile: float = 1.0
+    #: ground contact: an obstacle stands on the ground, so between its lowest pixels and the row where the
+    #: ground reaches its range (its contact row) the image shows its own foot or something nearer. A blob
+    #: is dropped as a mismatch when at least floating_min_seen_fraction of those pixels have depth and
+    #: floating_behind_fraction of them are the ground behind it (a depth jump farther, as the cuts define
+    #: it): it floats, so its disparity contradicts where it is in the image (periodic bricks matched at the
+    #: wrong disparity, a face smeared along the horizon); with too little depth below it is kept
+    floating_min_seen_fraction: float = 0.3
+    floating_behind_fraction: float = 0.7
     #: an obstacle needs this many pixels with valid depth whatever its area (noise blobs are smaller)
     min_pixels: int = 40
     #: the frame is "unsure" (the mower stops) if less than this fraction of the lower half of the

@@ -33,6 +33,7 @@ from camera.frames import Calibration
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
 from perception.geometry import depth_from_disparity, disparity_from_depth
+from perception.noise import noise_sigma, noise_texture_quantile, texture_strength
 from perception.order_stats import median
 
 log = logging.getLogger(__name__)
@@ -76,6 +77,8 @@ class PendingDepth:
     right: np.ndarray
     first: Band
     others: list[Future[np.ndarray]]
+    #: the noise of the left image (grey levels), estimated from it (perception.noise)
+    noise_sigma: float
 
 
 @dataclass
@@ -84,6 +87,8 @@ class DepthMap:
 
     disparity_px: np.ndarray  # float32 (H, W)
     depth_m: np.ndarray  # float32 (H, W)
+    #: the image noise the confidence filter measured (grey levels; 0 = not measured: on-device depth)
+    noise_sigma: float = 0.0
 
     @property
     def valid(self) -> np.ndarray:
@@ -99,12 +104,12 @@ def num_disparities(calib: Calibration, min_range_m: float, downscale: int = 1) 
     return max(16, int(math.ceil(d / 16.0)) * 16)
 
 
-def texture_mask(gray: np.ndarray, min_texture: float | np.ndarray, window_px: int) -> np.ndarray:
-    """True where the mean absolute horizontal gradient over the window reaches ``min_texture``
-    (one threshold, or one per pixel)."""
-    gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.25)  # Sobel 3x3 sums 4x the central difference
-    mean = cv2.blur(np.abs(gx), (window_px, window_px))
-    return np.asarray(mean >= min_texture)
+def texture_mask(
+    gray: np.ndarray, min_texture: float | np.ndarray, window_px: int, rows_px: int | None = None
+) -> np.ndarray:
+    """True where the mean absolute horizontal gradient over the window (``window_px`` wide,
+    ``rows_px`` high: default square) reaches ``min_texture`` (one threshold, or one per pixel)."""
+    return np.asarray(texture_strength(gray, window_px, rows_px) >= min_texture)
 
 
 class StereoDepth:
@@ -174,18 +179,23 @@ class StereoDepth:
         disp[cols - disp < self.config.block_size_px // 2 + 1] = -1.0
         return disp
 
-    def texture_threshold(self, disp: np.ndarray) -> float | np.ndarray:
-        """The texture mask's threshold per pixel of SGBM's disparity (at whatever size SGBM runs):
-        ``min_texture``, and ``min_texture_far`` where a pixel spans more than
+    def texture_threshold(self, disp: np.ndarray, sigma: float) -> float | np.ndarray:
+        """The texture mask's threshold per pixel of SGBM's disparity (at whatever size SGBM runs) in a
+        frame whose noise is ``sigma`` grey levels: what noise alone exceeds in only
+        ``1 - texture_noise_quantile`` of the windows (``min_texture`` at the least), and the laxer
+        ``texture_noise_quantile_far`` (``min_texture_far``) where a pixel spans more than
         ``far_texture_mm_per_px`` of the surface it sees (``Z / fx = baseline / disparity``, in the
         images SGBM matches): there a face's texture is finer than the pixels and its gradient weaker
-        (a brick face at 10.6 m, 640x400: 70 % of it below 2.5, split into fragments or lost; see
-        tests/test_depth.py); at 1280x800 the same face has pixels half that size and keeps 2.5."""
+        (a brick face at 10.6 m, 640x400: most of it is lost at the near threshold, see
+        tests/test_depth.py); at 1280x800 the same face has pixels half that size."""
         c = self.config
-        if c.min_texture_far == c.min_texture:
-            return c.min_texture
+        window = c.block_size_px
+        near = max(c.min_texture, sigma * noise_texture_quantile(window, c.texture_noise_quantile))
+        far = max(c.min_texture_far, sigma * noise_texture_quantile(window, c.texture_noise_quantile_far))
+        if far == near:
+            return near
         far_px = self.calib.baseline_m / (c.far_texture_mm_per_px * 1e-3)
-        return np.where(disp < far_px, np.float32(c.min_texture_far), np.float32(c.min_texture))
+        return np.where(disp < far_px, np.float32(far), np.float32(near))
 
     def start(
         self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None, first_share: float | None = None
@@ -204,28 +214,39 @@ class StereoDepth:
             right_gray = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
         bands = self.config.bands if pool is not None else 1
         rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px, first_share)
-        others = [pool.submit(self._band, left_gray, right_gray, band) for band in rows[1:]] if pool else []
-        return PendingDepth((w, h), left_gray, right_gray, rows[0], others)
+        sigma = noise_sigma(left_gray)
+        others = [pool.submit(self._band, left_gray, right_gray, band, sigma) for band in rows[1:]] if pool else []
+        return PendingDepth((w, h), left_gray, right_gray, rows[0], others, sigma)
 
     def finish(self, pending: PendingDepth) -> DepthMap:
-        disp = self._band(pending.left, pending.right, pending.first)
+        disp = self._band(pending.left, pending.right, pending.first, pending.noise_sigma)
         if pending.others:
             disp = np.vstack([disp] + [f.result() for f in pending.others])
         if self.downscale > 1:
             disp = cv2.resize(disp, pending.size, interpolation=cv2.INTER_NEAREST) * np.float32(self.downscale)
-        return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m))
+        return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m), pending.noise_sigma)
 
     def compute(
         self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None, first_share: float | None = None
     ) -> DepthMap:
         return self.finish(self.start(left_gray, right_gray, pool, first_share))
 
-    def _band(self, left: np.ndarray, right: np.ndarray, band: Band) -> np.ndarray:
-        """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and texture masks)."""
+    def _band(self, left: np.ndarray, right: np.ndarray, band: Band, sigma: float) -> np.ndarray:
+        """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and
+        texture masks; ``sigma`` is the image noise the texture must stand out from)."""
         (a, b), (k0, k1) = band.match, band.keep
         disp = self.raw_disparity(left[a:b], right[a:b])
         keep = disp >= self.min_disparity_px / self.downscale
-        keep &= texture_mask(left[a:b], self.texture_threshold(disp), self.config.block_size_px)
+        textured = texture_mask(left[a:b], self.texture_threshold(disp, sigma), self.config.block_size_px)
+        wide, rows = self.config.texture_wide_window_px, self.config.block_size_px
+        if wide > rows:
+            # SGBM aggregates its costs along the rows far beyond its window: faint texture that stands
+            # out from the noise over a longer stretch of its rows (wood grain, weathered paint) still
+            # matches; the window stays as high as the block, so a sky row is not lent the texture of the
+            # ground below the horizon
+            q = noise_texture_quantile(wide, self.config.texture_noise_quantile, rows)
+            textured |= texture_mask(left[a:b], max(self.config.min_texture, sigma * q), wide, rows)
+        keep &= textured
         disp[~keep] = 0.0
         return disp[k0 - a : k1 - a]
 

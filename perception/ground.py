@@ -38,6 +38,29 @@ class GroundFit:
     candidates: int
 
 
+def plane_in_disparity(points: np.ndarray, fb: float) -> GroundPlane | None:
+    """The ground plane by least squares in disparity space, through camera-frame ``points`` (N, 3).
+
+    A plane ``n . p + h = 0`` is seen with the disparity ``d = -(fB / h) n . r`` through the ray
+    ``r = (x / z, y / z, 1)``: linear in the ray.  Stereo's error is (nearly) the same in disparity at
+    every range, so ordinary least squares of ``d`` on the ray weighs every point by its real
+    precision; a fit of the 3-D points instead lets the far ground, whose depth error grows as Z^2,
+    pull the plane (the v-disparity argument of Labayrade et al., 2002, in closed form).
+    """
+    z = points[:, 2]
+    if len(points) < 3 or np.any(z <= 0):
+        return None
+    basis = np.stack([points[:, 0] / z, points[:, 1] / z, np.ones_like(z)], axis=1)
+    try:
+        coef = np.linalg.lstsq(basis, fb / z, rcond=None)[0]
+    except np.linalg.LinAlgError:
+        return None
+    norm = float(np.linalg.norm(coef))
+    if not norm > 0:
+        return None
+    return GroundPlane(-coef / norm, fb / norm)
+
+
 class GroundEstimator:
     def __init__(self, config: GroundConfig, calib: Calibration) -> None:
         self.config = config
@@ -110,7 +133,7 @@ class GroundEstimator:
         inliers = cand[np.abs(best.height(cand)) < tol]
         if len(inliers) < 30:
             return GroundFit(prior, False, 0.0, len(cand))
-        refined = GroundPlane.from_points(inliers)
+        refined = plane_in_disparity(inliers, self.calib.fx * self.calib.baseline_m) or best
         if not self._within_bounds(refined):
             refined = best
         frac = float((np.abs(refined.height(cand)) < tol).mean())

@@ -181,6 +181,39 @@ def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Ca
     return np.maximum(calib.fx * calib.baseline_m / z, floor_px)
 
 
+def ground_visible_below(
+    disparity: np.ndarray, sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration,
+    obstacle_px: float, tolerance_px: float,
+) -> tuple[int, int, int]:
+    """What the image shows between an obstacle's lowest pixels and where the ground at its range is.
+
+    An obstacle standing on the ground meets it at the row where the ground's disparity reaches its
+    own (the contact row); between its lowest pixels and that row the view shows its own foot (the
+    height band's lower metres) or something nearer in front of it.  A blob whose disparity is wrong
+    (a mismatch on a repetitive texture, a face smeared along the horizon) floats instead: there the
+    view shows the ground *behind* it.  Per column of ``sub`` (in ``box``), the pixels from one row
+    below its lowest one down to its contact row; returns (pixels in those gaps, of them with a
+    disparity, of those farther than ``obstacle_px - tolerance_px``).
+    """
+    x, y, w, h = box
+    height_img = disparity.shape[0]
+    cols = np.flatnonzero(sub.any(axis=0))
+    if cols.size == 0:
+        return 0, 0, 0
+    bottom = y + h - 1 - np.argmax(sub[::-1, cols], axis=0)  # lowest row of the blob in each column
+    rows = np.arange(y, height_img, dtype=np.float64)
+    u = (x + cols).astype(np.float64)
+    ground = ground_disparity(u[None, :], rows[:, None], plane, calib, 0.0)  # (rows from the box's top, columns)
+    below = rows[:, None] > bottom[None, :] + 1
+    gap = below & (ground < obstacle_px)  # above the contact row
+    if not gap.any():
+        return 0, 0, 0
+    d = disparity[y:, x + cols]
+    known = gap & (d > 0)
+    behind = known & (d < obstacle_px - tolerance_px)
+    return int(gap.sum()), int(known.sum()), int(behind.sum())
+
+
 def face_silhouette(
     left_gray: np.ndarray,
     right_gray: np.ndarray,
@@ -487,6 +520,28 @@ class ObstacleExtractor:
         (right_l, height_l), (right_r, height_r) = out
         return right_l, right_r, np.concatenate([height_l, height_r])
 
+    def _floats(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
+        """Does the blob float above the ground seen behind it (``ground_visible_below``)?  Then its
+        disparity contradicts its place in the image and it is no obstacle (a mismatch)."""
+        c = self.config
+        x, y, w, h = box
+        disp = views.depth.disparity_px
+        own = disp[y : y + h, x : x + w][sub]
+        own = own[own > 0]
+        if own.size == 0:
+            return False
+        d_o = median(own)
+        tol = max(c.split_min_jump_px, c.split_disparity_ratio * d_o)  # a depth jump, as the cuts define it
+        gap, known, behind = ground_visible_below(disp, sub, box, views.plane, self.calib, d_o, tol)
+        floats = (
+            gap >= c.min_pixels
+            and known >= c.floating_min_seen_fraction * gap
+            and behind >= c.floating_behind_fraction * known
+        )
+        if floats:
+            log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
+        return floats
+
     def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
         c = self.config
         pts = self._face_points(views, sub, box)
@@ -500,6 +555,8 @@ class ObstacleExtractor:
         face = pts.on_face if pts.on_face.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
         (distance,) = percentiles(dist[face], [c.distance_percentile])
         if distance > c.max_distance_m:
+            return None
+        if self._floats(views, sub, box):
             return None
         p = c.extent_percentile
         if pts.silhouette is not None:

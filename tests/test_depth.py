@@ -13,6 +13,7 @@ from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
 from perception.depth import PointSampler, StereoDepth, band_rows, num_disparities, refine_face_disparity
+from perception.noise import noise_texture_quantile
 
 H, W = 120, 260  # SGBM leaves the first num_disparities (80) columns unknown
 
@@ -196,7 +197,7 @@ def test_far_face_keeps_its_depth_with_the_far_texture_threshold(lateral_m: floa
         return dm.depth_m[face]
 
     far = face_depth(DepthConfig())
-    near_only = face_depth(DepthConfig(min_texture_far=DepthConfig().min_texture))
+    near_only = face_depth(DepthConfig(texture_noise_quantile_far=DepthConfig().texture_noise_quantile, texture_wide_window_px=0))
     assert (far > 0).mean() > 0.6
     assert (near_only > 0).mean() < 0.55
     truth = frame.truth.depth_m[face]
@@ -208,16 +209,26 @@ def test_far_texture_threshold_applies_beyond_its_range_only() -> None:
     calib = oakd_calibration(mount=Mount(0.35, 8.0))
     cfg = DepthConfig()
     sd = StereoDepth(cfg, calib)
+    sigma = 2.0
+    near = sigma * noise_texture_quantile(cfg.block_size_px, cfg.texture_noise_quantile)
+    far = sigma * noise_texture_quantile(cfg.block_size_px, cfg.texture_noise_quantile_far)
+    assert far < near
     far_px = calib.baseline_m / (cfg.far_texture_mm_per_px * 1e-3)
     assert 8.0 < calib.fx * calib.baseline_m / far_px < 9.0  # 640x400: beyond ~8.4 m
     disp = np.array([[far_px * 0.9, far_px * 1.1, -1.0]], dtype=np.float32)
-    np.testing.assert_array_equal(sd.texture_threshold(disp), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
+    np.testing.assert_allclose(sd.texture_threshold(disp, sigma), [[far, near, far]], rtol=1e-6)
     # a pixel's footprint is baseline / disparity in the images SGBM matches, whatever their size
-    np.testing.assert_array_equal(StereoDepth(DepthConfig(sgbm_downscale=2), calib).texture_threshold(disp), [[cfg.min_texture_far, cfg.min_texture, cfg.min_texture_far]])
+    np.testing.assert_allclose(
+        StereoDepth(DepthConfig(sgbm_downscale=2), calib).texture_threshold(disp, sigma), [[far, near, far]], rtol=1e-6
+    )
     hires = StereoDepth(cfg, oakd_calibration(1280, 800, mount=Mount(0.35, 8.0)))
     at_10m = np.float32(hires.calib.fx * hires.calib.baseline_m / 10.0)
-    assert hires.texture_threshold(np.array([at_10m])) == cfg.min_texture  # finer pixels: not far yet
-    assert StereoDepth(DepthConfig(min_texture_far=cfg.min_texture), calib).texture_threshold(disp) == cfg.min_texture
+    assert hires.texture_threshold(np.array([at_10m]), sigma) == pytest.approx(near)  # finer pixels: not far yet
+    same = DepthConfig(texture_noise_quantile_far=cfg.texture_noise_quantile)
+    assert StereoDepth(same, calib).texture_threshold(disp, sigma) == pytest.approx(near)
+    # the absolute floors hold where the frame's noise is lower
+    floored = StereoDepth(DepthConfig(min_texture=5.0, min_texture_far=4.0), calib)
+    np.testing.assert_allclose(floored.texture_threshold(disp, sigma), [[4.0, 5.0, 4.0]])
 
 
 def test_refinement_of_an_uncertain_face_stays_near_its_start() -> None:
@@ -274,7 +285,10 @@ def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: in
     assert runs[0].depth_m.shape == whole.depth_m.shape
     both = whole.valid & runs[0].valid
     assert abs(float(runs[0].valid.mean()) - float(whole.valid.mean())) < 1e-3
-    assert float((np.abs(runs[0].disparity_px - whole.disparity_px)[both] > 0.25).mean()) < 1e-3
+    # the speckle filter is not local (a blob cut by a band's edge is smaller in that band): with more
+    # bands more weakly textured pixels near the cuts differ (3 bands: 0.14 % of the pixels)
+    bound = 1e-3 if bands == 2 else 2e-3
+    assert float((np.abs(runs[0].disparity_px - whole.disparity_px)[both] > 0.25).mean()) < bound
     # the bands run at once, each on its own matcher (a shared StereoSGBM corrupts its buffers): repeatable
     for r in runs[1:]:
         np.testing.assert_array_equal(r.disparity_px, runs[0].disparity_px)

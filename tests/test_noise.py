@@ -1,0 +1,48 @@
+"""The frame's own noise estimate (perception/noise.py) on real photographs and known added noise."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.noise import QUANTISATION_SIGMA, noise_sigma, noise_texture_quantile, texture_strength
+
+DATA = Path(__file__).parent / "data" / "real_stereo"
+
+
+def _real(name: str) -> np.ndarray:
+    img = cv2.imread(str(DATA / name / "left.png"), cv2.IMREAD_GRAYSCALE)
+    assert img is not None, name
+    return img
+
+
+@pytest.mark.parametrize("name", ["cones", "wood2"])
+@pytest.mark.parametrize("sigma", [2.0, 4.0, 6.0])
+def test_added_noise_is_measured_on_real_photographs(name: str, sigma: float) -> None:
+    # a real photograph has texture everywhere and little noise of its own; Gaussian noise of a
+    # known sigma added to it must be found within 15 %, and the texture not taken for noise
+    clean = _real(name).astype(np.float32)
+    own = noise_sigma(clean)
+    noisy = clean + np.random.default_rng(1).normal(0.0, sigma, clean.shape).astype(np.float32)
+    assert noise_sigma(noisy) == pytest.approx(float(np.hypot(own, sigma)), rel=0.15)
+
+
+def test_noise_of_a_flat_image_is_the_quantisation_floor() -> None:
+    assert noise_sigma(np.full((120, 160), 77, np.uint8)) == pytest.approx(QUANTISATION_SIGMA)
+    assert noise_sigma(np.zeros((3, 3), np.uint8)) == pytest.approx(QUANTISATION_SIGMA)
+
+
+def test_texture_quantiles_of_white_noise() -> None:
+    # the mean |gradient| of white noise is sqrt(0.75 * 2 / pi) sigma = 0.69 sigma; its upper
+    # quantiles fall towards that mean as the window grows
+    q5, q15 = noise_texture_quantile(5, 0.999), noise_texture_quantile(15, 0.999)
+    assert 0.69 < q15 < q5 < 1.6
+    assert noise_texture_quantile(5, 0.99) < q5
+    rng = np.random.default_rng(5)
+    noise = rng.normal(0.0, 3.0, (300, 300)).astype(np.float32)
+    t = texture_strength(noise, 5)[10:-10, 10:-10]
+    assert float(np.mean(t > 3.0 * q5)) == pytest.approx(0.001, abs=0.001)
+    assert float(np.mean(t)) == pytest.approx(3.0 * 0.691, rel=0.03)
