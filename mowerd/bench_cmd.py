@@ -13,6 +13,8 @@ BENCHMARKS: dict[str, str] = {
     "speed": "bench.speed",
     "pedestrians": "bench.pedestrians",
     "link": "bench.link",
+    "real": "bench.real",
+    "foreign": "bench.foreign",
 }
 
 

@@ -16,6 +16,7 @@ from collections.abc import Callable, Sequence
 from typing import NoReturn, TextIO
 
 from mowerd import __version__
+from mowerd.bench_cmd import BENCHMARKS
 from mowerd.errors import MowerdError
 from mowerd.lazy_import import load
 
@@ -92,8 +93,10 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("bench", help="benchmarks (print tables)")
-    p.add_argument("which", choices=["accuracy", "pedestrians", "speed", "link"])
+    p.add_argument("which", choices=sorted(BENCHMARKS))
     p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
+    p.add_argument("--shared", metavar="DIR",
+                   help="real, foreign: also the project's shared development material in DIR (e.g. ../shared/data)")
     p.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")

@@ -123,14 +123,12 @@ class DepthConfig:
     #: is finer than the pixels (a brick face at 10.6 m, 640x400, splits into fragments or is lost at the
     #: near threshold); 0.99 (1.11 sigma at 5 px) still rejects all but 1 % of pure-noise windows
     texture_noise_quantile_far: float = 0.99
-    #: a window whose texture does not stand out is still trusted when a window this wide (and as high as
-    #: the block) around it does, at the same confidence (white noise's texture varies less over more
-    #: pixels): SGBM aggregates its matching costs along whole rows, so faint but real texture over a longer
-    #: stretch matches; only what is flat over this width too (sky, paint, a covered lens) is vetoed; 0 = off.
-    #: Off by default: 15 px took Middlebury Wood2 from 74 to 83 % density (plain SGBM 77 %) but lends an
-    #: obstacle's edge texture to the flat sky or ground beside it (the paper's box at 4.1 m: +3.6 cm
-    #: width, distance error 1.0 -> 2.3 %); an edge-robust statistic is the open work
-    texture_wide_window_px: int = 0
+    #: a window too weak for the threshold is still trusted when most of the windows within this square
+    #: around it pass (a majority vote): faint but real texture (wood grain, weathered paint) leaves its weak
+    #: windows scattered among strong ones and SGBM, aggregating along whole image paths, matches it, while
+    #: in a flat area (sky, paint, a covered lens) only the few windows noise lifts over the threshold pass,
+    #: and beside an obstacle's edge the flat side holds the majority (no edge texture is lent); 1 = off
+    texture_vote_window_px: int = 15
     #: absolute floors of the two texture thresholds (grey levels; 0 = the noise-derived threshold alone)
     min_texture: float = 0.0
     min_texture_far: float = 0.0

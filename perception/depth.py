@@ -174,9 +174,12 @@ class StereoDepth:
         lp = cv2.copyMakeBorder(left_gray, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
         rp = cv2.copyMakeBorder(right_gray, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
         disp = self.matcher().compute(lp, rp)[:, pad:].astype(np.float32) * np.float32(1.0 / 16.0)
-        # a match whose window reaches into the black band is no match
+        # a match whose window reaches into the black band is no match, nor one within a further window
+        # of it: SGBM's left-to-right path enters the image from the band, and its aggregated costs take
+        # a window's width to settle (on Middlebury Cones the bad share of the band's pixels fell from
+        # 4.9 % at the bare window to under plain SGBM's 3.9 % with this margin)
         cols = np.arange(disp.shape[1], dtype=np.float32)[None, :]
-        disp[cols - disp < self.config.block_size_px // 2 + 1] = -1.0
+        disp[cols - disp < self.config.block_size_px + self.config.block_size_px // 2 + 1] = -1.0
         return disp
 
     def texture_threshold(self, disp: np.ndarray, sigma: float) -> float | np.ndarray:
@@ -238,14 +241,15 @@ class StereoDepth:
         disp = self.raw_disparity(left[a:b], right[a:b])
         keep = disp >= self.min_disparity_px / self.downscale
         textured = texture_mask(left[a:b], self.texture_threshold(disp, sigma), self.config.block_size_px)
-        wide, rows = self.config.texture_wide_window_px, self.config.block_size_px
-        if wide > rows:
-            # SGBM aggregates its costs along the rows far beyond its window: faint texture that stands
-            # out from the noise over a longer stretch of its rows (wood grain, weathered paint) still
-            # matches; the window stays as high as the block, so a sky row is not lent the texture of the
-            # ground below the horizon
-            q = noise_texture_quantile(wide, self.config.texture_noise_quantile, rows)
-            textured |= texture_mask(left[a:b], max(self.config.min_texture, sigma * q), wide, rows)
+        wide = self.config.texture_vote_window_px
+        if wide > 1:
+            # a weak window is still trusted where most windows around it are textured: faint real
+            # texture (wood grain, weathered paint) leaves its weak windows scattered among strong ones,
+            # and SGBM, aggregating along whole image paths, matches it; in a flat area (sky, paint, a
+            # covered lens) the few windows that noise lifts over the threshold stay a small minority,
+            # and beside an obstacle's edge the flat side is the majority
+            share = cv2.blur(textured.astype(np.float32), (wide, wide))
+            textured |= share > 0.5
         keep &= textured
         disp[~keep] = 0.0
         return disp[k0 - a : k1 - a]
@@ -301,6 +305,10 @@ _SCAN_RANGE_PX = 0.6
 _SCAN_STEP_PX = 0.15
 #: Gauss-Newton stops once a step moves the face's centre disparity by less than this (0.03 % at 10 m)
 _CONVERGED_PX = 1e-3
+#: the refinement corrects SGBM's sub-pixel error (within ~0.3 px, the scan covers +-0.6 px): a fit that
+#: moves the face's centre farther than this from SGBM's start has locked onto something else (a weakly
+#: textured face beside a flat sky: a 10 m box "refined" to 4.7 m) and is refused
+_MAX_MOVE_PX = 1.0
 
 
 class PlaneModel:
@@ -536,6 +544,9 @@ def refine_face_disparity(
     if n_in < max(10, u.size // 4):
         return None
     coef = params[:k].copy()
+    if abs(float(centre @ (coef - start))) > _MAX_MOVE_PX:
+        log.debug("face refinement moved %.2f px from SGBM's start: refused", float(centre @ (coef - start)))
+        return None
     prior = config.refine_prior_sd_px
     if prior > 0:
         coef = start + _shrinkage(normal, centre, rms, prior) * (coef - start)

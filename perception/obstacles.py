@@ -32,6 +32,7 @@ from perception.depth import (
     UprightModel,
     fit_disparity_plane,
     refine_face_disparity,
+    robust_lstsq,
 )
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
 from perception.order_stats import median, percentiles
@@ -69,6 +70,20 @@ _SGBM_EXTRA_FAT_PX = 1
 _SILHOUETTE_FAT_PX = 2
 
 
+#: a refined face model must agree with at least this share of the component's SGBM disparities: one
+#: that agrees with fewer has aligned something else (a weak face beside flat sky) and is not its face
+_MIN_AGREEING_SHARE = 0.5
+
+
+def _consistent(d: np.ndarray, model_d: np.ndarray) -> np.ndarray:
+    """Which SGBM disparities ``d`` agree with a face model's ``model_d``."""
+    return np.asarray(np.abs(d - model_d) < _FACE_TOL_PX + _FACE_TOL_FRACTION * model_d)
+
+
+def _agrees(d: np.ndarray, model_d: np.ndarray) -> bool:
+    return bool(_consistent(d, model_d).mean() >= _MIN_AGREEING_SHARE) if d.size else False
+
+
 @dataclass
 class Measured:
     """The 3-D points of one obstacle in ground coordinates (after the face refinement)."""
@@ -84,6 +99,8 @@ class Measured:
     #: the face's photometric silhouette for the width and height: right_m of the left-reference
     #: test (for the right edge), right_m of the right-reference test (left edge), height_m of both
     silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+    #: False: no face model agrees with most of the blob's disparities (its distance is their median)
+    coherent: bool = True
 
 
 @dataclass
@@ -328,6 +345,59 @@ def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio
     return [near, far]
 
 
+def _boxes_touch(a: tuple[int, int, int, int], b: tuple[int, int, int, int], gap_px: int) -> bool:
+    ax, ay, aw, ah = a
+    bx, by, bw, bh = b
+    return ax <= bx + bw + gap_px and bx <= ax + aw + gap_px and ay <= by + bh + gap_px and by <= ay + ah + gap_px
+
+
+def _merged(a: Obstacle, b: Obstacle) -> Obstacle:
+    """One obstacle from two fragments of it: the nearer distance, the union of the lateral extents,
+    bearings and boxes, the higher top."""
+    lo = min(a.lateral_m - 0.5 * a.width_m, b.lateral_m - 0.5 * b.width_m)
+    hi = max(a.lateral_m + 0.5 * a.width_m, b.lateral_m + 0.5 * b.width_m)
+    x0, y0 = min(a.bbox[0], b.bbox[0]), min(a.bbox[1], b.bbox[1])
+    x1 = max(a.bbox[0] + a.bbox[2], b.bbox[0] + b.bbox[2])
+    y1 = max(a.bbox[1] + a.bbox[3], b.bbox[1] + b.bbox[3])
+    b_lo, b_hi = min(a.bearing_min_deg, b.bearing_min_deg), max(a.bearing_max_deg, b.bearing_max_deg)
+    return Obstacle(
+        id=0,
+        distance_m=min(a.distance_m, b.distance_m),
+        bearing_deg=0.5 * (b_lo + b_hi),
+        width_m=hi - lo,
+        height_m=max(a.height_m, b.height_m),
+        bbox=(x0, y0, x1 - x0, y1 - y0),
+        confidence=max(a.confidence, b.confidence),
+        pedestrian=a.pedestrian or b.pedestrian,
+        bearing_min_deg=b_lo,
+        bearing_max_deg=b_hi,
+        lateral_m=0.5 * (lo + hi),
+    )
+
+
+def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) -> list[Obstacle]:
+    """Join the fragments of one face: obstacles whose image boxes overlap or lie within ``gap_px``
+    (the mask's closing, which would have joined them) and whose distances differ by less than a depth
+    jump (``depth_ratio``, as the cuts define it).  Weak texture leaves holes that split a face's mask;
+    the pieces stand at one range, while two objects behind each other are a jump apart."""
+    out = list(obstacles)
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(out)):
+            for j in range(i + 1, len(out)):
+                a, b = out[i], out[j]
+                near, far = sorted((a.distance_m, b.distance_m))
+                if _boxes_touch(a.bbox, b.bbox, gap_px) and far <= (1.0 + depth_ratio) * near:
+                    out[i] = _merged(a, b)
+                    del out[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return out
+
+
 class ObstacleExtractor:
     def __init__(
         self, config: ObstacleConfig, ground: GroundConfig, depth: DepthConfig, calib: Calibration
@@ -338,6 +408,10 @@ class ObstacleExtractor:
         self.calib = calib
         self._open = cv2.getStructuringElement(cv2.MORPH_RECT, (config.open_px, config.open_px))
         self._close = cv2.getStructuringElement(cv2.MORPH_RECT, (config.close_px, config.close_px))
+        #: a vertical line as tall as SGBM's window: a strip thinner than the window cannot have been
+        #: resolved by the matcher (its disparity is the window's neighbours' smeared along the rows:
+        #: an obstacle's disparity carried along the horizon), so it is opened away
+        self._open_rows = cv2.getStructuringElement(cv2.MORPH_RECT, (1, depth.block_size_px))
         k = depth.block_size_px + _FACE_ERODE_EXTRA_PX
         self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * k + 1, 2 * k + 1))
 
@@ -345,6 +419,7 @@ class ObstacleExtractor:
         m = obstacle_mask(depth, plane, self.calib, self.ground_config, self.config)
         if self.config.open_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
+            m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open_rows)
         if self.config.close_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, self._close)
         ys, xs = nonzero_pixels(m)
@@ -376,6 +451,7 @@ class ObstacleExtractor:
                     ob = self._measure(views, psub, box)
                     if ob is not None:
                         found.append(ob)
+        found = merge_fragments(found, self.config.close_px, self.config.split_disparity_ratio)
         found.sort(key=lambda o: o.distance_m)
         for i, ob in enumerate(found, start=1):
             ob.id = i
@@ -426,18 +502,22 @@ class ObstacleExtractor:
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
             fit = self._fit_face(left_gray, right_gray, plane, (ix + x).astype(np.float64),
                                  (iy + y).astype(np.float64), d_start.astype(np.float64))
-            if fit is not None:
+            if fit is not None and _agrees(d, fit.disparity(u, v)):
                 plane_d = fit.disparity(u, v)
                 silhouette = self._silhouette(views, fit, hull > 0, box)
         if plane_d is None and ix.size >= 30:
-            res = fit_disparity_plane(u, v, d)
-            if res is not None:
-                coef, _ = res
-                plane_d = coef[0] * (u - u.mean()) + coef[1] * (v - v.mean()) + coef[2]
+            plane_d = self._fit_sgbm_face(plane, u, v, d)
         if plane_d is not None:
             # pixels on the face take the face's disparity; the rest (other faces) keep SGBM's
             # the distance comes from the inner pixels the plane was fitted on (not extrapolated)
-            consistent = np.abs(d - plane_d) < _FACE_TOL_PX + _FACE_TOL_FRACTION * plane_d
+            consistent = _consistent(d, plane_d)
+            if consistent.mean() < _MIN_AGREEING_SHARE:
+                # no face model explains most of the blob: its depth is incoherent (a smear, a
+                # mixture); the SGBM disparities stand as they are, and the distance is their median
+                z = self.calib.fx * self.calib.baseline_m / d
+                fwd, right, hh = plane.ground_coordinates(back_project_pixels(u, v, z, self.calib))
+                everywhere = np.ones(d.shape, dtype=bool)
+                return Measured(fwd, right, hh, False, everywhere, everywhere, None, coherent=False)
             on_face = inner[vy, vx] & consistent
             d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
@@ -445,6 +525,21 @@ class ObstacleExtractor:
         pts = back_project_pixels(u, v, z, self.calib)
         fwd, right, hh = plane.ground_coordinates(pts)
         return Measured(fwd, right, hh, refined, on_face, consistent, silhouette)
+
+    def _fit_sgbm_face(self, plane: GroundPlane, u: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray | None:
+        """The face's model disparity at (u, v) fitted to SGBM's disparities alone (no photometric
+        refinement): trimmed least squares of the configured face model (an upright face cannot tilt
+        to take in the ground at its foot or a smear along the horizon)."""
+        if self.depth_config.face_model != "upright":
+            res = fit_disparity_plane(u, v, d)
+            if res is None:
+                return None
+            coef, _ = res
+            return np.asarray(coef[0] * (u - u.mean()) + coef[1] * (v - v.mean()) + coef[2])
+        fwd_axis, right_axis = plane.axes()
+        basis = UprightModel(self.calib, fwd_axis, right_axis, yaw=True).basis(u, v)
+        fitted = robust_lstsq(basis, d)
+        return None if fitted is None else np.asarray(basis @ fitted[0])
 
     def _fit_face(
         self, left_gray: np.ndarray, right_gray: np.ndarray, plane: GroundPlane,
@@ -552,8 +647,12 @@ class ObstacleExtractor:
         area_m2 = float(sub.sum()) * (z_med / self.calib.fx) * (z_med / self.calib.fy)
         if area_m2 < c.min_area_m2:
             return None
-        face = pts.on_face if pts.on_face.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
-        (distance,) = percentiles(dist[face], [c.distance_percentile])
+        # the nearest point is on the refined face; without enough of it, on the pixels that agree with
+        # the face's model (never the disagreeing rest: a stray SGBM match there would set the distance)
+        face = pts.on_face if pts.on_face.sum() >= c.min_pixels else pts.consistent
+        if face.sum() < c.min_pixels:
+            return None
+        (distance,) = percentiles(dist[face], [c.distance_percentile if pts.coherent else 50.0])
         if distance > c.max_distance_m:
             return None
         if self._floats(views, sub, box):
@@ -585,6 +684,8 @@ class ObstacleExtractor:
         confidence = min(1.0, valid_frac) * min(1.0, pts.forward_m.size / (4.0 * c.min_pixels))
         if not pts.refined:
             confidence *= 0.8
+        if not pts.coherent:
+            confidence *= 0.5
         return Obstacle(
             id=0,
             distance_m=distance,

@@ -197,7 +197,7 @@ def test_far_face_keeps_its_depth_with_the_far_texture_threshold(lateral_m: floa
         return dm.depth_m[face]
 
     far = face_depth(DepthConfig())
-    near_only = face_depth(DepthConfig(texture_noise_quantile_far=DepthConfig().texture_noise_quantile, texture_wide_window_px=0))
+    near_only = face_depth(DepthConfig(texture_noise_quantile_far=DepthConfig().texture_noise_quantile, texture_vote_window_px=1))
     assert (far > 0).mean() > 0.6
     assert (near_only > 0).mean() < 0.55
     truth = frame.truth.depth_m[face]
