@@ -27,6 +27,7 @@ import numpy as np
 from bench import script
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
+from mowerd.config_loader import load_config
 from perception.pipeline import Perception
 
 BUNDLED = Path(__file__).resolve().parents[1] / "tests" / "data" / "real_stereo"
@@ -118,7 +119,7 @@ def mowerd_disparity(pair: RealPair, config: Config | None = None) -> np.ndarray
     reference, no range cut-off), back in pixels of disparity, NaN where unknown."""
     h, w = pair.truth_px.shape
     calib = Calibration(w, h, FX_PX, FX_PX, (w - 1) / 2.0, (h - 1) / 2.0, BASELINE_M, Mount(1.0))
-    cfg = Config() if config is None else config
+    cfg = load_config() if config is None else config
     cfg.depth.min_range_m = FX_PX * BASELINE_M / pair.num_disparities
     cfg.depth.max_range_m = 500.0
     cfg.pedestrians.detector = "none"  # depth only

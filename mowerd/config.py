@@ -225,6 +225,12 @@ class ObstacleConfig:
     #: wrong disparity, a face smeared along the horizon); with too little depth below it is kept
     floating_min_seen_fraction: float = 0.3
     floating_behind_fraction: float = 0.7
+    #: evidence over time: an obstacle is reported once the confidences of its track's obstacles (tracking,
+    #: perception/tracking.py) add up to this. A clear face (coherent, refined, well textured: confidence
+    #: 0.9-1.0) is reported in its first frame; a weak blob (unrefined 0.8x, incoherent 0.5x, small) waits
+    #: for the next frame or two to see it again: a blob that appears once and vanishes is never reported.
+    #: Pedestrians are reported at once, and the stop is decided before this (never delayed); 0 = off
+    min_evidence: float = 0.75
     #: an obstacle needs this many pixels with valid depth whatever its area (noise blobs are smaller)
     min_pixels: int = 40
     #: the frame is "unsure" (the mower stops) if less than this fraction of the lower half of the

@@ -252,6 +252,14 @@ class StereoDepth:
             textured |= share > 0.5
         keep &= textured
         disp[~keep] = 0.0
+        c = self.config
+        if c.speckle_window_px > 0:
+            # the masks leave islands SGBM's own speckle filter never saw (it ran before them, on the
+            # whole image): the few windows of a flat sky that noise lifts over the threshold; the same
+            # criterion removes them now
+            d16 = np.round(disp * 16.0).astype(np.int16)
+            cv2.filterSpeckles(d16, 0, c.speckle_window_px, c.speckle_range_px * 16)
+            disp[d16 == 0] = 0.0
         return disp[k0 - a : k1 - a]
 
     def from_device_depth(self, depth_m: np.ndarray) -> DepthMap:
@@ -549,8 +557,30 @@ def refine_face_disparity(
         return None
     prior = config.refine_prior_sd_px
     if prior > 0:
-        coef = start + _shrinkage(normal, centre, rms, prior) * (coef - start)
+        inflation = _correlation_inflation(r, u, v, weights)
+        coef = start + _shrinkage(normal, centre, rms * math.sqrt(inflation), prior) * (coef - start)
     return FaceFit(model, coef, u0, v0, rms, n_in)
+
+
+#: the largest variance inflation the residuals' correlation may claim (a 5 x 5 px correlation area)
+_MAX_INFLATION = 25.0
+
+
+def _correlation_inflation(r: np.ndarray, u: np.ndarray, v: np.ndarray, weights: np.ndarray) -> float:
+    """How much neighbouring residuals' correlation inflates the fit's variance over Gauss-Newton's
+    (which takes them for independent): the AR(1) factor ``(1 + rho) / (1 - rho)`` per image axis,
+    with ``rho`` the lag-one correlation of the weighted residuals of horizontally adjacent pixels
+    (blur, interpolation and the texture's own grain correlate them: a blurred renderer's or a real
+    lens's face is fitted to fewer independent pixels than it has)."""
+    adjacent = (np.diff(u) == 1.0) & (np.diff(v) == 0.0) & (weights[:-1] > 0) & (weights[1:] > 0)
+    if adjacent.sum() < 10:
+        return 1.0
+    a, b = r[:-1][adjacent], r[1:][adjacent]
+    a, b = a - a.mean(), b - b.mean()
+    denom = math.sqrt(float(a @ a) * float(b @ b))
+    rho = float(a @ b) / denom if denom > 0 else 0.0
+    rho = min(max(rho, 0.0), 0.9)
+    return min(_MAX_INFLATION, ((1.0 + rho) / (1.0 - rho)) ** 2)
 
 
 def _shrinkage(normal: np.ndarray, centre: np.ndarray, rms: float, prior_sd_px: float) -> float:

@@ -398,6 +398,51 @@ def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) 
     return out
 
 
+def join_fragments(
+    labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray, gap_px: int, depth_ratio: float, min_jump_px: float
+) -> tuple[int, np.ndarray, np.ndarray]:
+    """Relabel the components of one face as one: components whose boxes overlap or lie within
+    ``gap_px`` of each other and whose median disparities differ by less than a depth jump (as the
+    cuts define it: ``depth_ratio`` of the larger, at least ``min_jump_px``).  A weakly or periodically
+    textured face (planks, bricks) leaves holes in SGBM's depth that split its mask; measured as one,
+    the face refinement sees all of it.  Returns (count, labels, stats) as connectedComponentsWithStats."""
+    count = len(stats)
+    if count <= 2:
+        return count, labels, stats
+    med = np.zeros(count)
+    for lab in range(1, count):
+        x, y, w, h = (int(v) for v in stats[lab, :4])
+        d = disparity[y : y + h, x : x + w][labels[y : y + h, x : x + w] == lab]
+        d = d[d > 0]
+        med[lab] = median(d) if d.size else 0.0
+    parent = list(range(count))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            parent[i] = parent[parent[i]]
+            i = parent[i]
+        return i
+
+    for a in range(1, count):
+        for b in range(a + 1, count):
+            box_a, box_b = tuple(int(v) for v in stats[a, :4]), tuple(int(v) for v in stats[b, :4])
+            near, far = max(med[a], med[b]), min(med[a], med[b])
+            if far > 0 and near - far <= max(depth_ratio * near, min_jump_px) and _boxes_touch(box_a, box_b, gap_px):  # type: ignore[arg-type]
+                parent[root(b)] = root(a)
+    roots = np.array([root(i) for i in range(count)])
+    if (roots == np.arange(count)).all():
+        return count, labels, stats
+    uniq, group = np.unique(roots, return_inverse=True)  # root 0 (the background) stays label 0
+    new_labels = group[labels].astype(np.int32)
+    out_stats = np.zeros((len(uniq), 5), dtype=np.int32)
+    for g in range(1, len(uniq)):
+        members = stats[group == g]
+        x0, y0 = members[:, 0].min(), members[:, 1].min()
+        x1, y1 = (members[:, 0] + members[:, 2]).max(), (members[:, 1] + members[:, 3]).max()
+        out_stats[g] = (x0, y0, x1 - x0, y1 - y0, members[:, 4].sum())
+    return len(uniq), new_labels, out_stats
+
+
 class ObstacleExtractor:
     def __init__(
         self, config: ObstacleConfig, ground: GroundConfig, depth: DepthConfig, calib: Calibration
@@ -438,6 +483,10 @@ class ObstacleExtractor:
         views = FrameViews(depth, plane, left_gray, right_gray)
         m = self.mask(depth, plane)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
+        count, labels, stats = join_fragments(
+            labels, stats, depth.disparity_px, self.config.close_px, self.config.split_disparity_ratio,
+            self.config.split_min_jump_px,
+        )
         found: list[Obstacle] = []
         for label in range(1, count):
             x, y, w, h, area_px = (int(v) for v in stats[label])
@@ -675,6 +724,12 @@ class ObstacleExtractor:
         h_lo, h_hi = percentiles(ext_height, [p, 100.0 - p])
         top = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0))
         height = top + (0.5 - fat_px) * z_med / self.calib.fy
+        # the invariants every reported obstacle keeps: ahead of the mower, at least a pixel wide, and
+        # its top above the height band it was found in
+        if not distance > 0:
+            return None
+        width = max(width, pixel_m)
+        height = max(height, self.ground_config.min_height_m)
         mid = 0.5 * (lo + hi)
         fwd_face = median(pts.forward_m[face])
         centre = float(bearing_deg(fwd_face, mid))
@@ -691,7 +746,7 @@ class ObstacleExtractor:
             distance_m=distance,
             bearing_deg=centre,
             width_m=width,
-            height_m=max(0.0, height),
+            height_m=height,
             bbox=box,
             confidence=confidence,
             bearing_min_deg=b_lo,

@@ -6,7 +6,9 @@ nearest obstacle within ``gate_m`` (greedy, nearest pairs first).  A track
 whose obstacle was called a pedestrian in ``confirm_frames`` frames keeps the
 label while it lives: a person walking up to a low camera soon shows only
 legs, which no detector calls a person.  One stray detection (a carton that
-looked like a person once) labels only its own frame.
+looked like a person once) labels only its own frame.  A track also sums its
+obstacles' confidences over the frames: the evidence that something stands
+there, which a weak blob must gather before it is reported.
 """
 
 from __future__ import annotations
@@ -43,6 +45,8 @@ class Track:
     person_hits: int = 0
     #: the track is a confirmed pedestrian (sticky label)
     pedestrian: bool = False
+    #: the evidence that something stands there: the sum of its obstacles' confidences over the frames
+    evidence: float = 0.0
 
     def predict(self, timestamp_ns: int) -> tuple[float, float]:
         dt = max(0.0, (timestamp_ns - self.timestamp_ns) * 1e-9)
@@ -98,6 +102,7 @@ class ObstacleTracker:
             used_o.add(oi)
             t, o = self.tracks[ti], obstacles[oi]
             t.update(*positions[oi], timestamp_ns)
+            t.evidence += o.confidence
             self._count_person(t, o.pedestrian)
             o.id = t.id
             o.pedestrian = o.pedestrian or t.pedestrian
@@ -112,12 +117,16 @@ class ObstacleTracker:
         for oi, o in enumerate(obstacles):
             if oi in used_o:
                 continue
-            t = Track(self._next_id, *positions[oi], timestamp_ns)
+            t = Track(self._next_id, *positions[oi], timestamp_ns, evidence=o.confidence)
             self._count_person(t, o.pedestrian)
             self._next_id += 1
             self.tracks.append(t)
             o.id = t.id
         return obstacles
+
+    def evidence(self, track_id: int) -> float:
+        """The accumulated evidence of the track with this id (0 for none)."""
+        return next((t.evidence for t in self.tracks if t.id == track_id), 0.0)
 
     def _count_person(self, track: Track, detected: bool) -> None:
         if detected:

@@ -112,3 +112,46 @@ def test_a_walker_keeps_its_id_and_label_down_to_legs_only() -> None:
     assert len(carton_ids) == 1
     assert len(walker_ids) <= 2  # the walker's blob may split once (legs) but keeps its track
     assert legs_only_labelled and all(legs_only_labelled)
+
+
+def _gate_run(frames: list[list[Obstacle]]) -> list[tuple[list[Obstacle], bool]]:
+    """The tracking, stop and evidence stages of the production pipeline over frames of given obstacles:
+    per frame the obstacles reported and the stop."""
+    from camera.frames import StereoFrame
+    from perception.pedestrians.stage import PedestrianStages
+    from perception.pipeline import FrameContext
+
+    calib = oakd_calibration()
+    stages = PedestrianStages(Config(), calib, detector=None)
+    img = np.zeros((calib.height, calib.width), np.uint8)
+    out = []
+    for i, obs in enumerate(frames):
+        ctx = FrameContext(StereoFrame(i, i * FRAME_NS, img, img, calib), img, img, obstacles=list(obs))
+        stages.stage_tracking(ctx)
+        stages.stage_stop(ctx)
+        stages.stage_evidence(ctx)
+        out.append((ctx.obstacles, ctx.stop))
+    return out
+
+
+def _weak(x_m: float, y_m: float, confidence: float, pedestrian: bool = False) -> Obstacle:
+    o = obstacle(x_m, y_m, pedestrian)
+    o.confidence = confidence
+    return o
+
+
+def test_a_weak_blob_seen_once_is_never_reported_and_a_weak_real_one_within_two_frames() -> None:
+    need = Config().obstacles.min_evidence
+    weak = 0.6 * need  # a smear or an incoherent piece: not enough in one frame, enough in two
+    once = _gate_run([[_weak(1.0, 4.0, weak)], [], [], []])
+    assert all(not obs for obs, _ in once)
+    again = _gate_run([[_weak(-0.5, 6.0, weak)], [_weak(-0.5, 5.95, weak)], [_weak(-0.5, 5.9, weak)]])
+    assert [len(obs) for obs, _ in again] == [0, 1, 1]
+    # a clear face (confidence ~1) is reported in its first frame
+    clear = _gate_run([[_weak(0.0, 3.0, 0.97)]])
+    assert len(clear[0][0]) == 1
+
+
+def test_a_pedestrian_is_reported_and_stops_in_its_first_frame_whatever_its_evidence() -> None:
+    (obs, stop), = _gate_run([[_weak(0.2, 4.0, 0.1, pedestrian=True)]])
+    assert len(obs) == 1 and obs[0].pedestrian and stop

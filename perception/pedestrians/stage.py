@@ -83,6 +83,7 @@ class PedestrianStages:
         perception.insert_stage("pedestrians", self.stage_pedestrians, after=after)
         perception.insert_stage("tracking", self.stage_tracking, after="pedestrians")
         perception.insert_stage("stop", self.stage_stop, after="tracking")
+        perception.insert_stage("evidence", self.stage_evidence, after="stop")
 
     def detect(self, image: np.ndarray, rois: list[Box]) -> list[PersonBox]:
         """Person boxes in left-image pixels; ``image`` may be the colour view at another resolution."""
@@ -172,6 +173,18 @@ class PedestrianStages:
 
     def stage_tracking(self, ctx: FrameContext) -> None:
         self.tracker.update(ctx.obstacles, ctx.frame.timestamp_ns)
+
+    def stage_evidence(self, ctx: FrameContext) -> None:
+        """Report an obstacle once its track has gathered ``obstacles.min_evidence``: a clear one (a
+        coherent, refined face: confidence ~1) in its first frame, a weak blob (a smear, an unrefined
+        or incoherent piece) only when the next frames see it again, so a blob that appears once and
+        vanishes is never reported.  Pedestrians are always reported (and the stop was decided before
+        this stage: nothing here delays it)."""
+        need = self.config.obstacles.min_evidence
+        kept = [o for o in ctx.obstacles if o.pedestrian or self.tracker.evidence(o.id) >= need]
+        if len(kept) < len(ctx.obstacles):
+            log.debug("frame %d: %d obstacle(s) wait for more evidence", ctx.frame.index, len(ctx.obstacles) - len(kept))
+        ctx.obstacles = kept
 
     def stage_stop(self, ctx: FrameContext) -> None:
         distances: list[float | None] = [o.distance_m for o in ctx.obstacles if o.pedestrian]
