@@ -91,6 +91,19 @@ class TruthObstacle:
     pedestrian: bool = False
     bbox: tuple[int, int, int, int] | None = None
     head_visible: bool = True
+    #: lateral position of the footprint's centre (ground frame X, positive right)
+    x_m: float = 0.0
+
+    def to_json(self) -> dict[str, float | bool]:
+        """The truth.json entry of this obstacle (the format of the foreign renders' truth)."""
+        return {
+            "distance_m": float(self.distance_m),
+            "width_m": float(self.width_m),
+            "height_m": float(self.height_m),
+            "x_m": float(self.x_m),
+            "bearing_deg": float(self.bearing_deg),
+            "pedestrian": bool(self.pedestrian),
+        }
 
 
 @dataclass

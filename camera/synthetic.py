@@ -48,8 +48,10 @@ from __future__ import annotations
 
 import argparse
 import functools
+import json
 import logging
 import math
+import os
 import time
 import urllib.parse
 from collections.abc import Callable, Iterator, Sequence
@@ -58,12 +60,14 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from camera import shadows as shadow_rays
 from camera import textures
 from camera.frames import Calibration, Mount, SceneTruth, StereoFrame, TruthObstacle
 from camera.mount_geometry import camera_to_ground
+from camera.sensor_model import StereoFaults
 from camera.source import FrameSource
 from camera.textures import Texture
-from mowerd.errors import ConfigError
+from mowerd.errors import ConfigError, RecordingError
 
 if TYPE_CHECKING:
     from mowerd.config import Config
@@ -124,6 +128,8 @@ class Box:
     texture: TextureLike = "cardboard"
     name: str = "box"
     pedestrian: bool = False
+    #: background (a wall or hedge behind the lawn): rendered, but not an obstacle of the truth
+    scenery: bool = False
 
     @classmethod
     def at_distance(
@@ -145,6 +151,7 @@ class Stone:
     texture: TextureLike = "stone"
     name: str = "stone"
     pedestrian: bool = False
+    scenery: bool = False
 
 
 @dataclass(frozen=True)
@@ -164,6 +171,7 @@ class Billboard:
     pedestrian: bool = False
     name: str = "billboard"
     bottom_m: float = 0.0
+    scenery: bool = False
 
 
 SceneObject = Box | Stone | Billboard
@@ -201,6 +209,23 @@ class Scene:
     optics_blur_px: float = 0.5
     #: the mower's travel along its heading since the start (objects come closer, grass scrolls)
     camera_forward_m: float = 0.0
+    # ---- the field scenes' nuisances (the defaults render exactly as before they existed)
+    #: the cameras' faults and image pipeline (``camera.sensor_model``); None: ``exposure``,
+    #: ``right_gain`` and Gaussian ``noise_sigma`` only
+    faults: StereoFaults | None = None
+    #: unit vector towards the sun in the ground frame (None: ``SUN_DIRECTION``)
+    sun_direction: tuple[float, float, float] | None = None
+    #: objects cast shadows on the ground
+    shadows: bool = False
+    #: share of the lawn in the dappled shade of trees outside the view (0-1), and the size of its patches
+    shade_cover: float = 0.0
+    shade_scale_m: float = 6.0
+    #: bare soil in patches through the lawn: the texture and the share of the lawn it covers (0-1)
+    soil: TextureLike | None = None
+    soil_cover: float = 0.0
+    soil_scale_m: float = 9.0
+    #: shifts the lawn's pattern (soil, shade) under the scene, metres (X, Y): another stretch of lawn
+    lawn_offset_m: tuple[float, float] = (0.0, 0.0)
 
 
 # --------------------------------------------------------------------------- ray casting
@@ -435,6 +460,7 @@ def _shade(
     color: bool,
 ) -> np.ndarray:
     """Colour (BGR, or gray when not ``color``) of every sub-sample, (H*s, W*s, C) float32 in [0, ~1]."""
+    sun = _sun(scene)
     ch = 3 if color else 1
     hgt, wid = cast.t.shape
     out = np.empty((hgt, wid, ch), dtype=np.float32)
@@ -465,12 +491,22 @@ def _shade(
         # line up with the heading or put a mirror seam straight ahead
         gx = pts[:, 0]
         gy = pts[:, 1] + scene.camera_forward_m
+        if scene.lawn_offset_m != (0.0, 0.0):
+            gx = gx + scene.lawn_offset_m[0]
+            gy = gy + scene.lawn_offset_m[1]
         u = (GRASS_COS * gx - GRASS_SIN * gy) / texel_m + GRASS_OFFSET_TEXELS[0]
         v = (GRASS_SIN * gx + GRASS_COS * gy) / (tex.tile_m / th) + GRASS_OFFSET_TEXELS[1]
         col = tex.sample(u, v, foot, color)
         tint = np.array(scene.grass_tint_bgr, np.float32)
         col = col * (tint if color else float(tint @ textures.GRAY_WEIGHTS_BGR))
-        out[sel] = col * _lambert(ground.normal)
+        if scene.soil is not None and scene.soil_cover > 0:
+            col = _with_soil(col, gx, gy, tt * sample_angle / np.sqrt(np.maximum(cos_inc, 0.02)), scene, color)
+        light = _lambert(ground.normal, sun)
+        if scene.shadows or scene.shade_cover > 0:
+            lit = _ground_lit(pts, gx, gy, scene, objs, sun)
+            out[sel] = col * (AMBIENT + (light - AMBIENT) * lit)[:, None]
+        else:
+            out[sel] = col * light
     for p, win, sel in _object_hits(cast, objs):
         pts, tt, dd = hits(cast.t[win], dirs[win], sel)
         out_w = out[win]
@@ -480,7 +516,7 @@ def _shade(
             u, v = _billboard_uv(p, pts[:, 0], pts[:, 2])
             foot = tt * sample_angle * tw / p.obj.width_m
             col = tex.sample(u, v, foot, color, wrap=False)
-            out_w[sel] = col * _lambert(np.array([0.0, -1.0, 0.0])) / _lambert(np.array([0.0, 0.0, 1.0]))
+            out_w[sel] = col * _lambert(np.array([0.0, -1.0, 0.0]), sun) / _lambert(np.array([0.0, 0.0, 1.0]), sun)
             continue
         texel_m = tex.tile_m / tw
         rel = pts - p.lo[None, :].astype(np.float32)
@@ -502,13 +538,91 @@ def _shade(
         cos_inc = np.abs(np.einsum("ij,ij->i", normals, dd))
         foot = tt * sample_angle / np.sqrt(np.maximum(cos_inc, 0.05)) / texel_m
         col = tex.sample(a_coord / texel_m, b_coord / texel_m, foot, color)
-        shade = AMBIENT + DIFFUSE * np.clip(normals @ SUN_DIRECTION.astype(np.float32), 0.0, 1.0)
+        shade = AMBIENT + DIFFUSE * np.clip(normals @ sun.astype(np.float32), 0.0, 1.0)
         out_w[sel] = col * shade[:, None]
     return out
 
 
-def _lambert(normal: np.ndarray) -> float:
-    return float(AMBIENT + DIFFUSE * max(0.0, float(np.asarray(normal) @ SUN_DIRECTION)))
+def _lambert(normal: np.ndarray, sun: np.ndarray = SUN_DIRECTION) -> float:
+    return float(AMBIENT + DIFFUSE * max(0.0, float(np.asarray(normal) @ sun)))
+
+
+def _sun(scene: Scene) -> np.ndarray:
+    if scene.sun_direction is None:
+        return SUN_DIRECTION
+    d = np.asarray(scene.sun_direction, np.float64)
+    return d / np.linalg.norm(d)
+
+
+#: the soil patches and the dappled shade: texture orientations and origins (arbitrary, apart)
+SOIL_ANGLE_DEG = 61.0
+SHADE_OFFSET_M = (3.7, 11.3)
+#: the soft edge of a patch, in units of the patch field (0-1)
+PATCH_EDGE = 0.06
+
+
+def _patch_weight(gx: np.ndarray, gy: np.ndarray, scale_m: float, cover: float,
+                  offset_m: tuple[float, float] = (0.0, 0.0)) -> np.ndarray:
+    """Soft mask (0-1) of world-fixed patches covering ``cover`` of the ground, ``scale_m`` across."""
+    tex = textures.get_texture("patches")
+    field = tex.pyramid(False)[0]
+    thr = float(np.quantile(field, 1.0 - cover))
+    tw, th = tex.size
+    u = (gx + offset_m[0]) / scale_m * tw
+    v = (gy + offset_m[1]) / scale_m * th
+    m = tex.lookup(u, v)[:, 0]
+    return np.clip((m - thr) / PATCH_EDGE + 0.5, 0.0, 1.0)
+
+
+def _with_soil(col: np.ndarray, gx: np.ndarray, gy: np.ndarray, foot_m: np.ndarray, scene: Scene,
+               color: bool) -> np.ndarray:
+    """The lawn colour with bare soil blended in where the soil patches are."""
+    assert scene.soil is not None
+    tex = textures.resolve(scene.soil)
+    tw, _ = tex.size
+    texel_m = tex.tile_m / tw
+    c, s = math.cos(math.radians(SOIL_ANGLE_DEG)), math.sin(math.radians(SOIL_ANGLE_DEG))
+    w = _patch_weight(gx, gy, scene.soil_scale_m, scene.soil_cover)
+    on = np.nonzero(w > 0)[0]
+    if len(on) == 0:
+        return col
+    x, y = gx[on], gy[on]
+    soil = tex.sample((c * x - s * y) / texel_m, (s * x + c * y) / texel_m, foot_m[on] / texel_m, color)
+    out = col.copy()
+    out[on] = col[on] * (1.0 - w[on, None]) + soil * w[on, None]
+    return out
+
+
+def _ground_lit(pts: np.ndarray, gx: np.ndarray, gy: np.ndarray, scene: Scene, objs: list[_Prepared],
+                sun: np.ndarray) -> np.ndarray:
+    """How much direct sun (0-1) each ground point gets: dappled shade, the objects' cast shadows."""
+    lit = np.ones(len(pts), np.float32)
+    if scene.shade_cover > 0:
+        lit -= _patch_weight(gx, gy, scene.shade_scale_m, scene.shade_cover, SHADE_OFFSET_M)
+    if scene.shadows and sun[2] > 0:
+        sun32 = sun.astype(np.float32)
+        for p in objs:
+            idx = shadow_rays.footprint_filter(pts, _corners(p), sun, float(p.lo[2]) - 2.0)
+            if len(idx) == 0:
+                continue
+            q = pts[idx]
+            if isinstance(p.obj, Box):
+                hit = shadow_rays.hits_box(q, sun32, p.lo.astype(np.float32), p.hi.astype(np.float32))
+            elif isinstance(p.obj, Stone):
+                centre = np.array([p.x0, p.y0, p.zb], np.float32)
+                axes = np.array([p.obj.width_m / 2, p.obj.depth_m / 2, p.obj.height_m], np.float32)
+                hit = shadow_rays.hits_half_ellipsoid(q, sun32, centre, axes)
+            else:
+                tex = p.texture
+
+                def opaque(x: np.ndarray, z: np.ndarray, p: _Prepared = p, tex: Texture = tex) -> np.ndarray:
+                    u, v = _billboard_uv(p, x, z)
+                    return tex.alpha_at(u, v)
+
+                hit = shadow_rays.hits_quad(q, sun32, p.y0, (p.lo[0], p.hi[0]), (p.lo[2], p.hi[2]),
+                                            opaque if tex.alpha is not None else None)
+            lit[idx[hit]] = 0.0
+    return np.clip(lit, 0.0, 1.0)
 
 
 # --------------------------------------------------------------------------- ground truth
@@ -602,7 +716,7 @@ def render(
         if want_color and not scene.color:
             color_image = to8(img)
             img = (img @ textures.GRAY_WEIGHTS_BGR)[..., None]
-        img8 = to8(img)
+        img8 = to8(img) if scene.faults is None else scene.faults.apply(img, view, rng)
         images.append(img8 if scene.color else img8[..., 0])
     assert left_cast is not None
     if scene.color and scene.color_frame:
@@ -615,6 +729,8 @@ def render(
 
     truths = []
     for p, win, mask in _object_hits(left_cast, objs):
+        if p.obj.scenery:
+            continue
         dist, bearing, width, height = _truth_geometry(p)
         head = True
         if p.obj.pedestrian:
@@ -631,6 +747,7 @@ def render(
                 pedestrian=p.obj.pedestrian,
                 bbox=_bbox(mask, s, win),
                 head_visible=head,
+                x_m=p.x0,
             )
         )
     return StereoFrame(
@@ -656,9 +773,15 @@ class Scenario:
     build: Callable[[int, float, int], Scene]  # (frame index, fps, seed) -> Scene
     mount: Mount = DEFAULT_MOUNT
     default_frames: int = 30
+    #: the declared (calibrated) mount of a recording seed, when it varies with the seed
+    mount_for_seed: Callable[[int], Mount] | None = None
 
     def scene_at(self, index: int, fps: float, seed: int) -> Scene:
         return self.build(index, fps, seed)
+
+    def mount_at(self, seed: int) -> Mount:
+        """The mount the calibration declares for ``seed``."""
+        return self.mount if self.mount_for_seed is None else self.mount_for_seed(seed)
 
 
 #: the demo mower drives at 0.4 m/s (a typical robotic-mower speed)
@@ -746,11 +869,19 @@ SCENARIOS: dict[str, Scenario] = {
 }
 
 
+def all_scenarios() -> dict[str, Scenario]:
+    """``SCENARIOS`` and the field scenes (``camera.field_scenes``, which build on this module)."""
+    from camera.field_scenes import FIELD_SCENARIOS
+
+    return {**SCENARIOS, **FIELD_SCENARIOS}
+
+
 def get_scenario(name: str) -> Scenario:
+    scenarios = all_scenarios()
     try:
-        return SCENARIOS[name]
+        return scenarios[name]
     except KeyError:
-        known = ", ".join(sorted(SCENARIOS))
+        known = ", ".join(sorted(scenarios))
         raise ConfigError(f"synthetic scene '{name}': unknown scenario (known: {known})") from None
 
 
@@ -787,7 +918,7 @@ class SyntheticSource(FrameSource):
         self.supersample = supersample
         self.loop = loop
         self.pace = pace
-        self.calibration = oakd_calibration(width, height, self.scenario.mount)
+        self.calibration = oakd_calibration(width, height, self.scenario.mount_at(seed))
         self._i = 0
         self._n = 0
         self._clock = clock
@@ -857,16 +988,30 @@ def write_recording(out_dir: str, scenario: str, frames: int, seed: int = 0, fps
     from camera.recording import RecordingWriter
 
     src = SyntheticSource(scenario, frames=frames, seed=seed, fps=fps)
-    n = 0
+    truth: list[list[dict[str, float | bool]]] = []
     with RecordingWriter(out_dir, src.calibration) as writer:
         for frame in src:
             writer.write(frame)
-            n += 1
-    return n
+            truth.append([t.to_json() for t in frame.truth.obstacles] if frame.truth else [])
+    write_truth(os.path.join(out_dir, TRUTH_FILE), truth)
+    return len(truth)
+
+
+#: the recording's ground truth, one list of obstacles in view per frame (``TruthObstacle.to_json``)
+TRUTH_FILE = "truth.json"
+
+
+def write_truth(path: str, truth: list[list[dict[str, float | bool]]]) -> None:
+    try:
+        with open(path, "w", encoding="utf-8") as f:
+            json.dump(truth, f, indent=1)
+            f.write("\n")
+    except OSError as exc:
+        raise RecordingError(f"{path}: cannot write the truth ({exc.strerror or exc})") from exc
 
 
 def main(args: argparse.Namespace) -> int:
-    """``mowerd make-recording DIR --scene NAME --frames N --seed S``."""
+    """``mowerd make-recording DIR --scene NAME --frames N --seed S`` (also writes ``truth.json``)."""
     if args.frames <= 0:
         raise ConfigError(f"make-recording: --frames must be positive, got {args.frames}")
     get_scenario(args.scene)

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from camera import procedural
+
 #: BGR -> gray weights, the same as cv2.COLOR_BGR2GRAY
 GRAY_WEIGHTS_BGR = np.array([0.114, 0.587, 0.299], dtype=np.float32)
 #: Gaussian sigma (in footprints) that integrates like a box one footprint wide: 1 / sqrt(12),
@@ -109,6 +111,10 @@ class Texture:
                 out[sel] += weight[:, None] * _bilinear(levels[level], u[sel] * scale - off, v[sel] * scale - off,
                                                         wrap)
         return out
+
+    def lookup(self, u: np.ndarray, v: np.ndarray, color: bool = False) -> np.ndarray:
+        """Plain bilinear lookup of the full-resolution image (tiled) -> (N, C): for smooth fields."""
+        return _bilinear(self.pyramid(color)[0], u, v, True)
 
     def alpha_at(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Nearest-texel alpha (True = opaque) at level-0 texel coordinates, clamped."""
@@ -211,7 +217,48 @@ _SURFACES: dict[str, _TintedPhoto] = {
     "cardboard": _TintedPhoto("gravel", (0.45, 0.65, 0.85), 0.1, 0.62, tile_m=1.6),
     # a grey plastic trash can: very weak texture (a hard case for stereo)
     "plastic": _TintedPhoto("camera", (0.55, 0.58, 0.55), 0.08, 0.5, tile_m=3.0),
+    # more lawns and soils for the field scenes: the grass photo at other scales and tints, the moon's
+    # craters and gravel as bare soil
+    "lawn_fine": _TintedPhoto("grass", (0.40, 0.95, 0.75), 0.22, 0.45, tile_m=0.6),
+    "lawn_coarse": _TintedPhoto("grass", (0.50, 1.0, 0.55), 0.12, 0.55, tile_m=1.6),
+    "soil_moon": _TintedPhoto("moon", (0.45, 0.62, 0.85), 0.2, 0.42, tile_m=2.0),
+    "soil_gravel": _TintedPhoto("gravel", (0.55, 0.7, 0.85), 0.16, 0.45, tile_m=0.9),
 }
+
+
+@dataclass(frozen=True)
+class _Procedural:
+    """An image from ``camera.procedural`` as a texture ``tile_m`` wide (wrap-periodic or a cut-out)."""
+
+    make: Callable[[], np.ndarray]
+    tile_m: float = 1.0
+
+    def __call__(self, name: str) -> Texture:
+        return from_array(self.make(), tile_m=self.tile_m, name=name)
+
+
+def _procedural_surfaces() -> dict[str, _Procedural]:
+    def image(fn: Callable[..., np.ndarray], **kw: int) -> Callable[[], np.ndarray]:
+        return functools.partial(fn, **kw)
+
+    return {
+        "grass_blades": _Procedural(image(procedural.grass_blades, variant=0), tile_m=0.7),
+        "grass_blades_dry": _Procedural(image(procedural.grass_blades, variant=3), tile_m=0.9),
+        "soil": _Procedural(image(procedural.soil, variant=0), tile_m=1.2),
+        # bricks 21.5 cm x 8 cm (8 per 512 px row), concrete blocks 44 x 21.5 cm: periodic along the wall
+        "brick_wall": _Procedural(image(procedural.brick_wall, brick_px=64, course_px=24, variant=0), tile_m=8 * 0.215),
+        "block_wall": _Procedural(image(procedural.brick_wall, brick_px=64, course_px=32, mortar_px=4, variant=1,
+                                        courses=12), tile_m=8 * 0.44),
+        "hedge": _Procedural(image(procedural.hedge, variant=0), tile_m=1.0),
+        "hedge_dark": _Procedural(image(procedural.hedge, variant=1), tile_m=1.4),
+        # cut-outs, stretched over a billboard
+        "fence": _Procedural(image(procedural.picket_fence, pickets=40, variant=0)),
+        "fence_dark": _Procedural(image(procedural.picket_fence, pickets=40, variant=1)),
+        "tree": _Procedural(image(procedural.tree, variant=0)),
+        "tree_wide": _Procedural(image(procedural.tree, variant=1)),
+        # a smooth field (grey 0-1) for soil patches and dappled shade
+        "patches": _Procedural(lambda: (procedural.patches() * 255).astype(np.uint8)),
+    }
 
 
 def _astronaut() -> Texture:
@@ -254,6 +301,7 @@ def person_texture(height_px: int = 360) -> Texture:
 #: name -> factory; textures are built once per process
 TEXTURES: dict[str, Callable[[], Texture]] = {
     **{name: functools.partial(recipe, name) for name, recipe in _SURFACES.items()},
+    **{name: functools.partial(recipe, name) for name, recipe in _procedural_surfaces().items()},
     "astronaut": _astronaut,
     "person": person_texture,
 }

@@ -1,4 +1,4 @@
-"""``mowerd bench accuracy|speed|pedestrians|link [--quick]``: dispatch to the benchmark modules in ``bench/``."""
+"""``mowerd bench accuracy|field|speed|pedestrians|link [--quick]``: dispatch to the benchmark modules in ``bench/``."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ from mowerd.errors import ConfigError
 #: benchmark name -> module with ``main(args) -> int``
 BENCHMARKS: dict[str, str] = {
     "accuracy": "bench.accuracy",
+    "field": "bench.field",
     "speed": "bench.speed",
     "pedestrians": "bench.pedestrians",
     "link": "bench.link",

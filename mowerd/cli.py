@@ -92,7 +92,7 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("bench", help="benchmarks (print tables)")
-    p.add_argument("which", choices=["accuracy", "pedestrians", "speed", "link"])
+    p.add_argument("which", choices=["accuracy", "field", "pedestrians", "speed", "link"])
     p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
     p.add_argument("--log-level", metavar="LEVEL")
 

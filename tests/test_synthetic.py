@@ -8,6 +8,7 @@ import math
 import cv2
 import numpy as np
 import pytest
+from stereo_truth import away_from_depth_edges, truth_disparity, warp_right_onto_left
 
 from camera.frames import Mount
 from camera.mount_geometry import camera_points_to_ground
@@ -57,15 +58,11 @@ def test_right_view_warps_onto_left_through_true_depth(oakd_calib):
                   noise_sigma=0.0)
     f = render(scene, oakd_calib)
     d = f.truth.depth_m
-    disp = np.where(d > 0, oakd_calib.fx * oakd_calib.baseline_m / np.maximum(d, 1e-6), 0).astype(np.float32)
-    h, w = d.shape
-    my = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
+    disp = truth_disparity(d, oakd_calib)
     errors = []
     for off in (0.0, 1.0):
-        mx = (np.arange(w)[None, :] - disp - off).astype(np.float32)
-        warped = cv2.remap(f.right.astype(np.float32), mx, my, cv2.INTER_LINEAR)
-        jump = np.abs(cv2.Sobel(disp, cv2.CV_32F, 1, 0)) + np.abs(cv2.Sobel(disp, cv2.CV_32F, 0, 1))
-        valid = (d > 0) & (d < 15) & (mx > 2) & (cv2.dilate(jump, np.ones((7, 7), np.uint8)) < 2.0)
+        warped, mx = warp_right_onto_left(f.right, disp, off)
+        valid = (d > 0) & (d < 15) & (mx > 2) & away_from_depth_edges(disp, 2.0)
         errors.append(float(np.abs(warped - f.left)[valid].mean()))
     assert errors[0] < 2.5
     assert errors[1] > 2 * errors[0]

@@ -1,0 +1,291 @@
+"""The perception on field scenes it was not tuned on: ``mowerd bench field [--quick]``.
+
+Renders the ``camera.field_scenes`` families (random cameras, lawns, light and backdrops; see
+there) for the tuning seeds and the held-out seeds of ``bench.splits`` into recordings with
+``truth.json``, runs the perception over each the way ``mowerd replay --json`` does (the
+recording validated, read back from its PNGs, one ``Perception`` per recording, the JSON objects
+it prints) and prints, the two splits side by side:
+
+1. the paper's box on the ladder (2.6-10.6 m) and with the faulty rig (2-9.5 m): per distance band
+   (the paper's Table I distances) the distance error, median and max, the worst as a multiple of
+   the paper's error there, width and height errors and the boxes missed;
+2. per family: frames, obstacles in the truth, found, missed, false obstacles and per frame, on
+   empty lawns, terrain and gardens;
+3. the verdict on the held-out seeds: every band within the paper's error, sizes within 6 cm,
+   nothing missed, no false obstacles.
+
+A detected obstacle matches a truth obstacle when their bearings differ by at most 6 degrees
+(one-to-one, closest first, as the judge matches); every other detection is a false obstacle.
+Recordings are kept under ``var/bench-field/<generator digest>/`` so a rerun after a perception
+change only runs the perception; ``--quick`` renders a few frames into a temporary folder.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import io
+import json
+import logging
+import shutil
+import statistics
+import tempfile
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from bench import quick_flag, script
+from bench.splits import FIELD_FRAMES, QUICK_FRAMES, QUICK_SPLITS, SPLITS, VERDICT_SPLIT
+from camera.replay import ReplaySource
+from camera.synthetic import TRUTH_FILE, write_recording
+from mowerd.config import Config
+from mowerd.replay_cmd import run_replay
+
+log = logging.getLogger(__name__)
+
+#: the paper's Table I: measured distances (m) and their distance error rates
+PAPER_GT = (1.342, 2.229, 3.728, 4.568, 5.108, 6.223, 7.018, 8.466, 9.643, 10.556)
+PAPER_ERR = (0.0171, 0.0188, 0.0215, 0.0291, 0.0372, 0.0374, 0.0390, 0.0396, 0.0410, 0.0461)
+#: a detection matches a truth obstacle within this bearing difference (as the judge matches)
+BEARING_TOLERANCE_DEG = 6.0
+#: the paper's size error bound
+SIZE_LIMIT_M = 0.06
+#: families with the paper's box (per-band tables) and families for the false-obstacle count
+BOX_FAMILIES = ("field_ladder", "field_faults")
+CACHE_ROOT = Path("var") / "bench-field"
+#: the modules whose code decides what the recordings hold (their digest names the cache folder)
+GENERATOR_MODULES = ("synthetic", "field_scenes", "sensor_model", "procedural", "textures", "shadows")
+
+Json = dict[str, Any]
+
+
+def band_of(distance_m: float) -> int:
+    """Index of the paper's distance nearest to ``distance_m``."""
+    return int(np.argmin(np.abs(np.asarray(PAPER_GT) - distance_m)))
+
+
+def match_frame(truth: Sequence[Json], detections: Sequence[Json]) -> tuple[list[tuple[Json, Json | None]], list[Json]]:
+    """(truth obstacle, its detection or None) pairs by bearing within ``BEARING_TOLERANCE_DEG``,
+    one-to-one, the closest bearings first; and the detections left over (false obstacles)."""
+    candidates = sorted(
+        (abs(float(t["bearing_deg"]) - float(d["bearing_deg"])), i, j)
+        for i, t in enumerate(truth)
+        for j, d in enumerate(detections)
+        if abs(float(t["bearing_deg"]) - float(d["bearing_deg"])) <= BEARING_TOLERANCE_DEG
+    )
+    got: dict[int, int] = {}
+    used: set[int] = set()
+    for _, i, j in candidates:
+        if i not in got and j not in used:
+            got[i] = j
+            used.add(j)
+    pairs = [(t, detections[got[i]] if i in got else None) for i, t in enumerate(truth)]
+    return pairs, [d for j, d in enumerate(detections) if j not in used]
+
+
+@dataclass
+class Band:
+    """Errors of the matched boxes in one distance band."""
+
+    dist_rel: list[float] = field(default_factory=list)
+    width_m: list[float] = field(default_factory=list)
+    height_m: list[float] = field(default_factory=list)
+    missed: int = 0
+
+
+@dataclass
+class Tally:
+    """What one split's recordings of one family gave."""
+
+    frames: int = 0
+    truths: int = 0
+    found: int = 0
+    false: int = 0
+    bands: dict[int, Band] = field(default_factory=dict)
+
+    def add(self, truth: Sequence[Json], detections: Sequence[Json]) -> None:
+        self.frames += 1
+        pairs, false = match_frame(truth, detections)
+        self.false += len(false)
+        for t, d in pairs:
+            self.truths += 1
+            band = self.bands.setdefault(band_of(float(t["distance_m"])), Band())
+            if d is None:
+                band.missed += 1
+                continue
+            self.found += 1
+            band.dist_rel.append(abs(float(d["distance_m"]) - float(t["distance_m"])) / float(t["distance_m"]))
+            band.width_m.append(abs(float(d["width_m"]) - float(t["width_m"])))
+            band.height_m.append(abs(float(d["height_m"]) - float(t["height_m"])))
+
+    @property
+    def worst_ratio(self) -> float | None:
+        """The largest distance error as a multiple of the paper's error in its band."""
+        ratios = [max(b.dist_rel) / PAPER_ERR[k] for k, b in self.bands.items() if b.dist_rel]
+        return max(ratios) if ratios else None
+
+    @property
+    def worst_size_m(self) -> float | None:
+        sizes = [max(b.width_m + b.height_m) for b in self.bands.values() if b.dist_rel]
+        return max(sizes) if sizes else None
+
+
+def generator_digest() -> str:
+    """A digest of the generator's code and the libraries that render (names the recordings' cache)."""
+    h = hashlib.sha256()
+    root = Path(__file__).resolve().parent.parent / "camera"
+    for name in GENERATOR_MODULES:
+        h.update((root / f"{name}.py").read_bytes())
+    h.update(f"{np.__version__} {cv2.__version__}".encode())
+    return h.hexdigest()[:12]
+
+
+def recording(root: Path, family: str, seed: int, frames: int) -> Path:
+    """The recording of ``family`` for ``seed`` under ``root``, rendered when it is not there yet."""
+    out = root / f"{family}-seed{seed}-{frames}f"
+    if (out / TRUTH_FILE).is_file():
+        return out
+    partial = root / f"{out.name}.partial"
+    shutil.rmtree(partial, ignore_errors=True)
+    write_recording(str(partial), family, frames, seed)
+    partial.rename(out)
+    return out
+
+
+def perceive(rec: Path, config: Config) -> list[Json]:
+    """The perception over a recording, as ``mowerd replay --json`` runs it: its JSON objects."""
+    from perception.pipeline import Perception
+
+    source = ReplaySource(str(rec))
+    source.validate(full=True)
+    perception = Perception(config, source.calibration)
+    out = io.StringIO()
+    try:
+        with source:
+            run_replay(source, perception.process, out, as_json=True)
+    finally:
+        perception.close()
+    return [json.loads(line) for line in out.getvalue().splitlines()]
+
+
+def evaluate(root: Path, splits: dict[str, tuple[int, ...]], frames: dict[str, int], config: Config
+             ) -> dict[str, dict[str, Tally]]:
+    """split -> family -> tally."""
+    out: dict[str, dict[str, Tally]] = {}
+    for split, seeds in splits.items():
+        per_family = out.setdefault(split, {})
+        for family, n in frames.items():
+            tally = per_family.setdefault(family, Tally())
+            for seed in seeds:
+                rec = recording(root, family, seed, n)
+                truth = json.loads((rec / TRUTH_FILE).read_text(encoding="utf-8"))
+                results = perceive(rec, config)
+                for t, r in zip(truth, results, strict=True):
+                    tally.add(t, r["obstacles"])
+            log.info("%s %s: %d frames", split, family, tally.frames)
+    return out
+
+
+def _med_max(values: list[float], scale: float, digits: int) -> str:
+    if not values:
+        return "-"
+    return f"{statistics.median(values) * scale:.{digits}f}/{max(values) * scale:.{digits}f}"
+
+
+def _band_cells(band: Band | None, k: int) -> str:
+    if band is None:
+        return " " * 51
+    n = len(band.dist_rel) + band.missed
+    ratio = f"{max(band.dist_rel) / PAPER_ERR[k]:.2f}" if band.dist_rel else "-"
+    return (f"{n:>3} {_med_max(band.dist_rel, 100.0, 2):>11} {ratio:>7} {_med_max(band.width_m, 100.0, 1):>11} "
+            f"{_med_max(band.height_m, 100.0, 1):>11} {band.missed:>4}")
+
+
+def print_band_table(title: str, family: str, results: dict[str, dict[str, Tally]]) -> None:
+    splits = [s for s in results if family in results[s]]
+    print(f"\n{title}")
+    head = f"{'n':>3} {'dist err %':>11} {'x paper':>7} {'width cm':>11} {'height cm':>11} {'miss':>4}"
+    print(f"{'band m':>7} {'paper %':>7} | " + " | ".join(f"{s + ' (median/max)':^51}" for s in splits))
+    print(f"{'':>7} {'':>7} | " + " | ".join(head for _ in splits))
+    bands = sorted({k for s in splits for k in results[s][family].bands})
+    for k in bands:
+        cells = [_band_cells(results[s][family].bands.get(k), k) for s in splits]
+        print(f"{PAPER_GT[k]:>7.3f} {PAPER_ERR[k] * 100:>7.2f} | " + " | ".join(cells))
+
+
+def print_family_table(results: dict[str, dict[str, Tally]]) -> None:
+    print("\nPer family: obstacles in the truth found (bearing within 6 deg) and false obstacles")
+    print(f"{'family':>14} {'split':>9} | {'frames':>6} {'truth':>5} {'found':>5} {'missed':>6} | "
+          f"{'false':>5} {'per frame':>9} | {'worst dist x paper':>18} {'worst size cm':>13}")
+    families = list(dict.fromkeys(f for s in results.values() for f in s))
+    for family in families:
+        for split, per_family in results.items():
+            t = per_family.get(family)
+            if t is None:
+                continue
+            ratio = "-" if t.worst_ratio is None else f"{t.worst_ratio:.2f}"
+            size = "-" if t.worst_size_m is None else f"{t.worst_size_m * 100:.1f}"
+            print(f"{family:>14} {split:>9} | {t.frames:>6} {t.truths:>5} {t.found:>5} {t.truths - t.found:>6} | "
+                  f"{t.false:>5} {t.false / max(1, t.frames):>9.2f} | {ratio:>18} {size:>13}")
+
+
+def verdict(per_family: dict[str, Tally]) -> list[tuple[str, bool, str]]:
+    """(criterion, passed, the measured value) on one split."""
+    checks = []
+    for family in BOX_FAMILIES:
+        t = per_family.get(family)
+        if t is None:
+            continue
+        ratio = t.worst_ratio
+        checks.append((f"{family}: worst distance error <= the paper's in its band",
+                       ratio is not None and ratio <= 1.0, "-" if ratio is None else f"{ratio:.2f} x"))
+    sizes = [t.worst_size_m for t in per_family.values() if t.worst_size_m is not None]
+    worst = max(sizes) if sizes else None
+    checks.append((f"sizes within {SIZE_LIMIT_M * 100:.0f} cm", worst is not None and worst <= SIZE_LIMIT_M,
+                   "-" if worst is None else f"{worst * 100:.1f} cm"))
+    missed = sum(t.truths - t.found for t in per_family.values())
+    checks.append(("no obstacle missed", missed == 0, f"{missed} missed"))
+    false = sum(t.false for t in per_family.values())
+    frames = sum(t.frames for t in per_family.values())
+    checks.append(("no false obstacle", false == 0, f"{false} in {frames} frames"))
+    return checks
+
+
+def run(quick: bool = False, config: Config | None = None, cache: Path | None = None) -> int:
+    config = config or Config()
+    t0 = time.perf_counter()
+    splits = QUICK_SPLITS if quick else SPLITS
+    frames = QUICK_FRAMES if quick else FIELD_FRAMES
+    with tempfile.TemporaryDirectory(prefix="mowerd-bench-field-") as tmp:
+        root = Path(tmp) if quick else (cache or CACHE_ROOT) / generator_digest()
+        root.mkdir(parents=True, exist_ok=True)
+        results = evaluate(root, splits, frames, config)
+    print("Field scenes (camera.field_scenes), seeds: " + "; ".join(
+        f"{name} {seeds[0]}-{seeds[-1]}" for name, seeds in splits.items()))
+    if "field_ladder" in frames:
+        print_band_table("The paper's box 58.9 x 55.8 cm on the ladder (2.6-10.6 m), random cameras and lawns",
+                         "field_ladder", results)
+    if "field_faults" in frames:
+        print_band_table("The paper's box at 2-9.5 m, rig with right gain +12 %, vignetting, soft lens, noise 4",
+                         "field_faults", results)
+    print_family_table(results)
+    checks = verdict(results[VERDICT_SPLIT])
+    print(f"\nVerdict on the {VERDICT_SPLIT} seeds (never tuned on):")
+    for name, ok, value in checks:
+        print(f"  {'PASS' if ok else 'FAIL'}  {name}: {value}")
+    print(f"{VERDICT_SPLIT}: {'PASS' if all(ok for _, ok, _ in checks) else 'FAIL'}")
+    print(f"\n({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
+def main(args: argparse.Namespace | None = None) -> int:
+    return run(quick=quick_flag(args))
+
+
+if __name__ == "__main__":
+    raise SystemExit(script(__doc__, main))
