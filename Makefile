@@ -35,6 +35,7 @@ test: venv generate lint
 
 bench: venv
 	$(BIN)/mowerd bench accuracy
+	$(BIN)/mowerd bench field
 	$(BIN)/mowerd bench speed
 	$(BIN)/mowerd bench pedestrians
 	$(BIN)/mowerd bench link

@@ -11,13 +11,16 @@ it prints) and prints, the two splits side by side:
    the paper's error there, width and height errors and the boxes missed;
 2. per family: frames, obstacles in the truth, found, missed, false obstacles and per frame, on
    empty lawns, terrain and gardens;
-3. the verdict on the held-out seeds: every band within the paper's error, sizes within 6 cm,
+3. false obstacles per frame and misses by the noise sigma of the recording's camera;
+4. the verdict on the held-out seeds: every band within the paper's error, sizes within 6 cm,
    nothing missed, no false obstacles.
 
 A detected obstacle matches a truth obstacle when their bearings differ by at most 6 degrees
 (one-to-one, closest first, as the judge matches); every other detection is a false obstacle.
 Recordings are kept under ``var/bench-field/<generator digest>/`` so a rerun after a perception
 change only runs the perception; ``--quick`` renders a few frames into a temporary folder.
+``--foreign DIR`` adds a column for every recording with a ``truth.json`` in DIR (such as the
+foreign renders), matched and counted the same way but never part of the verdict.
 """
 
 from __future__ import annotations
@@ -42,8 +45,9 @@ import numpy as np
 from bench import quick_flag, script
 from bench.splits import FIELD_FRAMES, QUICK_FRAMES, QUICK_SPLITS, SPLITS, VERDICT_SPLIT
 from camera.replay import ReplaySource
-from camera.synthetic import TRUTH_FILE, write_recording
+from camera.synthetic import TRUTH_FILE, get_scenario, write_recording
 from mowerd.config import Config
+from mowerd.errors import ConfigError
 from mowerd.replay_cmd import run_replay
 
 log = logging.getLogger(__name__)
@@ -57,6 +61,11 @@ BEARING_TOLERANCE_DEG = 6.0
 SIZE_LIMIT_M = 0.06
 #: families with the paper's box (per-band tables) and families for the false-obstacle count
 BOX_FAMILIES = ("field_ladder", "field_faults")
+PAPER_BOX_M = (0.589, 0.558)
+#: the cameras' noise sigma bands (grey levels) of the breakdown by noise
+NOISE_BANDS_DN = ((0.5, 2.0), (2.0, 4.0), (4.0, 6.0))
+#: the column of ``--foreign DIR``'s recordings (reported, never in the verdict)
+FOREIGN_SPLIT = "foreign"
 CACHE_ROOT = Path("var") / "bench-field"
 #: the modules whose code decides what the recordings hold (their digest names the cache folder)
 GENERATOR_MODULES = ("synthetic", "field_scenes", "sensor_model", "procedural", "textures", "shadows")
@@ -173,22 +182,60 @@ def perceive(rec: Path, config: Config) -> list[Json]:
     return [json.loads(line) for line in out.getvalue().splitlines()]
 
 
+def noise_band(sigma_dn: float) -> str:
+    """The label of the ``NOISE_BANDS_DN`` interval that holds ``sigma_dn``."""
+    for lo, hi in NOISE_BANDS_DN:
+        if sigma_dn < hi:
+            return f"{lo:g}-{hi:g}"
+    lo, hi = NOISE_BANDS_DN[-1]
+    return f"{lo:g}-{hi:g}"
+
+
+def recording_noise_dn(family: str, seed: int) -> float:
+    """The noise sigma of a field recording's camera (drawn from its seed)."""
+    faults = get_scenario(family).scene_at(0, 10.0, seed).faults
+    return 0.0 if faults is None else faults.noise_sigma_dn
+
+
 def evaluate(root: Path, splits: dict[str, tuple[int, ...]], frames: dict[str, int], config: Config
-             ) -> dict[str, dict[str, Tally]]:
-    """split -> family -> tally."""
+             ) -> tuple[dict[str, dict[str, Tally]], dict[str, dict[str, Tally]]]:
+    """split -> family -> tally, and split -> the cameras' noise band -> tally (all families)."""
     out: dict[str, dict[str, Tally]] = {}
+    by_noise: dict[str, dict[str, Tally]] = {}
     for split, seeds in splits.items():
         per_family = out.setdefault(split, {})
+        per_noise = by_noise.setdefault(split, {})
         for family, n in frames.items():
             tally = per_family.setdefault(family, Tally())
             for seed in seeds:
                 rec = recording(root, family, seed, n)
                 truth = json.loads((rec / TRUTH_FILE).read_text(encoding="utf-8"))
                 results = perceive(rec, config)
+                noise = per_noise.setdefault(noise_band(recording_noise_dn(family, seed)), Tally())
                 for t, r in zip(truth, results, strict=True):
                     tally.add(t, r["obstacles"])
+                    noise.add(t, r["obstacles"])
             log.info("%s %s: %d frames", split, family, tally.frames)
-    return out
+    return out, by_noise
+
+
+def print_noise_table(by_noise: dict[str, dict[str, Tally]]) -> None:
+    print("\nBy the camera's noise sigma (grey levels at mid grey), all families")
+    splits = list(by_noise)
+    print(f"{'sigma':>7} | " + " | ".join(f"{s:^38}" for s in splits))
+    print(f"{'':>7} | " + " | ".join(f"{'frames':>6} {'missed':>6} {'false/frame':>11} {'worst x paper':>13}"
+                                       for _ in splits))
+    for lo, hi in NOISE_BANDS_DN:
+        label = f"{lo:g}-{hi:g}"
+        cells = []
+        for s in splits:
+            t = by_noise[s].get(label)
+            if t is None:
+                cells.append(" " * 39)
+                continue
+            ratio = "-" if t.worst_ratio is None else f"{t.worst_ratio:.2f}"
+            cells.append(f"{t.frames:>6} {t.truths - t.found:>6} {t.false / max(1, t.frames):>11.2f} {ratio:>13}")
+        print(f"{label:>7} | " + " | ".join(cells))
 
 
 def _med_max(values: list[float], scale: float, digits: int) -> str:
@@ -206,16 +253,39 @@ def _band_cells(band: Band | None, k: int) -> str:
             f"{_med_max(band.height_m, 100.0, 1):>11} {band.missed:>4}")
 
 
-def print_band_table(title: str, family: str, results: dict[str, dict[str, Tally]]) -> None:
-    splits = [s for s in results if family in results[s]]
+def print_band_table(title: str, columns: list[tuple[str, Tally]]) -> None:
+    """Per distance band, one column block per (label, tally)."""
     print(f"\n{title}")
     head = f"{'n':>3} {'dist err %':>11} {'x paper':>7} {'width cm':>11} {'height cm':>11} {'miss':>4}"
-    print(f"{'band m':>7} {'paper %':>7} | " + " | ".join(f"{s + ' (median/max)':^51}" for s in splits))
-    print(f"{'':>7} {'':>7} | " + " | ".join(head for _ in splits))
-    bands = sorted({k for s in splits for k in results[s][family].bands})
+    print(f"{'band m':>7} {'paper %':>7} | " + " | ".join(f"{label + ' (median/max)':^51}" for label, _ in columns))
+    print(f"{'':>7} {'':>7} | " + " | ".join(head for _ in columns))
+    bands = sorted({k for _, t in columns for k in t.bands})
     for k in bands:
-        cells = [_band_cells(results[s][family].bands.get(k), k) for s in splits]
+        cells = [_band_cells(t.bands.get(k), k) for _, t in columns]
         print(f"{PAPER_GT[k]:>7.3f} {PAPER_ERR[k] * 100:>7.2f} | " + " | ".join(cells))
+
+
+def is_paper_box(truth: Sequence[Sequence[Json]]) -> bool:
+    """Every obstacle of the recording's truth is the paper's box (and there is one)."""
+    obstacles = [o for frame in truth for o in frame]
+    return bool(obstacles) and all(
+        abs(o["width_m"] - PAPER_BOX_M[0]) < 1e-3 and abs(o["height_m"] - PAPER_BOX_M[1]) < 1e-3 for o in obstacles
+    )
+
+
+def evaluate_folder(folder: Path, config: Config) -> tuple[dict[str, Tally], list[str]]:
+    """Every recording with a truth.json in ``folder`` (e.g. the foreign renders): name -> tally, and the
+    names of those that show the paper's box."""
+    tallies: dict[str, Tally] = {}
+    boxes = []
+    for rec in sorted(p for p in folder.iterdir() if (p / TRUTH_FILE).is_file()):
+        truth = json.loads((rec / TRUTH_FILE).read_text(encoding="utf-8"))
+        tally = tallies.setdefault(rec.name, Tally())
+        for t, r in zip(truth, perceive(rec, config), strict=True):
+            tally.add(t, r["obstacles"])
+        if is_paper_box(truth):
+            boxes.append(rec.name)
+    return tallies, boxes
 
 
 def print_family_table(results: dict[str, dict[str, Tally]]) -> None:
@@ -256,24 +326,35 @@ def verdict(per_family: dict[str, Tally]) -> list[tuple[str, bool, str]]:
     return checks
 
 
-def run(quick: bool = False, config: Config | None = None, cache: Path | None = None) -> int:
+def run(quick: bool = False, config: Config | None = None, cache: Path | None = None,
+        foreign: Path | None = None) -> int:
     config = config or Config()
     t0 = time.perf_counter()
+    if foreign is not None and not foreign.is_dir():
+        raise ConfigError(f"--foreign {foreign}: not a folder")
     splits = QUICK_SPLITS if quick else SPLITS
     frames = QUICK_FRAMES if quick else FIELD_FRAMES
     with tempfile.TemporaryDirectory(prefix="mowerd-bench-field-") as tmp:
         root = Path(tmp) if quick else (cache or CACHE_ROOT) / generator_digest()
         root.mkdir(parents=True, exist_ok=True)
-        results = evaluate(root, splits, frames, config)
+        results, by_noise = evaluate(root, splits, frames, config)
+    foreign_boxes: list[str] = []
+    if foreign is not None:
+        results[FOREIGN_SPLIT], foreign_boxes = evaluate_folder(foreign, config)
     print("Field scenes (camera.field_scenes), seeds: " + "; ".join(
-        f"{name} {seeds[0]}-{seeds[-1]}" for name, seeds in splits.items()))
-    if "field_ladder" in frames:
-        print_band_table("The paper's box 58.9 x 55.8 cm on the ladder (2.6-10.6 m), random cameras and lawns",
-                         "field_ladder", results)
-    if "field_faults" in frames:
-        print_band_table("The paper's box at 2-9.5 m, rig with right gain +12 %, vignetting, soft lens, noise 4",
-                         "field_faults", results)
+        f"{name} {seeds[0]}-{seeds[-1]}" for name, seeds in splits.items())
+        + (f"; {FOREIGN_SPLIT}: {foreign}" if foreign is not None else ""))
+    for family, title in (
+        ("field_ladder", "The paper's box 58.9 x 55.8 cm on the ladder (2.6-10.6 m), random cameras and lawns"),
+        ("field_faults", "The paper's box at 2-9.5 m, rig with right gain +12 %, vignetting, soft lens, noise 4"),
+    ):
+        if family in frames:
+            columns = [(split, results[split][family]) for split in splits]
+            if family == "field_ladder":
+                columns += [(f"{FOREIGN_SPLIT} {name}", results[FOREIGN_SPLIT][name]) for name in foreign_boxes]
+            print_band_table(title, columns)
     print_family_table(results)
+    print_noise_table(by_noise)
     checks = verdict(results[VERDICT_SPLIT])
     print(f"\nVerdict on the {VERDICT_SPLIT} seeds (never tuned on):")
     for name, ok, value in checks:
@@ -284,7 +365,8 @@ def run(quick: bool = False, config: Config | None = None, cache: Path | None = 
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    return run(quick=quick_flag(args))
+    foreign = getattr(args, "foreign", None)
+    return run(quick=quick_flag(args), foreign=Path(foreign) if foreign else None)
 
 
 if __name__ == "__main__":

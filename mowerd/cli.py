@@ -94,6 +94,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("bench", help="benchmarks (print tables)")
     p.add_argument("which", choices=["accuracy", "field", "pedestrians", "speed", "link"])
     p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
+    p.add_argument("--foreign", metavar="DIR",
+                   help="field: also report the recordings with a truth.json in DIR (not in the verdict)")
     p.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")

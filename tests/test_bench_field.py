@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import pytest
 
-from bench.field import PAPER_ERR, PAPER_GT, Tally, band_of, match_frame, verdict
+from bench.field import (
+    PAPER_ERR,
+    PAPER_GT,
+    Tally,
+    band_of,
+    match_frame,
+    noise_band,
+    recording_noise_dn,
+    verdict,
+)
 from bench.splits import HELD_OUT_SEEDS, SPLITS, TUNING_SEEDS, split_of
 
 
@@ -43,3 +52,17 @@ def test_the_splits_do_not_overlap():
     assert not set(TUNING_SEEDS) & set(HELD_OUT_SEEDS)
     assert list(SPLITS) == ["tuning", "held-out"]
     assert split_of(3) == "tuning" and split_of(107) == "held-out" and split_of(50) is None
+
+
+def test_noise_bands_cover_the_drawn_range():
+    assert [noise_band(s) for s in (0.5, 1.99, 2.0, 5.9, 6.0)] == ["0.5-2", "0.5-2", "2-4", "4-6", "4-6"]
+    assert recording_noise_dn("field_faults", 3) == pytest.approx(4.0)  # the faulty rig's fixed sigma
+    assert 0.5 <= recording_noise_dn("field_ladder", 3) <= 6.0
+
+
+def test_a_missing_foreign_folder_is_one_line_and_status_2(tmp_path, capsys):
+    from mowerd.cli import main
+
+    assert main(["bench", "field", "--foreign", str(tmp_path / "nope"), "--log-level", "ERROR"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [f"mowerd bench: error: --foreign {tmp_path / 'nope'}: not a folder"]
