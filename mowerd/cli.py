@@ -97,6 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="fewer scenes, for a smoke run")
     p.add_argument("--shared", metavar="DIR",
                    help="real, foreign: also the project's shared development material in DIR (e.g. ../shared/data)")
+    p.add_argument("--foreign", metavar="DIR",
+                   help="field: also report the recordings with a truth.json in DIR (not in the verdict)")
     p.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")
