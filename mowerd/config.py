@@ -192,6 +192,11 @@ class GroundConfig:
     min_inlier_fraction: float = 0.3
     #: random seed of the RANSAC draws (a fixed seed makes replays reproducible)
     seed: int = 0
+    #: "unknown beyond R": a frame resolves a height of min_height_m out to the range where this many sd of
+    #: the ground's own height scatter (from its disparity scatter in this frame, perception/ground.py) reach
+    #: it; beyond, an obstacle must rise above the band by this many sd of its own height error, and
+    #: OBSTACLE_DISTANCE says clear only up to that range (max_distance); 3 is a 0.1 % false-alarm rate
+    resolve_sigmas: float = 3.0
 
     def __post_init__(self) -> None:
         _require(0 <= self.min_height_m < self.max_height_m,

@@ -36,6 +36,18 @@ class GroundFit:
     #: fraction of the ground candidates within tolerance of the plane
     inlier_fraction: float
     candidates: int
+    #: the ground's disparity scatter about the plane (robust sd of its inliers, pixels; 0 = unmeasured):
+    #: the frame's own measure of how well stereo resolves height (matching noise and the lawn's roughness)
+    disparity_sd_px: float = 0.0
+
+
+def disparity_scatter(points: np.ndarray, plane: GroundPlane, fb: float) -> float:
+    """Robust sd (1.4826 MAD, pixels) of the disparities of camera-frame ``points`` about ``plane``'s."""
+    if len(points) < 3:
+        return 0.0
+    z = points[:, 2]
+    predicted = -(fb / plane.offset_m) * ((points / z[:, None]) @ plane.normal)
+    return float(1.4826 * np.median(np.abs(fb / z - predicted)))
 
 
 def plane_in_disparity(points: np.ndarray, fb: float) -> GroundPlane | None:
@@ -136,8 +148,32 @@ class GroundEstimator:
         refined = plane_in_disparity(inliers, self.calib.fx * self.calib.baseline_m) or best
         if not self._within_bounds(refined):
             refined = best
-        frac = float((np.abs(refined.height(cand)) < tol).mean())
+        near = np.abs(refined.height(cand)) < tol
+        frac = float(near.mean())
+        fb = self.calib.fx * self.calib.baseline_m
         if frac < self.config.min_inlier_fraction:
             log.debug("ground fit rejected: %.0f %% inliers", 100 * frac)
-            return GroundFit(prior, False, frac, len(cand))
-        return GroundFit(refined, True, frac, len(cand))
+            on_prior = cand[np.abs(prior.height(cand)) < tol]
+            return GroundFit(prior, False, frac, len(cand), disparity_scatter(on_prior, prior, fb))
+        return GroundFit(refined, True, frac, len(cand), disparity_scatter(cand[near], refined, fb))
+
+    def resolvable_range_m(self, fit: GroundFit) -> float:
+        """How far the frame's stereo still tells ``min_height_m`` from the ground at ``resolve_sigmas``.
+
+        A point on the ground at range Z seen from the camera's height h moves by ``dh = Z h sd / fB``
+        in height when its disparity is off by ``sd`` (its ray slopes down by h / Z, its depth moves by
+        ``Z^2 sd / fB``); ``sd`` is the ground's own scatter in this frame.  Beyond the range where
+        ``resolve_sigmas * dh`` reaches ``min_height_m`` a blob in the height band could be the ground
+        itself.  ``inf`` when unmeasured."""
+        sd, h = fit.disparity_sd_px, fit.plane.offset_m
+        if not sd > 0 or not h > 0:
+            return math.inf
+        fb = self.calib.fx * self.calib.baseline_m
+        return fb * self.config.min_height_m / (self.config.resolve_sigmas * h * sd)
+
+    def resolves(self, distance_m: float, height_m: float, fit: GroundFit) -> bool:
+        """Does an obstacle this tall at this range rise above the height band by ``resolve_sigmas`` sd
+        of the height error there (``resolvable_range_m``)?  Always within that range."""
+        sd, h = fit.disparity_sd_px, fit.plane.offset_m
+        error = distance_m * h * sd / (self.calib.fx * self.calib.baseline_m)
+        return height_m - self.config.min_height_m >= self.config.resolve_sigmas * error

@@ -48,6 +48,8 @@ class FrameContext:
     ground: GroundFit | None = None
     obstacles: list[Obstacle] = field(default_factory=list)
     confident: bool = True
+    #: how far this frame resolves an obstacle from the ground (ground.resolve_sigmas); clear means clear to here
+    range_m: float = float("inf")
     stop: bool = False
     stage_ms: dict[str, float] = field(default_factory=dict)
 
@@ -148,7 +150,13 @@ class Perception:
         assert ctx.depth is not None
         # the face refinement aligns the host pair; on-device depth has no right image here
         right = ctx.right_gray if ctx.frame.depth_m is None else None
-        ctx.obstacles = self.extractor.extract(ctx.depth, ctx.plane, ctx.left_gray, right)
+        found = self.extractor.extract(ctx.depth, ctx.plane, ctx.left_gray, right)
+        assert ctx.ground is not None
+        # "unknown beyond R": where stereo cannot tell the height band from the ground, a low blob is no
+        # evidence of an obstacle (a tall one still is)
+        ge = self.ground_estimator
+        ctx.range_m = min(ge.resolvable_range_m(ctx.ground), self.config.obstacles.max_distance_m)
+        ctx.obstacles = [o for o in found if ge.resolves(o.distance_m, o.height_m, ctx.ground)]
 
     # -- per frame ---------------------------------------------------------------------------
     def process(self, frame: StereoFrame) -> FrameResult:
@@ -168,4 +176,5 @@ class Perception:
             stage_ms=ctx.stage_ms,
             depth_m=ctx.depth.depth_m,
             confident=ctx.confident,
+            range_m=ctx.range_m,
         )

@@ -56,6 +56,9 @@ class FrameResult:
     depth_m: np.ndarray | None = None
     #: False when the perception is unsure (e.g. too little valid depth); the mower should stop
     confident: bool = True
+    #: the range out to which this frame resolves an obstacle from the ground: nothing seen means clear only
+    #: up to here (perception.ground.GroundEstimator.resolvable_range_m)
+    range_m: float = float("inf")
 
     @property
     def nearest_m(self) -> float | None:

@@ -94,14 +94,16 @@ def _cm(distance_m: float, link: LinkConfig) -> int:
 
 
 def obstacle_sectors_cm(result: FrameResult, calibration: Calibration, link: LinkConfig) -> list[int]:
-    """The 72 ``OBSTACLE_DISTANCE.distances`` values of a frame."""
-    clear = link.max_distance_cm + 1
+    """The 72 ``OBSTACLE_DISTANCE.distances`` values of a frame: clear (``max_distance + 1``) means clear up
+    to ``max_distance_cm``, the link's or the frame's resolvable range if nearer."""
+    limit = max_distance_cm(result, link)
+    clear = limit + 1
     known = sector_known(result.depth_m, calibration, link.sector_min_valid_fraction)
     if not result.confident:
         known[:] = False
     distances = [clear if k else UINT16_MAX for k in known]
     for ob in result.obstacles:
-        if ob.distance_m * 100.0 > link.max_distance_cm:
+        if ob.distance_m * 100.0 > limit:
             continue
         cm = _cm(ob.distance_m, link)
         lo, hi = obstacle_span_deg(ob)
@@ -109,6 +111,14 @@ def obstacle_sectors_cm(result: FrameResult, calibration: Calibration, link: Lin
             if distances[k] in (clear, UINT16_MAX) or cm < distances[k]:
                 distances[k] = cm
     return distances
+
+
+def max_distance_cm(result: FrameResult, link: LinkConfig) -> int:
+    """OBSTACLE_DISTANCE's max_distance: the link's, or nearer where the frame resolves obstacles only
+    to ``result.range_m`` (a sector without an obstacle is clear up to there, no farther)."""
+    if not math.isfinite(result.range_m):
+        return link.max_distance_cm
+    return int(max(link.min_distance_cm + 1, min(link.max_distance_cm, math.floor(result.range_m * 100.0))))
 
 
 def obstacle_distance(codec_mav: Any, result: FrameResult, calibration: Calibration, link: LinkConfig) -> Any:
@@ -121,7 +131,7 @@ def obstacle_distance(codec_mav: Any, result: FrameResult, calibration: Calibrat
         distances=obstacle_sectors_cm(result, calibration, link),
         increment=max(1, min(255, round(inc))),
         min_distance=link.min_distance_cm,
-        max_distance=link.max_distance_cm,
+        max_distance=max_distance_cm(result, link),
         increment_f=inc,
         angle_offset=offset,
         frame=m.MAV_FRAME_BODY_FRD,

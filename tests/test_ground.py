@@ -82,3 +82,21 @@ def test_ransac_ignores_clutter_above_the_ground() -> None:
     assert fit.plane.offset_m == pytest.approx(0.35, abs=0.005)
     naive = GroundPlane.from_points(pts.reshape(-1, 3).astype(np.float64))
     assert abs(naive.offset_m - 0.35) > 0.02  # the clutter does pull a plain fit
+
+
+def test_the_resolvable_range_follows_the_frames_own_disparity_scatter() -> None:
+    # a clean frame resolves the 5 cm band far out; the same lawn with noise sigma 6 scatters its ground's
+    # disparities more and resolves it less far; beyond that range only a tall obstacle still counts
+    calib = oakd_calibration(mount=MOUNT)
+    cfg = Config()
+    ranges = []
+    for noise in (1.0, 6.0):
+        frame = render(Scene(seed=21, noise_sigma=noise), calib)
+        dm = StereoDepth(cfg.depth, calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+        est = GroundEstimator(cfg.ground, calib)
+        fit = est.estimate(back_project(dm.depth_m, calib), dm.valid)
+        assert fit.disparity_sd_px > 0
+        ranges.append(est.resolvable_range_m(fit))
+        far = ranges[-1] * 1.2
+        assert est.resolves(far, 0.5, fit) and not est.resolves(far, cfg.ground.min_height_m + 0.001, fit)
+    assert ranges[1] < ranges[0]

@@ -102,6 +102,17 @@ def test_obstacle_fills_exactly_the_sectors_its_bearing_span_covers() -> None:
     assert sum(v == 300 for v in msg.distances) == 5  # [-10,-9] ... [-6,-5]
 
 
+def test_clear_sectors_are_clear_only_to_the_range_the_frame_resolves() -> None:
+    # a frame whose stereo resolves obstacles to 8.5 m says so: max_distance 850, clear = 851; an
+    # obstacle beyond that range (a tall one the perception still reports) is outside the message
+    codec = Codec(1, 196)
+    near, far = _obstacle(3.0, -10.0, -5.2, id=1), _obstacle(9.5, 10.0, 14.0, id=2)
+    result = FrameResult(frame=0, timestamp_ns=0, obstacles=[near, far], range_m=8.5)
+    (msg,) = _decode_std(codec.pack(encode.obstacle_distance(codec.mav, result, CALIB, LINK)))
+    assert msg.max_distance == 850
+    assert sorted(set(msg.distances)) == [300, 851]
+
+
 def test_nearest_obstacle_wins_where_spans_overlap_and_far_ones_are_clear() -> None:
     near, far = _obstacle(1.5, 0.0, 4.0, id=1), _obstacle(4.0, 2.0, 8.0, id=2)
     beyond = _obstacle(20.0, -20.0, -15.0, id=3)  # farther than max_distance: nothing to report
