@@ -8,8 +8,9 @@ prints, per pair, beside plain OpenCV SGBM with the same disparity range:
 * bad among given: of those, the share off by more than 3 px and 5 % (KITTI's D1 criterion);
 * bad + missing: the share of the ground truth's pixels either bad or without a disparity.
 
-The pairs are the Middlebury scenes bundled in ``tests/data/real_stereo`` (provenance there) and,
-with ``--shared DIR``, those of the shared development set (``DIR/real-stereo``) not bundled;
+The pairs are the Middlebury scenes bundled in ``tests/data/real_stereo`` (provenance there), the
+Middlebury 2014 "Motorcycle" pair that scikit-image ships (never looked at while tuning) and, with
+``--shared DIR``, those of the shared development set (``DIR/real-stereo``) not bundled;
 none of them was rendered here.  The pass/fail line asks, on every pair, for a density at least
 plain SGBM's and a bad-among-given share at most SGBM's.
 """
@@ -84,6 +85,17 @@ def bundled_pairs() -> list[RealPair]:
             for n, s in BUNDLED_SCALES.items()]
 
 
+def motorcycle_pair() -> RealPair:
+    """Middlebury 2014 "Motorcycle" at a quarter size, as scikit-image ships it (never tuned on here)."""
+    from skimage import data
+
+    left, right, disp = data.stereo_motorcycle()
+    gt = np.asarray(disp, dtype=np.float32).copy()
+    gt[~np.isfinite(gt) | (gt <= 0)] = np.nan
+    bgr = [cv2.cvtColor(np.ascontiguousarray(i), cv2.COLOR_RGB2BGR) for i in (left, right)]
+    return RealPair("motorcycle", bgr[0], bgr[1], gt)
+
+
 def shared_pairs(root: Path) -> list[RealPair]:
     base = root / "real-stereo"
     return [_pair(n, base / n / left, base / n / right, base / n / gt, s)
@@ -136,7 +148,7 @@ def mowerd_disparity(pair: RealPair, config: Config | None = None) -> np.ndarray
 
 def main(args: argparse.Namespace | None = None) -> int:
     shared = getattr(args, "shared", None)
-    sets = [("bundled (tests/data/real_stereo)", bundled_pairs())]
+    sets = [("bundled (tests/data/real_stereo)", bundled_pairs()), ("scikit-image (never tuned on)", [motorcycle_pair()])]
     if shared:
         sets.append((f"shared ({shared}/real-stereo)", shared_pairs(Path(shared))))
     print("Depth on real photographs with ground truth: mowerd (production defaults) vs plain OpenCV SGBM,")

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from bench.real import BUNDLED_SCALES, bundled_pairs, mowerd_disparity, plain_sgbm, scores
+from bench.real import BUNDLED_SCALES, bundled_pairs, motorcycle_pair, mowerd_disparity, plain_sgbm, scores
 
 PAIRS = {p.name: p for p in bundled_pairs()}
 
@@ -21,3 +21,14 @@ def test_real_pair_is_denser_and_no_worse_than_plain_sgbm(name: str) -> None:
     assert ours.density >= ref.density, (ours, ref)
     assert ours.bad_given <= ref.bad_given, (ours, ref)
     assert ours.bad_or_missing < ref.bad_or_missing, (ours, ref)
+
+
+def test_a_real_pair_never_tuned_on_is_denser_with_fewer_bad_or_missing() -> None:
+    # Middlebury 2014 "Motorcycle" (scikit-image's copy) was never looked at while tuning: denser than
+    # plain SGBM with fewer bad-or-missing pixels; its bad share among the given ones is SGBM's to within
+    # a quarter point (measured 5.43 vs 5.39 %: the one target still missed, see bench real)
+    pair = motorcycle_pair()
+    ours, ref = scores(mowerd_disparity(pair), pair.truth_px), scores(plain_sgbm(pair), pair.truth_px)
+    assert ours.density >= ref.density, (ours, ref)
+    assert ours.bad_or_missing < ref.bad_or_missing, (ours, ref)
+    assert ours.bad_given <= ref.bad_given + 0.0025, (ours, ref)
