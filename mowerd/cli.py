@@ -40,6 +40,12 @@ def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--log-level", metavar="LEVEL", help="DEBUG, INFO, WARNING or ERROR")
 
 
+def _add_annotate(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--annotate", metavar="OUTDIR",
+                   help="write one annotated PNG per frame (obstacles, depth, the 72 sectors) into OUTDIR")
+    p.add_argument("--video", metavar="FILE.mp4", help="write the annotated frames as a video")
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage block): ``mowerd run: error: ... (see mowerd run --help)``."""
 
@@ -57,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("recording", metavar="RECORDING", help="recording folder (calibration.json, left/, right/)")
     p.add_argument("--json", action="store_true", help="print one JSON object per frame on stdout")
     p.add_argument("--save-depth", metavar="DIR", help="write each frame's depth as 16-bit PNG millimetres")
+    _add_annotate(p)
     _add_common(p)
 
     p = sub.add_parser("run", help="the daemon: camera -> perception -> MAVLink to the motor controller")
@@ -66,6 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, metavar="N", help="pace replays at N frames per second")
     p.add_argument("--loop", action="store_true", help="replay the recording again and again")
     p.add_argument("--json", action="store_true", help="also print the per-frame JSON objects on stdout")
+    _add_annotate(p)
     _add_common(p)
 
     p = sub.add_parser("mock-controller", help="simulate the motor-controller firmware on a serial port")

@@ -23,6 +23,8 @@ Hooks for the service manager: the ``notifier`` (``mowerd.sdnotify.Notifier``
 or anything with ``ready/status/stopping/watchdog_tick``) is told READY once
 the source and the link are set up, WATCHDOG on perception progress, STATUS
 on every state change and STOPPING at shutdown; ``on_frame`` sees each result.
+``observers`` (``DaemonObserver``: the annotated pictures, the live page) see each frame with its
+result and each message handed to the link; an observer that fails is logged, never the daemon's fault.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ import signal
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
 from camera.frames import StereoFrame
@@ -88,6 +90,16 @@ class _NullNotifier:
         return False
 
 
+class DaemonObserver:
+    """Sees what the daemon does; both calls come from the daemon's threads and must return quickly."""
+
+    def frame_done(self, frame: StereoFrame, result: FrameResult | None) -> None:
+        """A frame was processed (``result`` None: it failed)."""
+
+    def message_sent(self, msg: Any) -> None:
+        """A MAVLink message was handed to the link (telemetry or the priority lane)."""
+
+
 class Daemon:
     """The perception daemon; ``run()`` returns the exit code."""
 
@@ -104,6 +116,7 @@ class Daemon:
         notifier: Any = None,
         stop_override: Callable[[FrameResult], bool] | None = None,
         on_frame: Callable[[FrameResult], None] | None = None,
+        observers: Sequence[DaemonObserver] = (),
     ) -> None:
         self.config = config
         self.source = source
@@ -114,6 +127,7 @@ class Daemon:
         #: test/bench hook: force a stop for a result (until the pedestrian stage decides by itself)
         self.stop_override = stop_override
         self.on_frame = on_frame
+        self.observers = list(observers)
         self._processor_factory = processor_factory or _default_processor
         self._processor: Processor | None = None
         self._processor_calibration: Any = None
@@ -216,10 +230,19 @@ class Daemon:
     def _send_priority(self, key: str, msg: Any, first: bool = False) -> None:
         if self.connection is not None:
             self.connection.send_priority(key, msg, first=first)
+        self._notify("message_sent", msg)
 
     def _send(self, msg: Any) -> None:
         if self.connection is not None:
             self.connection.send(msg)
+        self._notify("message_sent", msg)
+
+    def _notify(self, event: str, *args: Any) -> None:
+        for observer in self.observers:
+            try:
+                getattr(observer, event)(*args)
+            except Exception:  # an observer (a picture, a web page) never takes the daemon down
+                log.exception("observer %s failed on %s", type(observer).__name__, event)
 
     def _send_status(self, status: encode.PerceptionStatus | None = None) -> None:
         self._send_priority("status", encode.status_message(self.mav, status or self.status()))
@@ -383,6 +406,7 @@ class Daemon:
                 return
             result = self.process(frame)
             self.notifier.watchdog_tick()
+            self._notify("frame_done", frame, result)
             if result is not None:
                 if self.json_out is not None:
                     self.json_out.write(json.dumps(result.to_json()) + "\n")
@@ -484,8 +508,10 @@ def main(args: argparse.Namespace) -> int:
         notifier: Any = Notifier()
     except ImportError:
         notifier = None
+    observers = _observers(args, config)
     daemon = Daemon(
-        config, source_spec=spec, loop=bool(args.loop), json_out=json_stdout() if args.json else None, notifier=notifier
+        config, source_spec=spec, loop=bool(args.loop), json_out=json_stdout() if args.json else None, notifier=notifier,
+        observers=observers,
     )
 
     def _terminate(signum: int, _frame: Any) -> None:
@@ -494,4 +520,18 @@ def main(args: argparse.Namespace) -> int:
 
     signal.signal(signal.SIGTERM, _terminate)
     signal.signal(signal.SIGINT, _terminate)
-    return daemon.run()
+    try:
+        return daemon.run()
+    finally:
+        for observer in observers:
+            observer.close()
+
+
+def _observers(args: argparse.Namespace, config: Config) -> list[Any]:
+    """The field tools asked for on the command line (``--annotate``, ``--video``)."""
+    observers: list[Any] = []
+    if getattr(args, "annotate", None) or getattr(args, "video", None):
+        from mowerd.annotate import AnnotatingObserver
+
+        observers.append(AnnotatingObserver(config, args.annotate, args.video, args.fps or config.camera.fps))
+    return observers

@@ -12,10 +12,10 @@ in millimetres under the frame's file name, 0 where unknown.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
 import math
-import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -24,8 +24,11 @@ from typing import TextIO
 import cv2
 import numpy as np
 
+from camera.frames import Calibration
 from camera.replay import ReplaySource
 from camera.source import FrameSource
+from mowerd.annotate import DEFAULT_VIDEO_FPS, AnnotationWriter, Annotator, prepare_dir
+from mowerd.config import Config
 from mowerd.errors import RecordingError
 from perception.result import FrameResult
 
@@ -74,14 +77,7 @@ def format_result(result: FrameResult) -> str:
 
 
 def prepare_depth_dir(path: str) -> Path:
-    out = Path(path)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise RecordingError(f"{out}: cannot create the --save-depth folder ({exc.strerror or exc})") from exc
-    if not os.access(out, os.W_OK):
-        raise RecordingError(f"{out}: --save-depth folder is not writable")
-    return out
+    return prepare_dir(path, "--save-depth")
 
 
 def run_replay(
@@ -90,14 +86,17 @@ def run_replay(
     out: TextIO,
     as_json: bool = False,
     depth_dir: Path | None = None,
+    annotations: AnnotationWriter | None = None,
 ) -> list[FrameResult]:
     """Process every frame of ``source``; write one line per frame to ``out`` (flushed)."""
     results = []
     for frame in source:
         result = process(frame)
+        name = getattr(source, "last_name", None) or f"{frame.index:06d}.png"
         if depth_dir is not None and result.depth_m is not None:
-            name = getattr(source, "last_name", None) or f"{frame.index:06d}.png"
             save_depth_png(depth_dir / name, result.depth_m)
+        if annotations is not None:
+            annotations.write(frame, result, name)
         line = json.dumps(result.to_json()) if as_json else format_result(result)
         out.write(line + "\n")
         out.flush()
@@ -118,6 +117,15 @@ def summarize(results: list[FrameResult]) -> str:
     )
 
 
+def annotation_writer(args: argparse.Namespace, config: Config, calibration: Calibration,
+                      fps: float | None = None) -> AnnotationWriter | None:
+    """The ``--annotate DIR`` / ``--video FILE`` writer of a command's arguments (None without either)."""
+    out_dir, video = getattr(args, "annotate", None), getattr(args, "video", None)
+    if not out_dir and not video:
+        return None
+    return AnnotationWriter(Annotator(config, calibration), out_dir, video, fps or DEFAULT_VIDEO_FPS)
+
+
 def main(args: argparse.Namespace) -> int:
     from mowerd.config_loader import load_config, overrides_from_args
 
@@ -125,10 +133,12 @@ def main(args: argparse.Namespace) -> int:
     source = ReplaySource(args.recording)
     source.validate(full=True)
     depth_dir = prepare_depth_dir(args.save_depth) if args.save_depth else None
+    annotations = annotation_writer(args, config, source.calibration, source.fps)
     from perception.pipeline import Perception  # heavy (onnxruntime): only once the input is known good
 
     perception = Perception(config, source.calibration)
-    with source:
-        results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir)
+    with source, annotations or contextlib.nullcontext():
+        results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir,
+                             annotations=annotations)
     log.info("%s: %s", args.recording, summarize(results))
     return 0

@@ -301,14 +301,23 @@ def filled_hull(sub: np.ndarray) -> np.ndarray:
     the cost on a near face.
     """
     out = np.zeros(sub.shape, dtype=np.uint8)
-    rows = np.flatnonzero(sub.any(axis=1))
-    if rows.size:
-        ends = sub[rows]
-        first = np.argmax(ends, axis=1)
-        last = ends.shape[1] - 1 - np.argmax(ends[:, ::-1], axis=1)
-        pts = np.concatenate([np.stack([first, rows], axis=1), np.stack([last, rows], axis=1)]).astype(np.int32)
-        cv2.fillConvexPoly(out, cv2.convexHull(pts), 1)
+    hull = hull_polygon(sub)
+    if hull.size:
+        cv2.fillConvexPoly(out, hull, 1)
     return out
+
+
+def hull_polygon(sub: np.ndarray) -> np.ndarray:
+    """(K, 2) int32 (x, y) vertices of a boolean mask's convex hull (empty for an empty mask), from each
+    row's first and last pixel (only those can be vertices)."""
+    rows = np.flatnonzero(sub.any(axis=1))
+    if not rows.size:
+        return np.zeros((0, 2), dtype=np.int32)
+    ends = sub[rows]
+    first = np.argmax(ends, axis=1)
+    last = ends.shape[1] - 1 - np.argmax(ends[:, ::-1], axis=1)
+    pts = np.concatenate([np.stack([first, rows], axis=1), np.stack([last, rows], axis=1)]).astype(np.int32)
+    return cv2.convexHull(pts).reshape(-1, 2)
 
 
 def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio: float) -> list[np.ndarray]:
@@ -748,6 +757,7 @@ class ObstacleExtractor:
             width_m=width,
             height_m=height,
             bbox=box,
+            hull_px=hull_polygon(sub) + np.array(box[:2], dtype=np.int32),
             confidence=confidence,
             bearing_min_deg=b_lo,
             bearing_max_deg=b_hi,

@@ -28,6 +28,8 @@ class Obstacle:
     bearing_max_deg: float = 0.0
     #: lateral offset of the obstacle's centre (metres, positive right), forward distance of its centre
     lateral_m: float = 0.0
+    #: (K, 2) int32 (x, y) convex hull of the obstacle's pixels in the left rectified image (not serialized)
+    hull_px: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def to_json(self) -> dict[str, Any]:
         x, y, w, h = self.bbox
