@@ -47,6 +47,7 @@ and as ``mowerd make-recording DIR --scene NAME --frames N --seed S``.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import functools
 import json
 import logging
@@ -908,6 +909,8 @@ class SyntheticSource(FrameSource):
         pace: bool = False,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        mount: Mount | None = None,
+        declared_mount: Mount | None = None,
     ) -> None:
         if fps <= 0:
             raise ConfigError(f"synthetic source: fps must be positive, got {fps}")
@@ -918,7 +921,10 @@ class SyntheticSource(FrameSource):
         self.supersample = supersample
         self.loop = loop
         self.pace = pace
-        self.calibration = oakd_calibration(width, height, self.scenario.mount_at(seed))
+        #: the true mount the scenes are rendered with (None: the scenario's) and the one the calibration
+        #: declares (None: the true one); they differ to test a mis-calibrated mount
+        self.mount = mount
+        self.calibration = oakd_calibration(width, height, declared_mount or mount or self.scenario.mount_at(seed))
         self._i = 0
         self._n = 0
         self._clock = clock
@@ -973,6 +979,8 @@ class SyntheticSource(FrameSource):
             if due > now:
                 self._sleep(due - now)
         scene = self.scenario.scene_at(i, self.fps, self.seed)
+        if self.mount is not None:
+            scene = dataclasses.replace(scene, mount=self.mount)
         ts = int(round(self._n * 1e9 / self.fps))
         frame = render(scene, self.calibration, self.supersample, index=self._n, timestamp_ns=ts)
         self._i += 1
@@ -983,14 +991,17 @@ class SyntheticSource(FrameSource):
 # --------------------------------------------------------------------------- mowerd make-recording
 
 
-def write_recording(out_dir: str, scenario: str, frames: int, seed: int = 0, fps: float = 10.0) -> int:
-    """Render ``frames`` frames of ``scenario`` into a recording folder; returns the number written."""
+def write_recording(out_dir: str, scenario: str, frames: int, seed: int = 0, fps: float = 10.0,
+                    mount: Mount | None = None, declared_mount: Mount | None = None) -> int:
+    """Render ``frames`` frames of ``scenario`` into a recording folder; returns the number written.
+    ``mount`` renders with another true mount, ``declared_mount`` writes another into calibration.json."""
     from camera.recording import RecordingWriter
+    from mowerd.progress import progress
 
-    src = SyntheticSource(scenario, frames=frames, seed=seed, fps=fps)
+    src = SyntheticSource(scenario, frames=frames, seed=seed, fps=fps, mount=mount, declared_mount=declared_mount)
     truth: list[list[dict[str, float | bool]]] = []
     with RecordingWriter(out_dir, src.calibration) as writer:
-        for frame in src:
+        for frame in progress(src, total=frames, desc="make-recording"):
             writer.write(frame)
             truth.append([t.to_json() for t in frame.truth.obstacles] if frame.truth else [])
     write_truth(os.path.join(out_dir, TRUTH_FILE), truth)
@@ -1015,7 +1026,21 @@ def main(args: argparse.Namespace) -> int:
     if args.frames <= 0:
         raise ConfigError(f"make-recording: --frames must be positive, got {args.frames}")
     get_scenario(args.scene)
-    n = write_recording(args.out, args.scene, args.frames, args.seed)
+    mount = parse_mount(args.mount, "--mount") if getattr(args, "mount", None) else None
+    declared = parse_mount(args.declared_mount, "--declared-mount") if getattr(args, "declared_mount", None) else None
+    n = write_recording(args.out, args.scene, args.frames, args.seed, mount=mount, declared_mount=declared)
     log.info("wrote %d frames of scene '%s' to %s", n, args.scene, args.out)
     return 0
 
+
+
+def parse_mount(text: str, option: str) -> Mount:
+    """``HEIGHT_M,PITCH_DEG,ROLL_DEG`` (e.g. ``0.42,10,-1.5``) -> Mount; a ConfigError naming the option."""
+    parts = text.split(",")
+    try:
+        h, p, r = (float(x) for x in parts)
+    except ValueError:
+        raise ConfigError(f"{option}: expected HEIGHT_M,PITCH_DEG,ROLL_DEG (e.g. 0.35,8,0), got '{text}'") from None
+    if not (0.05 <= h <= 3.0 and -45.0 <= p <= 60.0 and -30.0 <= r <= 30.0):
+        raise ConfigError(f"{option}: height 0.05-3 m, pitch -45..60 deg, roll -30..30 deg, got '{text}'")
+    return Mount(h, p, r)

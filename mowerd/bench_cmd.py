@@ -16,6 +16,7 @@ BENCHMARKS: dict[str, str] = {
     "link": "bench.link",
     "real": "bench.real",
     "foreign": "bench.foreign",
+    "mount": "bench.mount",
 }
 
 

@@ -32,6 +32,7 @@ COMMANDS: dict[str, str] = {
     "bench": "mowerd.bench_cmd:main",
     "make-recording": "camera.synthetic:main",
     "demo": "mowerd.demo:main",
+    "calibrate-mount": "mowerd.calibrate_cmd:main",
 }
 
 
@@ -116,11 +117,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print the JSON objects instead of readable lines")
     _add_common(p)
 
+    p = sub.add_parser("calibrate-mount", help="the camera's height, pitch and roll from a recording of empty lawn")
+    p.add_argument("recording", metavar="RECORDING", help="recording folder of an empty lawn")
+    p.add_argument("--write-config", metavar="FILE", help="set [camera] mount_* in this TOML file (comments kept)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    _add_common(p)
+
     p = sub.add_parser("make-recording", help="write a synthetic recording (for demos and tests)")
     p.add_argument("out", metavar="DIR")
     p.add_argument("--scene", default="demo", help="scenario name (see camera.synthetic.SCENARIOS)")
     p.add_argument("--frames", type=int, default=20)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--mount", metavar="H,PITCH,ROLL", help="render with this true mount (m, deg, deg)")
+    p.add_argument("--declared-mount", metavar="H,PITCH,ROLL",
+                   help="write this mount into calibration.json (default: the true mount)")
     p.add_argument("--log-level", metavar="LEVEL")
     return parser
 

@@ -1,0 +1,34 @@
+"""Progress bars for the long commands (``replay``, ``record``, ``bench``, ``make-recording``, ``calibrate-mount``).
+
+A bar is drawn on stderr only when stderr is a terminal: piped or logged to a file, nothing is
+added (and stdout, which may carry a ``--json`` contract, is never touched).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterable, Iterator
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+def enabled() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (AttributeError, ValueError):
+        return False
+
+
+def progress(iterable: Iterable[T], total: int | None = None, desc: str = "", unit: str = "frame") -> Iterator[T]:
+    """``iterable`` with a tqdm bar on a terminal's stderr; the iterable itself otherwise."""
+    if not enabled():
+        yield from iterable
+        return
+    from tqdm import tqdm
+
+    bar: Any = tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False)
+    try:
+        yield from bar
+    finally:
+        bar.close()
