@@ -24,6 +24,7 @@ from bench import quick_flag, script
 from camera.frames import Mount, StereoFrame, TruthObstacle
 from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, render
 from mowerd.config import Config
+from mowerd.progress import progress
 from perception.pipeline import Perception
 from perception.result import Obstacle
 
@@ -84,7 +85,7 @@ def box_table(
 ) -> list[Row]:
     perception = Perception(config, oakd_calibration(size[0], size[1], mount=BENCH_MOUNT))
     rows = []
-    for i, dist in enumerate(distances):
+    for i, dist in enumerate(progress(distances, total=len(distances), desc=f"accuracy {size[0]}x{size[1]}", unit="distance")):
         row = Row(dist, [], [], [], 0)
         for j, lateral in enumerate(laterals):
             for k, tex in enumerate(textures):

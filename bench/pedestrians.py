@@ -38,6 +38,7 @@ import numpy as np
 from camera.frames import Mount, StereoFrame, TruthObstacle
 from camera.synthetic import Billboard, Box, Scene, SceneObject, Stone, oakd_calibration, render
 from mowerd.config import Config
+from mowerd.progress import progress
 from perception.fusion import overlap
 from perception.pedestrians import make_detector
 from perception.pedestrians.base import PersonBox, box_iou
@@ -251,7 +252,7 @@ def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], Non
     calib = cases[0].frames[0].calibration
     perception = Perception(cfg, calib)
     res = DetectorResult(name)
-    for case in cases:
+    for case in progress(cases, total=len(cases), desc=f"pedestrians {name}", unit="case"):
         perception.pedestrians.reset()
         first_visible: int | None = None
         stop_latency: float | None = None

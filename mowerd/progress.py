@@ -25,10 +25,31 @@ def progress(iterable: Iterable[T], total: int | None = None, desc: str = "", un
     if not enabled():
         yield from iterable
         return
+    shown = bar(total, desc, unit)
+    try:
+        for item in iterable:
+            yield item
+            shown.update(1)
+    finally:
+        shown.close()
+
+
+class _NoBar:
+    def update(self, n: int = 1) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def bar(total: int | None = None, desc: str = "", unit: str = "frame") -> Any:
+    """A bar advanced by hand (``update(n)``, ``close()``): tqdm on a terminal's stderr, else a no-op."""
+    if not enabled():
+        return _NoBar()
     from tqdm import tqdm
 
-    bar: Any = tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False)
-    try:
-        yield from bar
-    finally:
-        bar.close()
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False)
+
+
+#: a bar that shows nothing (a placeholder before a real one is made)
+NO_BAR = _NoBar()

@@ -30,12 +30,14 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 from types import FrameType
+from typing import Any
 
 from camera.frames import StereoFrame
 from camera.recording import RecordingWriter
 from camera.source import FrameSource, open_source
 from mowerd.config import Config
 from mowerd.errors import CameraError, CameraLostError, RecordingError
+from mowerd.progress import NO_BAR, bar
 
 log = logging.getLogger(__name__)
 
@@ -82,6 +84,7 @@ class Recorder:
         self.clock = clock
         self.writer: RecordingWriter | None = None
         self.count = 0
+        self._bar: Any = NO_BAR  # a terminal bar while run() records
         self._stop = threading.Event()
         self._first_ts: int | None = None
         self._first_t: float | None = None
@@ -121,6 +124,7 @@ class Recorder:
                 ) from exc
             raise
         self.count += 1
+        self._bar.update(1)
         if self.count % _LOG_EVERY_FRAMES == 0:
             log.info("%d frames recorded", self.count)
 
@@ -129,6 +133,7 @@ class Recorder:
         lost = False
         started = self.clock()
         last_problem = "no frame"
+        self._bar = bar(self.max_frames, "record")
         try:
             while not self._stop.is_set():
                 if (
@@ -165,6 +170,7 @@ class Recorder:
                     break
                 self._write(frame)
         finally:
+            self._bar.close()
             if self.writer is not None:
                 self.writer.close()
         return self.count

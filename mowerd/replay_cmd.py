@@ -17,7 +17,7 @@ import json
 import logging
 import math
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sized
 from pathlib import Path
 from typing import TextIO
 
@@ -30,6 +30,7 @@ from camera.source import FrameSource
 from mowerd.annotate import DEFAULT_VIDEO_FPS, AnnotationWriter, Annotator, prepare_dir
 from mowerd.config import Config
 from mowerd.errors import RecordingError
+from mowerd.progress import progress
 from perception.result import FrameResult
 
 log = logging.getLogger(__name__)
@@ -90,7 +91,8 @@ def run_replay(
 ) -> list[FrameResult]:
     """Process every frame of ``source``; write one line per frame to ``out`` (flushed)."""
     results = []
-    for frame in source:
+    total = len(source) if isinstance(source, Sized) else None
+    for frame in progress(source, total=total, desc="replay"):
         result = process(frame)
         name = getattr(source, "last_name", None) or f"{frame.index:06d}.png"
         if depth_dir is not None and result.depth_m is not None:
