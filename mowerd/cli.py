@@ -74,6 +74,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fps", type=float, metavar="N", help="pace replays at N frames per second")
     p.add_argument("--loop", action="store_true", help="replay the recording again and again")
     p.add_argument("--json", action="store_true", help="also print the per-frame JSON objects on stdout")
+    p.add_argument("--http", metavar="HOST:PORT",
+                   help="serve a read-only live page (localhost; another address needs [http] token_file)")
     _add_annotate(p)
     _add_common(p)
 

@@ -462,6 +462,30 @@ class ServiceConfig:
 
 
 @dataclass
+class HttpConfig:
+    """The live page for field set-up (``mowerd run --http HOST:PORT``): read-only, off by default."""
+
+    #: HOST:PORT to serve on; empty = no page.  127.0.0.1 / localhost / ::1 are served as they are;
+    #: any other address (a LAN, 0.0.0.0, even 127.0.0.2) needs ``token_file``
+    listen: str = ""
+    #: a file holding the access token (one line), asked for by any bind other than localhost: the
+    #: page is then opened as http://HOST:PORT/?token=TOKEN (it sets a cookie for the stream)
+    token_file: str = ""
+    #: the annotated stream is encoded at most this often (and only while a client watches): 5 fps at
+    #: 640x400 costs ~10 % of a core, which the perception does not notice
+    max_fps: float = 5.0
+    #: JPEG quality of the stream (OpenCV's 0-100); 80 keeps a 1680x400 picture near 150 KB
+    jpeg_quality: int = 80
+    #: the page lists this many of the last messages sent to the motor controller
+    messages_kept: int = 30
+
+    def __post_init__(self) -> None:
+        _require(self.max_fps > 0, f"max_fps: must be positive, got {self.max_fps}")
+        _require(1 <= self.jpeg_quality <= 100, f"jpeg_quality: must be 1..100, got {self.jpeg_quality}")
+        _require(self.messages_kept >= 1, f"messages_kept: must be at least 1, got {self.messages_kept}")
+
+
+@dataclass
 class Config:
     camera: CameraConfig = field(default_factory=CameraConfig)
     depth: DepthConfig = field(default_factory=DepthConfig)
@@ -471,3 +495,4 @@ class Config:
     stop: StopConfig = field(default_factory=StopConfig)
     link: LinkConfig = field(default_factory=LinkConfig)
     service: ServiceConfig = field(default_factory=ServiceConfig)
+    http: HttpConfig = field(default_factory=HttpConfig)

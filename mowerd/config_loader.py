@@ -48,6 +48,7 @@ CLI_OVERRIDES: dict[str, str] = {
     "serial": "link.serial",
     "baud": "link.baud",
     "log_level": "service.log_level",
+    "http": "http.listen",
 }
 
 _TRUE = {"1", "true", "yes", "on"}

@@ -513,6 +513,10 @@ def main(args: argparse.Namespace) -> int:
         config, source_spec=spec, loop=bool(args.loop), json_out=json_stdout() if args.json else None, notifier=notifier,
         observers=observers,
     )
+    for observer in observers:
+        if hasattr(observer, "start"):  # the live page: it shows the daemon's status
+            observer.view.status_source = daemon.status
+            observer.start()
 
     def _terminate(signum: int, _frame: Any) -> None:
         log.info("signal %d: stopping", signum)
@@ -528,10 +532,14 @@ def main(args: argparse.Namespace) -> int:
 
 
 def _observers(args: argparse.Namespace, config: Config) -> list[Any]:
-    """The field tools asked for on the command line (``--annotate``, ``--video``)."""
+    """The field tools asked for (``--annotate``, ``--video``, ``--http`` / ``[http] listen``)."""
     observers: list[Any] = []
     if getattr(args, "annotate", None) or getattr(args, "video", None):
         from mowerd.annotate import AnnotatingObserver
 
         observers.append(AnnotatingObserver(config, args.annotate, args.video, args.fps or config.camera.fps))
+    if config.http.listen:  # --http HOST:PORT or [http] listen
+        from mowerd.live import LiveServer
+
+        observers.append(LiveServer(config))
     return observers
