@@ -27,8 +27,8 @@ import numpy as np
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from perception.depth import refine_face_disparity
-from perception.geometry import GroundPlane
-from perception.ground import _TOL_PER_M, GroundEstimator
+from perception.geometry import GroundPlane, back_project_pixels
+from perception.ground import _TOL_PER_M, GroundEstimator, plane_in_disparity
 
 log = logging.getLogger(__name__)
 
@@ -115,9 +115,9 @@ class MountFitter:
 
         SGBM's disparity on a surface as slanted as the ground is biased low by 0.1-0.3 px (the window
         assumes a fronto-parallel patch), which tilts a plane fitted to its points by ~0.3 degrees.  A
-        plane in space is a plane in disparity, ``d = w . (fx (u - cx) / fx, .., 1)`` with
-        ``w = -(fx B / h) n``, so the face refinement (``perception.depth.refine_face_disparity``,
-        a free disparity plane warping the right image onto the left) fits it without that bias.
+        plane in space is a plane in disparity (``perception.ground.plane_in_disparity``), so the face
+        refinement (``perception.depth.refine_face_disparity``, a free disparity plane warping the right
+        image onto the left) fits it without that bias.
         """
         c = self.calibration
         _, _, h = plane.ground_coordinates(points)
@@ -136,15 +136,15 @@ class MountFitter:
                                     depth_cfg)
         if fit is None:
             return None
-        a, b, k = (float(x) for x in fit.coef)
-        model = fit.model
-        u0, v0 = float(getattr(model, "u0", 0.0)), float(getattr(model, "v0", 0.0))
-        gamma = k - a * (u0 - c.cx) - b * (v0 - c.cy)
-        w = np.array([a * c.fx, b * c.fy, gamma])
-        norm = float(np.linalg.norm(w))
-        if not np.isfinite(norm) or norm <= 0:
+        # the fitted disparity plane's points (exactly on one plane) give the plane in space
+        d = fit.disparity(vx.astype(np.float64), vy.astype(np.float64))
+        on = d > 0
+        if on.sum() < 3:
             return None
-        refined = GroundPlane(-w / norm, c.fx * c.baseline_m / norm)
+        fb = c.fx * c.baseline_m
+        refined = plane_in_disparity(back_project_pixels(vx[on], vy[on], fb / d[on], c), fb)
+        if refined is None:
+            return None
         moved_deg, moved_m = _moved(plane, refined)
         if moved_deg > PHOTOMETRIC_MAX_MOVE_DEG or moved_m > PHOTOMETRIC_MAX_MOVE_M:
             log.debug("photometric ground fit moved %.2f deg / %.3f m: kept the point fit", moved_deg, moved_m)
@@ -175,7 +175,7 @@ class MountFitter:
         inliers = cand[np.abs(plane.height(cand)) < tol]
         if len(inliers) < 30:
             return None
-        plane = GroundPlane.from_points(inliers)
+        plane = plane_in_disparity(inliers, self.calibration.fx * self.calibration.baseline_m) or plane
         if left_gray is not None and right_gray is not None:
             plane = self.photometric_plane(plane, points, valid, left_gray, right_gray) or plane
         # how much of the ground in view is covered: valid points ahead, within range, above the band

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import tomllib
@@ -58,10 +59,13 @@ def test_json_recovers_the_true_mount_not_the_declared_one(misdeclared):
 
 
 def test_readable_output_names_the_mount_and_the_spread(misdeclared):
-    rec, _ = misdeclared
+    rec, true = misdeclared
     proc = _calibrate(str(rec))
     assert proc.returncode == 0, proc.stderr
-    assert "height 0.45" in proc.stdout and "pitch 1" in proc.stdout and "spread" in proc.stdout
+    m = re.match(r"height ([\d.]+) m \(spread [\d.]+ cm\), pitch ([-\d.]+) deg \(spread [\d.]+\), "
+                 r"roll ([-+\d.]+) deg \(spread [\d.]+\); 3 of 3 frames", proc.stdout)
+    assert m, proc.stdout
+    _assert_mount({"height_m": float(m[1]), "pitch_deg": float(m[2]), "roll_deg": float(m[3])}, true)
 
 
 def test_independent_renderer_agrees_with_its_exact_declared_mount():
