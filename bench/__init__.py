@@ -15,4 +15,5 @@ def script(doc: str | None, main: Callable[[argparse.Namespace], int], argv: Seq
     """``python -m bench.NAME [--quick]``: the benchmark's ``main`` with the command line parsed."""
     p = argparse.ArgumentParser(description=(doc or "").strip().splitlines()[0] if doc else None)
     p.add_argument("--quick", action="store_true")
+    p.add_argument("--plots", metavar="DIR", help="where to save the plots (default var/bench)")
     return main(p.parse_args(argv))

@@ -19,6 +19,7 @@ import statistics
 import time
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, replace
+from pathlib import Path
 
 from bench import quick_flag, script
 from camera.frames import Mount, StereoFrame, TruthObstacle
@@ -192,8 +193,9 @@ def false_obstacle_table(config: Config, mounts: Sequence[Mount], frames: int) -
         print(f"{name:>24} | {total:>6} | {count:>15} | {count / max(1, total):>9.2f} | {unsure:>13}")
 
 
-def run(quick: bool = False, config: Config | None = None) -> int:
+def run(quick: bool = False, config: Config | None = None, plots: Path | None = None) -> int:
     config = config or Config()
+    series: list[tuple[str, list[float], list[float], list[float]]] = []
     t0 = time.perf_counter()
     if quick:
         distances: Sequence[float] = (PAPER_DISTANCES_M[0], PAPER_DISTANCES_M[4], PAPER_DISTANCES_M[-1])
@@ -209,23 +211,39 @@ def run(quick: bool = False, config: Config | None = None) -> int:
         frames = 2
     rows = box_table(config, distances, laterals, textures)
     print_box_table(rows, len(laterals) * len(textures))
+    series.append(_series("640x400", rows))
     if not quick:  # the optional 1280x800 mode, for the far half where 640x400 runs out of pixels
         far = [d for d in distances if d > 7.0]
         hires = box_table(config, far, laterals, textures, HIRES_SIZE)
         print_box_table(hires, len(laterals) * len(textures), HIRES_SIZE)
+        series.append(_series("1280x800", hires))
         # ... and with SGBM on the half-size pair (the cost of 640x400), the faces refined at 1280x800
         hybrid = copy.deepcopy(config)
         hybrid.depth.sgbm_downscale = 2
         rows = box_table(hybrid, far, laterals, textures, HIRES_SIZE)
         print_box_table(rows, len(laterals) * len(textures), HIRES_SIZE, "SGBM at half size (depth.sgbm_downscale = 2)")
+    if plots is not None:
+        from bench.plots import error_vs_distance
+
+        path = error_vs_distance(plots / "accuracy-distance-error.png", series, PAPER_DISTANCE_ERROR_PCT,
+                                 TARGET_DISTANCE_ERROR_PCT)
+        print(f"plot: {path}")
     recall_table(config, recall_d, mounts)
     false_obstacle_table(config, mounts, frames)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
     return 0
 
 
+def _series(label: str, rows: list[Row]) -> tuple[str, list[float], list[float], list[float]]:
+    found = [r for r in rows if r.dist_err_pct]
+    return (label, [r.distance_m for r in found], [statistics.median(r.dist_err_pct) for r in found],
+            [max(r.dist_err_pct) for r in found])
+
+
 def main(args: argparse.Namespace | None = None) -> int:
-    return run(quick=quick_flag(args))
+    from bench.plots import plot_dir
+
+    return run(quick=quick_flag(args), plots=plot_dir(args))
 
 
 if __name__ == "__main__":

@@ -48,8 +48,9 @@ def _p99(values: list[float]) -> float:
     return float(np.percentile(values, 99))
 
 
-def run(quick: bool = False, config: Config | None = None) -> int:
+def run(quick: bool = False, config: Config | None = None, plots: Path | None = None) -> int:
     config = config or Config()
+    latencies: dict[str, list[float]] = {}
     n_frames = 3 if quick else 20
     repeats = 2 if quick else 5
     src = SyntheticSource("demo", frames=n_frames, seed=3)
@@ -57,7 +58,14 @@ def run(quick: bool = False, config: Config | None = None) -> int:
     for detector in ("ssd", "none"):
         cfg = copy.deepcopy(config)
         cfg.pedestrians.detector = detector
-        _table(f"pedestrians.detector = {detector}", cfg, src.calibration, frames, repeats)
+        latencies[f"detector {detector}"] = _table(f"pedestrians.detector = {detector}", cfg, src.calibration,
+                                                    frames, repeats)
+    if plots is not None:
+        from bench.plots import latency_histogram
+
+        w, h = src.calibration.image_size
+        path = latency_histogram(plots / "speed-latency.png", latencies, f"Perception latency per frame, {w}x{h}")
+        print(f"plot: {path}")
     if not quick:
         _modes_table(config, src.calibration, frames, repeats)
     return 0
@@ -74,7 +82,8 @@ def _cpu_timed(name: str, stage: Callable[[FrameContext], None], cpu: dict[str, 
     return timed
 
 
-def _table(title: str, config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
+def _table(title: str, config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> list[float]:
+    """Print the stage table; returns the per-frame total latencies (ms)."""
     perception = Perception(config, calibration)
     cpu: dict[str, list[float]] = {}
     perception.stages = [(name, _cpu_timed(name, stage, cpu)) for name, stage in perception.stages]
@@ -136,6 +145,7 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
     caveat = " (SGBM's OpenCV worker threads not counted)" if config.depth.sgbm_mode in _PARALLEL_MODES else ""
     print(f"main thread busy {main_cpu:.1f} ms per frame: {1e3 / main_cpu:.1f} fps when it never waits for a core "
           f"(the worker thread, SGBM band and detector, on the other one){caveat}")
+    return times["total"]
 
 
 def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFrame], repeats: int) -> None:
@@ -163,7 +173,9 @@ def _modes_table(config: Config, calibration: Calibration, frames: list[StereoFr
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    return run(quick=quick_flag(args))
+    from bench.plots import plot_dir
+
+    return run(quick=quick_flag(args), plots=plot_dir(args))
 
 
 if __name__ == "__main__":

@@ -4,17 +4,43 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
 
 
-def test_bench_accuracy_quick_prints_the_tables() -> None:
+def test_bench_accuracy_quick_prints_the_tables(tmp_path: Path) -> None:
     out = subprocess.run(
-        [sys.executable, "-m", "mowerd", "bench", "accuracy", "--quick", "--log-level", "WARNING"],
+        [sys.executable, "-m", "mowerd", "bench", "accuracy", "--quick", "--log-level", "WARNING",
+         "--plots", str(tmp_path)],
         capture_output=True, text=True, timeout=300, check=False,
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "Table I/III" in out.stdout and "Recall" in out.stdout and "False obstacles" in out.stdout
     rows = [line for line in out.stdout.splitlines() if line.strip().startswith(("1.342", "5.138", "10.556"))]
     assert len(rows) == 3
+    # the plot of the error against distance, with the paper's curve, is saved next to the table
+    plot = tmp_path / "accuracy-distance-error.png"
+    assert f"plot: {plot}" in out.stdout
+    img = cv2.imread(str(plot))
+    assert img is not None and img.shape[0] > 300 and img.shape[1] > 500
+
+
+def test_bench_speed_quick_saves_the_latency_histogram(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "mowerd", "bench", "speed", "--quick", "--log-level", "WARNING", "--plots", str(tmp_path)],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    plot = tmp_path / "speed-latency.png"
+    assert f"plot: {plot}" in out.stdout and "median ms" in out.stdout
+    img = cv2.imread(str(plot))
+    assert img is not None and img.shape[0] > 300
+    # two histograms (with and without the SSD) in matplotlib's first two colours, 55 % over white (BGR)
+    for rgb in ((31, 119, 180), (255, 127, 14)):
+        bgr = [255 - 0.55 * (255 - c) for c in reversed(rgb)]
+        assert np.all(np.abs(img.astype(float) - bgr) < 8, axis=-1).sum() > 100, rgb
 
 
 def test_bench_field_quick_prints_both_splits_and_a_verdict_on_the_held_out_seeds() -> None:
