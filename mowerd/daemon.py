@@ -514,9 +514,9 @@ def main(args: argparse.Namespace) -> int:
         observers=observers,
     )
     for observer in observers:
-        if hasattr(observer, "start"):  # the live page: it shows the daemon's status
-            observer.view.status_source = daemon.status
-            observer.start()
+        attach = getattr(observer, "attach", None)
+        if attach is not None:  # the live page shows the daemon's status: it starts serving now
+            attach(daemon)
 
     def _terminate(signum: int, _frame: Any) -> None:
         log.info("signal %d: stopping", signum)

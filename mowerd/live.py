@@ -343,6 +343,11 @@ class LiveServer(http.server.ThreadingHTTPServer):
         host, port = str(self.server_address[0]), self.server_address[1]
         return f"http://{host if ':' not in host else f'[{host}]'}:{port}/"
 
+    def attach(self, daemon: Any) -> LiveServer:
+        """Show ``daemon``'s status (``mowerd.daemon.Daemon.status``) and start serving."""
+        self.view.status_source = daemon.status
+        return self.start()
+
     def start(self) -> LiveServer:
         self._thread.start()
         log.info("live page on %s%s", self.url, " (token needed)" if self.token else "")
