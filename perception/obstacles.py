@@ -381,7 +381,16 @@ def _merged(a: Obstacle, b: Obstacle) -> Obstacle:
         bearing_min_deg=b_lo,
         bearing_max_deg=b_hi,
         lateral_m=0.5 * (lo + hi),
+        hull_px=_union_hull(a.hull_px, b.hull_px),
     )
+
+
+def _union_hull(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
+    """The convex hull (K, 2) of two hulls' vertices (either may be missing)."""
+    parts = [h for h in (a, b) if h is not None and len(h)]
+    if not parts:
+        return None
+    return cv2.convexHull(np.concatenate(parts).astype(np.int32)).reshape(-1, 2)
 
 
 def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) -> list[Obstacle]:

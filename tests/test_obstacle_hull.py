@@ -26,3 +26,21 @@ def test_filled_hull_equals_hull_of_all_pixels() -> None:
 
 def test_filled_hull_of_an_empty_mask_is_empty() -> None:
     assert not filled_hull(np.zeros((5, 7), dtype=bool)).any()
+
+
+def test_merged_fragments_keep_the_hull_of_both():
+    """Two fragments of one face (side by side, one range) become one obstacle whose image hull, drawn by
+    ``--annotate``, covers both fragments' hulls."""
+    from perception.obstacles import hull_polygon, merge_fragments
+    from perception.result import Obstacle
+
+    def fragment(x: int) -> Obstacle:
+        sub = np.ones((40, 30), dtype=bool)
+        return Obstacle(id=0, distance_m=3.0, bearing_deg=0.0, width_m=0.2, height_m=0.5, bbox=(x, 100, 30, 40),
+                        confidence=0.9, lateral_m=(x - 320) / 150.0,
+                        hull_px=hull_polygon(sub) + np.array([x, 100], dtype=np.int32))
+
+    (merged,) = merge_fragments([fragment(300), fragment(332)], gap_px=5, depth_ratio=0.08)
+    assert merged.hull_px is not None
+    xs, ys = merged.hull_px[:, 0], merged.hull_px[:, 1]
+    assert xs.min() == 300 and xs.max() == 332 + 29 and ys.min() == 100 and ys.max() == 139
