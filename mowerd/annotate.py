@@ -6,8 +6,8 @@ A frame's picture is three panels side by side, all as tall as the camera image:
   with its distance and its width x height, as in the paper's figures;
 * the depth, colour-mapped (near = red, far = blue, unknown = black);
 * a bird's-eye plot: the camera at the bottom, forward up, the 72 ``OBSTACLE_DISTANCE`` sectors as the
-  controller receives them (``protocol.encode.obstacle_sectors_cm``: grey clear, dark hatched unknown,
-  orange up to an obstacle), the obstacles as segments across their bearing span, and the stop distance
+  controller receives them (``protocol.encode.obstacle_sectors_cm``: grey clear up to the frame's
+  ``max_distance``, dark beyond it and behind obstacles, dark red unknown, orange up to an obstacle), the obstacles as segments across their bearing span, and the stop distance
   as a red arc.
 
 The drawing is pure (``Annotator.render``); ``AnnotationWriter`` puts the pictures into PNG files
@@ -171,17 +171,23 @@ class Annotator:
         link = self.config.link
         if result is not None:
             sectors = encode.obstacle_sectors_cm(result, self.calibration, link)
-            clear = link.max_distance_cm + 1
+            limit_cm = encode.max_distance_cm(result, link)  # a clear sector is clear up to here, no farther
+            clear = limit_cm + 1
             blocked = []
-            for k, cm in enumerate(sectors):  # first the sectors' backgrounds, then the obstacles over them
+            # the whole fan in the shadow's shade (beyond the clear range and behind obstacles), then each
+            # sector's own colour over it, then the obstacles' sectors (one colour at a time: no seams)
+            fan = [self.plot_point(0.0, 0.0, size)] + [
+                self.plot_point(self.range_m, a, size) for a in np.linspace(-hfov / 2, hfov / 2, 73)
+            ]
+            cv2.fillPoly(img, [np.array(fan, dtype=np.int32)], SECTOR_SHADOW_BGR)
+            for k, cm in enumerate(sectors):
                 a0, a1 = offset + k * inc, offset + (k + 1) * inc
                 if cm == encode.UINT16_MAX:
                     cv2.fillConvexPoly(img, self._wedge(self.range_m, a0, a1, size), SECTOR_UNKNOWN_BGR)
                 elif cm >= clear:
-                    reach = min(self.range_m, link.max_distance_cm / 100.0)
+                    reach = min(self.range_m, limit_cm / 100.0)
                     cv2.fillConvexPoly(img, self._wedge(reach, a0, a1, size), SECTOR_CLEAR_BGR)
-                else:  # the sector's shadow behind the obstacle
-                    cv2.fillConvexPoly(img, self._wedge(self.range_m, a0, a1, size), SECTOR_SHADOW_BGR)
+                else:
                     blocked.append((min(self.range_m, cm / 100.0), a0, a1))
             for reach, a0, a1 in blocked:
                 cv2.fillConvexPoly(img, self._wedge(reach, a0, a1, size), SECTOR_OBSTACLE_BGR)

@@ -86,8 +86,10 @@ def _summary(msg: Any) -> str:
             continue
         if isinstance(value, list):
             if msg.get_type() == "OBSTACLE_DISTANCE" and key == "distances":
-                near = [v for v in value if v < 65535]
-                value = f"[{len(value)}: min {min(near)} cm]" if near else f"[{len(value)}: unknown]"
+                near = [v for v in value if v <= msg.max_distance]
+                unknown = sum(v == encode.UINT16_MAX for v in value)
+                value = f"[{len(value)}: " + (f"nearest {min(near)} cm" if near else "clear") + (
+                    f", {unknown} unknown]" if unknown else "]")
             else:
                 continue
         elif isinstance(value, float):
