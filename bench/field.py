@@ -7,8 +7,9 @@ recording validated, read back from its PNGs, one ``Perception`` per recording, 
 it prints) and prints, the two splits side by side:
 
 1. the paper's box on the ladder (2.6-10.6 m) and with the faulty rig (2-9.5 m): per distance band
-   (the paper's Table I distances) the distance error, median and max, the worst as a multiple of
-   the paper's error there, width and height errors and the boxes missed;
+   (the paper's Table I distance nearest to the truth) the distance error, median and max, the worst
+   as a multiple of the paper's error at its true distance (Table I interpolated, as ``bench.foreign``),
+   width and height errors and the boxes missed;
 2. per family: frames, obstacles in the truth, found, missed, false obstacles and per frame, on
    empty lawns, terrain and gardens;
 3. false obstacles per frame and misses by the noise sigma of the recording's camera;
@@ -43,6 +44,13 @@ import cv2
 import numpy as np
 
 from bench import quick_flag, script
+from bench.foreign import (
+    MATCH_BEARING_DEG,
+    PAPER_SIZE_ERROR_M,
+    PAPER_TABLE_I_ERR,
+    PAPER_TABLE_I_M,
+    paper_error,
+)
 from bench.splits import FIELD_FRAMES, QUICK_FRAMES, QUICK_SPLITS, SPLITS, VERDICT_SPLIT
 from camera.replay import ReplaySource
 from camera.synthetic import TRUTH_FILE, get_scenario, write_recording
@@ -52,13 +60,6 @@ from mowerd.replay_cmd import run_replay
 
 log = logging.getLogger(__name__)
 
-#: the paper's Table I: measured distances (m) and their distance error rates
-PAPER_GT = (1.342, 2.229, 3.728, 4.568, 5.108, 6.223, 7.018, 8.466, 9.643, 10.556)
-PAPER_ERR = (0.0171, 0.0188, 0.0215, 0.0291, 0.0372, 0.0374, 0.0390, 0.0396, 0.0410, 0.0461)
-#: a detection matches a truth obstacle within this bearing difference (as the judge matches)
-BEARING_TOLERANCE_DEG = 6.0
-#: the paper's size error bound
-SIZE_LIMIT_M = 0.06
 #: families with the paper's box (per-band tables) and families for the false-obstacle count
 BOX_FAMILIES = ("field_ladder", "field_faults")
 PAPER_BOX_M = (0.589, 0.558)
@@ -75,17 +76,17 @@ Json = dict[str, Any]
 
 def band_of(distance_m: float) -> int:
     """Index of the paper's distance nearest to ``distance_m``."""
-    return int(np.argmin(np.abs(np.asarray(PAPER_GT) - distance_m)))
+    return int(np.argmin(np.abs(np.asarray(PAPER_TABLE_I_M) - distance_m)))
 
 
 def match_frame(truth: Sequence[Json], detections: Sequence[Json]) -> tuple[list[tuple[Json, Json | None]], list[Json]]:
-    """(truth obstacle, its detection or None) pairs by bearing within ``BEARING_TOLERANCE_DEG``,
+    """(truth obstacle, its detection or None) pairs by bearing within ``MATCH_BEARING_DEG``,
     one-to-one, the closest bearings first; and the detections left over (false obstacles)."""
     candidates = sorted(
         (abs(float(t["bearing_deg"]) - float(d["bearing_deg"])), i, j)
         for i, t in enumerate(truth)
         for j, d in enumerate(detections)
-        if abs(float(t["bearing_deg"]) - float(d["bearing_deg"])) <= BEARING_TOLERANCE_DEG
+        if abs(float(t["bearing_deg"]) - float(d["bearing_deg"])) <= MATCH_BEARING_DEG
     )
     got: dict[int, int] = {}
     used: set[int] = set()
@@ -102,6 +103,8 @@ class Band:
     """Errors of the matched boxes in one distance band."""
 
     dist_rel: list[float] = field(default_factory=list)
+    #: each relative error over the paper's error at its true distance (Table I, interpolated)
+    x_paper: list[float] = field(default_factory=list)
     width_m: list[float] = field(default_factory=list)
     height_m: list[float] = field(default_factory=list)
     missed: int = 0
@@ -128,14 +131,16 @@ class Tally:
                 band.missed += 1
                 continue
             self.found += 1
-            band.dist_rel.append(abs(float(d["distance_m"]) - float(t["distance_m"])) / float(t["distance_m"]))
+            rel = abs(float(d["distance_m"]) - float(t["distance_m"])) / float(t["distance_m"])
+            band.dist_rel.append(rel)
+            band.x_paper.append(rel / paper_error(float(t["distance_m"])))
             band.width_m.append(abs(float(d["width_m"]) - float(t["width_m"])))
             band.height_m.append(abs(float(d["height_m"]) - float(t["height_m"])))
 
     @property
     def worst_ratio(self) -> float | None:
-        """The largest distance error as a multiple of the paper's error in its band."""
-        ratios = [max(b.dist_rel) / PAPER_ERR[k] for k, b in self.bands.items() if b.dist_rel]
+        """The largest distance error as a multiple of the paper's error at its true distance."""
+        ratios = [r for b in self.bands.values() for r in b.x_paper]
         return max(ratios) if ratios else None
 
     @property
@@ -248,7 +253,7 @@ def _band_cells(band: Band | None, k: int) -> str:
     if band is None:
         return " " * 51
     n = len(band.dist_rel) + band.missed
-    ratio = f"{max(band.dist_rel) / PAPER_ERR[k]:.2f}" if band.dist_rel else "-"
+    ratio = f"{max(band.x_paper):.2f}" if band.x_paper else "-"
     return (f"{n:>3} {_med_max(band.dist_rel, 100.0, 2):>11} {ratio:>7} {_med_max(band.width_m, 100.0, 1):>11} "
             f"{_med_max(band.height_m, 100.0, 1):>11} {band.missed:>4}")
 
@@ -262,7 +267,7 @@ def print_band_table(title: str, columns: list[tuple[str, Tally]]) -> None:
     bands = sorted({k for _, t in columns for k in t.bands})
     for k in bands:
         cells = [_band_cells(t.bands.get(k), k) for _, t in columns]
-        print(f"{PAPER_GT[k]:>7.3f} {PAPER_ERR[k] * 100:>7.2f} | " + " | ".join(cells))
+        print(f"{PAPER_TABLE_I_M[k]:>7.3f} {PAPER_TABLE_I_ERR[k] * 100:>7.2f} | " + " | ".join(cells))
 
 
 def is_paper_box(truth: Sequence[Sequence[Json]]) -> bool:
@@ -312,11 +317,11 @@ def verdict(per_family: dict[str, Tally]) -> list[tuple[str, bool, str]]:
         if t is None:
             continue
         ratio = t.worst_ratio
-        checks.append((f"{family}: worst distance error <= the paper's in its band",
+        checks.append((f"{family}: worst distance error <= the paper's at its distance",
                        ratio is not None and ratio <= 1.0, "-" if ratio is None else f"{ratio:.2f} x"))
     sizes = [t.worst_size_m for t in per_family.values() if t.worst_size_m is not None]
     worst = max(sizes) if sizes else None
-    checks.append((f"sizes within {SIZE_LIMIT_M * 100:.0f} cm", worst is not None and worst <= SIZE_LIMIT_M,
+    checks.append((f"sizes within {PAPER_SIZE_ERROR_M * 100:.0f} cm", worst is not None and worst <= PAPER_SIZE_ERROR_M,
                    "-" if worst is None else f"{worst * 100:.1f} cm"))
     missed = sum(t.truths - t.found for t in per_family.values())
     checks.append(("no obstacle missed", missed == 0, f"{missed} missed"))

@@ -5,8 +5,6 @@ from __future__ import annotations
 import pytest
 
 from bench.field import (
-    PAPER_ERR,
-    PAPER_GT,
     Tally,
     band_of,
     match_frame,
@@ -14,6 +12,7 @@ from bench.field import (
     recording_noise_dn,
     verdict,
 )
+from bench.foreign import PAPER_TABLE_I_M, paper_error
 from bench.splits import HELD_OUT_SEEDS, SPLITS, TUNING_SEEDS, split_of
 
 
@@ -35,16 +34,16 @@ def test_detections_match_the_truth_by_bearing_one_to_one_closest_first():
 
 def test_tally_bands_errors_and_the_verdict():
     t = Tally()
-    t.add([_ob(0.0, distance=2.6)], [_ob(0.5, distance=2.65, width=0.62)])
+    t.add([_ob(0.0, distance=2.6)], [_ob(0.5, distance=2.70, width=0.62)])
     t.add([_ob(0.0, distance=10.4)], [])
     t.add([], [_ob(3.0)])
-    assert band_of(2.6) == 1 and band_of(10.4) == len(PAPER_GT) - 1
+    assert band_of(2.6) == 1 and band_of(10.4) == len(PAPER_TABLE_I_M) - 1
     assert t.frames == 3 and t.truths == 2 and t.found == 1 and t.false == 1
-    assert t.bands[1].dist_rel == [pytest.approx(0.05 / 2.6)] and t.bands[1].width_m == [pytest.approx(0.031)]
-    assert t.bands[len(PAPER_GT) - 1].missed == 1
-    assert t.worst_ratio == pytest.approx(0.05 / 2.6 / PAPER_ERR[1])
+    assert t.bands[1].dist_rel == [pytest.approx(0.1 / 2.6)] and t.bands[1].width_m == [pytest.approx(0.031)]
+    assert t.bands[len(PAPER_TABLE_I_M) - 1].missed == 1
+    assert t.worst_ratio == pytest.approx(0.1 / 2.6 / paper_error(2.6))
     checks = {name: ok for name, ok, _ in verdict({"field_ladder": t})}
-    assert checks == {"field_ladder: worst distance error <= the paper's in its band": False,
+    assert checks == {"field_ladder: worst distance error <= the paper's at its distance": False,
                       "sizes within 6 cm": True, "no obstacle missed": False, "no false obstacle": False}
 
 
