@@ -241,3 +241,13 @@ def test_make_recording_writes_the_truth_in_the_foreign_renders_format(tmp_path)
         assert o["distance_m"] == pytest.approx(np.hypot(max(abs(o["x_m"]) - o["width_m"] / 2, 0.0), _front_m(o)))
     cal = json.loads((out / "calibration.json").read_text())
     assert cal["mount"]["pitch_deg"] == get_scenario("field_ladder").mount_at(3).pitch_deg
+
+
+def test_the_field_scenes_are_frame_sources_too():
+    from camera.source import open_source
+
+    src = open_source("synthetic:field_empty?frames=1&seed=2&width=160&height=100")
+    frame = src.read()
+    assert frame is not None and frame.left.shape == (100, 160) and frame.truth.obstacles == []
+    assert frame.calibration.mount == get_scenario("field_empty").mount_at(2)
+    assert src.read() is None
