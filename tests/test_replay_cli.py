@@ -234,7 +234,7 @@ def test_demo_recording_is_generated_atomically_then_reused(tmp_path, caplog):
     with caplog.at_level("INFO", logger="mowerd.demo"):
         assert ensure_recording(rec, frames=2) == rec
     assert "rendering 2 frames" in caplog.text
-    assert sorted(p.name for p in rec.iterdir()) == ["calibration.json", "frames.csv", "left", "right"]
+    assert sorted(p.name for p in rec.iterdir()) == ["calibration.json", "frames.csv", "left", "right", "truth.json"]
     assert not [p for p in rec.parent.iterdir() if p.name.startswith(".")]  # no temporary left behind
     stamp = (rec / "left" / "000000.png").stat().st_mtime_ns
     caplog.clear()
