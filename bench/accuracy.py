@@ -17,7 +17,7 @@ import copy
 import logging
 import statistics
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -81,7 +81,7 @@ def _process(
 
 
 def box_table(
-    config: Config, distances: Iterable[float], laterals: Sequence[float], textures: Sequence[str],
+    config: Config, distances: Sequence[float], laterals: Sequence[float], textures: Sequence[str],
     size: tuple[int, int] = (640, 400),
 ) -> list[Row]:
     perception = Perception(config, oakd_calibration(size[0], size[1], mount=BENCH_MOUNT))

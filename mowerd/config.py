@@ -229,6 +229,10 @@ class ObstacleConfig:
     #: it): it floats, so its disparity contradicts where it is in the image (periodic bricks matched at the
     #: wrong disparity, a face smeared along the horizon); with too little depth below it is kept
     floating_min_seen_fraction: float = 0.3
+    #: overhead: an obstacle whose lowest points are more than this above the camera (mounted at the mower's
+    #: top) passes over the mower; it is not reported (a branch, or most often a mismatch in the sky or on a
+    #: backdrop, which floats metres up)
+    overhead_margin_m: float = 0.1
     floating_behind_fraction: float = 0.7
     #: evidence over time: an obstacle is reported once the confidences of its track's obstacles (tracking,
     #: perception/tracking.py) add up to this. A clear face (coherent, refined, well textured: confidence

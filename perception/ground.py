@@ -39,6 +39,9 @@ class GroundFit:
     #: the ground's disparity scatter about the plane (robust sd of its inliers, pixels; 0 = unmeasured):
     #: the frame's own measure of how well stereo resolves height (matching noise and the lawn's roughness)
     disparity_sd_px: float = 0.0
+    #: the ground's height scatter by range: the far edges of 1 m range bins and the robust sd of the ground
+    #: candidates' heights in each (NaN where too few): stereo fails gradually with range as texture fades
+    height_sd_by_range: tuple[np.ndarray, np.ndarray] | None = None
 
 
 def disparity_scatter(points: np.ndarray, plane: GroundPlane, fb: float) -> float:
@@ -48,6 +51,30 @@ def disparity_scatter(points: np.ndarray, plane: GroundPlane, fb: float) -> floa
     z = points[:, 2]
     predicted = -(fb / plane.offset_m) * ((points / z[:, None]) @ plane.normal)
     return float(1.4826 * np.median(np.abs(fb / z - predicted)))
+
+
+#: range bins (m) of the height scatter, and the points a bin needs
+_BIN_M = 1.0
+_BIN_MIN_POINTS = 30
+#: ground candidates this far below the plane take no part in its scatter (gross mismatches)
+_SCATTER_BAND_M = 0.3
+
+
+def height_scatter(points: np.ndarray, plane: GroundPlane, up_to_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Robust sd (m) of the ground's heights about ``plane`` per 1 m range bin up to ``up_to_m``, from the
+    ground candidates ``points`` *below* the plane: obstacles stand above the ground, never below it, so
+    the half below is the ground's scatter alone (a half-normal: sd = 1.4826 x its median depth below the
+    plane); (far edges, sd), NaN where a bin has too few points."""
+    fwd, right, h = plane.ground_coordinates(points)
+    dist = np.hypot(fwd, right)
+    below = (h < 0) & (h > -_SCATTER_BAND_M)
+    edges = np.arange(_BIN_M, up_to_m + _BIN_M / 2, _BIN_M)
+    sd = np.full(edges.shape, np.nan)
+    for i, far in enumerate(edges):
+        m = below & (dist >= far - _BIN_M) & (dist < far)
+        if m.sum() >= _BIN_MIN_POINTS // 2:
+            sd[i] = 1.4826 * float(np.median(-h[m]))
+    return edges, sd
 
 
 def plane_in_disparity(points: np.ndarray, fb: float) -> GroundPlane | None:
@@ -151,29 +178,47 @@ class GroundEstimator:
         near = np.abs(refined.height(cand)) < tol
         frac = float(near.mean())
         fb = self.calib.fx * self.calib.baseline_m
+        reach = self.config.fit_range_m
         if frac < self.config.min_inlier_fraction:
             log.debug("ground fit rejected: %.0f %% inliers", 100 * frac)
             on_prior = cand[np.abs(prior.height(cand)) < tol]
-            return GroundFit(prior, False, frac, len(cand), disparity_scatter(on_prior, prior, fb))
-        return GroundFit(refined, True, frac, len(cand), disparity_scatter(cand[near], refined, fb))
+            return GroundFit(prior, False, frac, len(cand), disparity_scatter(on_prior, prior, fb),
+                             height_scatter(cand, prior, reach))
+        return GroundFit(refined, True, frac, len(cand), disparity_scatter(cand[near], refined, fb),
+                         height_scatter(cand, refined, reach))
+
+    def height_error_m(self, fit: GroundFit, distance_m: float) -> float:
+        """The sd of a height measured at ``distance_m`` in this frame: the ground's own scatter in the
+        1 m bin of that range where enough ground was seen, else the disparity model ``Z h sd / fB`` (a
+        point on the ground at range Z seen from height h moves by that in height when its disparity is
+        off by ``sd``) with the disparity scatter implied by the farthest bin measured (stereo only gets
+        worse with range) or, without one, the frame's overall disparity scatter.  0 when unmeasured."""
+        h, fb = fit.plane.offset_m, self.calib.fx * self.calib.baseline_m
+        sd_px = fit.disparity_sd_px
+        if fit.height_sd_by_range is not None:
+            edges, sd = fit.height_sd_by_range
+            seen = np.flatnonzero(np.isfinite(sd))
+            i = int(np.searchsorted(edges, distance_m, side="right"))
+            if i < len(sd) and np.isfinite(sd[i]):
+                return float(sd[i])
+            if seen.size:
+                j = int(seen[-1])
+                sd_px = max(sd_px, float(sd[j]) * fb / ((edges[j] - _BIN_M / 2) * h))
+        return distance_m * h * sd_px / fb if h > 0 else 0.0
 
     def resolvable_range_m(self, fit: GroundFit) -> float:
-        """How far the frame's stereo still tells ``min_height_m`` from the ground at ``resolve_sigmas``.
-
-        A point on the ground at range Z seen from the camera's height h moves by ``dh = Z h sd / fB``
-        in height when its disparity is off by ``sd`` (its ray slopes down by h / Z, its depth moves by
-        ``Z^2 sd / fB``); ``sd`` is the ground's own scatter in this frame.  Beyond the range where
-        ``resolve_sigmas * dh`` reaches ``min_height_m`` a blob in the height band could be the ground
-        itself.  ``inf`` when unmeasured."""
-        sd, h = fit.disparity_sd_px, fit.plane.offset_m
-        if not sd > 0 or not h > 0:
+        """How far the frame's stereo still tells ``min_height_m`` from the ground at ``resolve_sigmas``
+        sd of its height error (``height_error_m``); ``inf`` when unmeasured.  Beyond it a blob in the
+        height band could be the ground itself."""
+        if not fit.disparity_sd_px > 0 and fit.height_sd_by_range is None:
             return math.inf
-        fb = self.calib.fx * self.calib.baseline_m
-        return fb * self.config.min_height_m / (self.config.resolve_sigmas * h * sd)
+        k, band = self.config.resolve_sigmas, self.config.min_height_m
+        for z in np.arange(0.5, 60.0, 0.25):
+            if k * self.height_error_m(fit, float(z)) >= band:
+                return float(z)
+        return math.inf
 
     def resolves(self, distance_m: float, height_m: float, fit: GroundFit) -> bool:
         """Does an obstacle this tall at this range rise above the height band by ``resolve_sigmas`` sd
-        of the height error there (``resolvable_range_m``)?  Always within that range."""
-        sd, h = fit.disparity_sd_px, fit.plane.offset_m
-        error = distance_m * h * sd / (self.calib.fx * self.calib.baseline_m)
-        return height_m - self.config.min_height_m >= self.config.resolve_sigmas * error
+        of the height error there (``height_error_m``)?"""
+        return height_m - self.config.min_height_m >= self.config.resolve_sigmas * self.height_error_m(fit, distance_m)

@@ -724,6 +724,12 @@ class ObstacleExtractor:
             return None
         if self._floats(views, sub, box):
             return None
+        # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
+        # over the mower, and one that high above a lawn is most often a mismatch in the sky or a backdrop
+        (bottom,) = percentiles(pts.height_m[face], [c.extent_percentile])
+        if bottom > views.plane.offset_m + c.overhead_margin_m:
+            log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, bottom)
+            return None
         p = c.extent_percentile
         if pts.silhouette is not None:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette

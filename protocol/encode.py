@@ -114,11 +114,13 @@ def obstacle_sectors_cm(result: FrameResult, calibration: Calibration, link: Lin
 
 
 def max_distance_cm(result: FrameResult, link: LinkConfig) -> int:
-    """OBSTACLE_DISTANCE's max_distance: the link's, or nearer where the frame resolves obstacles only
-    to ``result.range_m`` (a sector without an obstacle is clear up to there, no farther)."""
+    """OBSTACLE_DISTANCE's max_distance: the link's, or nearer where the frame resolves a low obstacle only
+    to ``result.range_m`` (a sector without an obstacle is clear up to there, no farther), but never
+    nearer than the farthest obstacle reported (a tall one beyond that range is still seen)."""
     if not math.isfinite(result.range_m):
         return link.max_distance_cm
-    return int(max(link.min_distance_cm + 1, min(link.max_distance_cm, math.floor(result.range_m * 100.0))))
+    reach = max([result.range_m, *(o.distance_m for o in result.obstacles)])
+    return int(max(link.min_distance_cm + 1, min(link.max_distance_cm, math.floor(reach * 100.0))))
 
 
 def obstacle_distance(codec_mav: Any, result: FrameResult, calibration: Calibration, link: LinkConfig) -> Any:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -84,19 +86,26 @@ def test_ransac_ignores_clutter_above_the_ground() -> None:
     assert abs(naive.offset_m - 0.35) > 0.02  # the clutter does pull a plain fit
 
 
-def test_the_resolvable_range_follows_the_frames_own_disparity_scatter() -> None:
-    # a clean frame resolves the 5 cm band far out; the same lawn with noise sigma 6 scatters its ground's
-    # disparities more and resolves it less far; beyond that range only a tall obstacle still counts
+def test_the_resolvable_range_follows_the_frames_own_scatter() -> None:
+    # the height error at a range is the ground's own scatter there, or the disparity model beyond the
+    # farthest range with ground: more scatter, a shorter resolvable range; past it only a tall obstacle counts
     calib = oakd_calibration(mount=MOUNT)
     cfg = Config()
-    ranges = []
-    for noise in (1.0, 6.0):
-        frame = render(Scene(seed=21, noise_sigma=noise), calib)
-        dm = StereoDepth(cfg.depth, calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
-        est = GroundEstimator(cfg.ground, calib)
-        fit = est.estimate(back_project(dm.depth_m, calib), dm.valid)
-        assert fit.disparity_sd_px > 0
-        ranges.append(est.resolvable_range_m(fit))
-        far = ranges[-1] * 1.2
-        assert est.resolves(far, 0.5, fit) and not est.resolves(far, cfg.ground.min_height_m + 0.001, fit)
-    assert ranges[1] < ranges[0]
+    frame = render(Scene(seed=21), calib)
+    dm = StereoDepth(cfg.depth, calib).compute(frame.left_gray, frame.right_gray)  # type: ignore[arg-type]
+    est = GroundEstimator(cfg.ground, calib)
+    fit = est.estimate(back_project(dm.depth_m, calib), dm.valid)
+    assert fit.disparity_sd_px > 0 and fit.height_sd_by_range is not None
+    clear = est.resolvable_range_m(fit)
+    assert 2.0 < clear < float("inf")
+    far = clear * 1.2
+    assert est.resolves(far, 0.5, fit) and not est.resolves(far, cfg.ground.min_height_m + 0.001, fit)
+    # a lawn whose ground scatters 1 cm at every range resolves the band (3 sd = 5 cm) nowhere short of
+    # where the scatter reaches 1.67 cm; twice the scatter, half the range
+    edges = np.arange(1.0, 9.0)
+    smooth = replace(fit, height_sd_by_range=(edges, 0.002 * edges), disparity_sd_px=0.0)
+    rough = replace(fit, height_sd_by_range=(edges, 0.004 * edges), disparity_sd_px=0.0)
+    assert est.resolvable_range_m(smooth) == pytest.approx(8.0, abs=0.3)
+    assert est.resolvable_range_m(rough) == pytest.approx(4.0, abs=0.3)
+    # beyond the last bin with ground the error grows with range (the disparity model)
+    assert est.height_error_m(fit, 20.0) > est.height_error_m(fit, 15.0) > 0

@@ -103,14 +103,19 @@ def test_obstacle_fills_exactly_the_sectors_its_bearing_span_covers() -> None:
 
 
 def test_clear_sectors_are_clear_only_to_the_range_the_frame_resolves() -> None:
-    # a frame whose stereo resolves obstacles to 8.5 m says so: max_distance 850, clear = 851; an
-    # obstacle beyond that range (a tall one the perception still reports) is outside the message
+    # a frame whose stereo resolves a low obstacle to 8.5 m says so: max_distance 850, clear = 851
     codec = Codec(1, 196)
-    near, far = _obstacle(3.0, -10.0, -5.2, id=1), _obstacle(9.5, 10.0, 14.0, id=2)
-    result = FrameResult(frame=0, timestamp_ns=0, obstacles=[near, far], range_m=8.5)
+    near = _obstacle(3.0, -10.0, -5.2, id=1)
+    result = FrameResult(frame=0, timestamp_ns=0, obstacles=[near], range_m=8.5)
     (msg,) = _decode_std(codec.pack(encode.obstacle_distance(codec.mav, result, CALIB, LINK)))
     assert msg.max_distance == 850
     assert sorted(set(msg.distances)) == [300, 851]
+    # a tall obstacle the perception still reports beyond that range stays in the message
+    far = _obstacle(9.5, 10.0, 14.0, id=2)
+    result = FrameResult(frame=0, timestamp_ns=0, obstacles=[near, far], range_m=8.5)
+    (msg,) = _decode_std(codec.pack(encode.obstacle_distance(codec.mav, result, CALIB, LINK)))
+    assert msg.max_distance == 950
+    assert sorted(set(msg.distances)) == [300, 950, 951]
 
 
 def test_nearest_obstacle_wins_where_spans_overlap_and_far_ones_are_clear() -> None:
