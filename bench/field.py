@@ -45,10 +45,10 @@ import numpy as np
 
 from bench import quick_flag, script
 from bench.foreign import (
-    MATCH_BEARING_DEG,
     PAPER_SIZE_ERROR_M,
     PAPER_TABLE_I_ERR,
     PAPER_TABLE_I_M,
+    match_frame,
     paper_error,
 )
 from bench.splits import FIELD_FRAMES, QUICK_FRAMES, QUICK_SPLITS, SPLITS, VERDICT_SPLIT
@@ -77,25 +77,6 @@ Json = dict[str, Any]
 def band_of(distance_m: float) -> int:
     """Index of the paper's distance nearest to ``distance_m``."""
     return int(np.argmin(np.abs(np.asarray(PAPER_TABLE_I_M) - distance_m)))
-
-
-def match_frame(truth: Sequence[Json], detections: Sequence[Json]) -> tuple[list[tuple[Json, Json | None]], list[Json]]:
-    """(truth obstacle, its detection or None) pairs by bearing within ``MATCH_BEARING_DEG``,
-    one-to-one, the closest bearings first; and the detections left over (false obstacles)."""
-    candidates = sorted(
-        (abs(float(t["bearing_deg"]) - float(d["bearing_deg"])), i, j)
-        for i, t in enumerate(truth)
-        for j, d in enumerate(detections)
-        if abs(float(t["bearing_deg"]) - float(d["bearing_deg"])) <= MATCH_BEARING_DEG
-    )
-    got: dict[int, int] = {}
-    used: set[int] = set()
-    for _, i, j in candidates:
-        if i not in got and j not in used:
-            got[i] = j
-            used.add(j)
-    pairs = [(t, detections[got[i]] if i in got else None) for i, t in enumerate(truth)]
-    return pairs, [d for j, d in enumerate(detections) if j not in used]
 
 
 @dataclass

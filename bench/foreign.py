@@ -14,8 +14,10 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -34,8 +36,30 @@ PAPER_TABLE_I_M = (1.342, 2.229, 3.728, 4.568, 5.108, 6.223, 7.018, 8.466, 9.643
 PAPER_TABLE_I_ERR = (0.0171, 0.0188, 0.0215, 0.0291, 0.0372, 0.0374, 0.0390, 0.0396, 0.0410, 0.0461)
 #: the paper's size error bound (m)
 PAPER_SIZE_ERROR_M = 0.06
+
+
 #: a reported obstacle is the true one when their bearings are this close (degrees)
 MATCH_BEARING_DEG = 6.0
+Json = dict[str, Any]
+
+
+def match_frame(truth: Sequence[Json], detections: Sequence[Json]) -> tuple[list[tuple[Json, Json | None]], list[Json]]:
+    """(truth obstacle, its detection or None) pairs by bearing within ``MATCH_BEARING_DEG``,
+    one-to-one, the closest bearings first; and the detections left over (false obstacles)."""
+    candidates = sorted(
+        (abs(float(t["bearing_deg"]) - float(d["bearing_deg"])), i, j)
+        for i, t in enumerate(truth)
+        for j, d in enumerate(detections)
+        if abs(float(t["bearing_deg"]) - float(d["bearing_deg"])) <= MATCH_BEARING_DEG
+    )
+    got: dict[int, int] = {}
+    used: set[int] = set()
+    for _, i, j in candidates:
+        if i not in got and j not in used:
+            got[i] = j
+            used.add(j)
+    pairs = [(t, detections[got[i]] if i in got else None) for i, t in enumerate(truth)]
+    return pairs, [d for j, d in enumerate(detections) if j not in used]
 
 
 def paper_error(distance_m: float) -> float:
@@ -81,14 +105,11 @@ def evaluate(folder: Path, config: Config | None = None, into: Evaluation | None
                 objs = truth[frame.index] if frame.index < len(truth) else []
                 reported = list(perception.process(frame).obstacles)
                 ev.frames += 1
-                for t in objs:
-                    best = min(reported, key=lambda r: abs(r.bearing_deg - t["bearing_deg"]), default=None)
-                    if best is not None and abs(best.bearing_deg - t["bearing_deg"]) <= MATCH_BEARING_DEG:
-                        reported.remove(best)
-                    else:
-                        best = None
-                    ev.matches.append(Match(folder.name, frame.index, t, best))
-                ev.false.extend((folder.name, frame.index, r) for r in reported)
+                shown = [o.to_json() for o in reported]
+                pairs, left = match_frame(objs, shown)  # one matcher for every bench: bench.field's
+                for t, d in pairs:
+                    ev.matches.append(Match(folder.name, frame.index, t, None if d is None else reported[shown.index(d)]))
+                ev.false.extend((folder.name, frame.index, reported[shown.index(d)]) for d in left)
                 if not objs:
                     ev.empty_frames += 1
                     ev.false_on_empty += len(reported)
