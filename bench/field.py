@@ -38,7 +38,6 @@ import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import cv2
 import numpy as np
@@ -71,7 +70,6 @@ CACHE_ROOT = Path("var") / "bench-field"
 #: the modules whose code decides what the recordings hold (their digest names the cache folder)
 GENERATOR_MODULES = ("synthetic", "field_scenes", "sensor_model", "procedural", "textures", "shadows")
 
-Json = dict[str, Any]
 
 
 def band_of(distance_m: float) -> int:
