@@ -47,6 +47,7 @@ from bench.foreign import (
     PAPER_SIZE_ERROR_M,
     PAPER_TABLE_I_ERR,
     PAPER_TABLE_I_M,
+    Json,
     match_frame,
     paper_error,
 )
