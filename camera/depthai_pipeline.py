@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from camera.depth_units import mm16_to_depth_m
+from camera.device_depth import StereoDepthSettings
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import CameraConfig
 from mowerd.errors import CameraError, ConfigError
@@ -34,8 +36,6 @@ log = logging.getLogger(__name__)
 
 #: Sync group member names
 LEFT, RIGHT, DEPTH, COLOR = "left", "right", "depth", "color"
-#: depth frames are uint16 millimetres, 0 = unknown
-DEPTH_UNIT_M = 0.001
 #: the Sync node groups messages whose timestamps are within this of each other; half a frame period
 #: at the highest fps we run (30) - frames of one capture are hardware-synchronized to well under 1 ms
 SYNC_THRESHOLD_S = 1.0 / 60.0
@@ -70,12 +70,7 @@ def _enum_names(owner: Any) -> list[str]:
 
 def check_camera_config(dai: Any, cfg: CameraConfig) -> None:
     """Raise ``ConfigError`` for [camera] settings the pipeline cannot use (before any device is touched)."""
-    if cfg.stereo_median_px not in _MEDIAN:
-        raise ConfigError(f"[camera] stereo_median_px: expected 0, 3, 5 or 7, got {cfg.stereo_median_px}")
-    if not 0 <= cfg.stereo_confidence_threshold <= 255:
-        raise ConfigError(
-            f"[camera] stereo_confidence_threshold: expected 0..255, got {cfg.stereo_confidence_threshold}"
-        )
+    StereoDepthSettings.from_camera_config(cfg)  # median, confidence, sub-pixel bits, LR threshold
     presets = dai.node.StereoDepth.PresetMode
     _enum(presets, cfg.stereo_preset.upper(), "stereo_preset", _enum_names(presets))
     for name in ("device_width_px", "device_height_px", "queue_frames"):
@@ -105,7 +100,11 @@ def build_pipeline(dai: Any, device: Any, cfg: CameraConfig) -> StereoPipeline:
         left_cam.requestOutput(size, fps=fps), right_cam.requestOutput(size, fps=fps), presetMode=preset
     )
     stereo.setSubpixel(bool(cfg.stereo_subpixel))
+    if cfg.stereo_subpixel:
+        stereo.setSubpixelFractionalBits(int(cfg.stereo_subpixel_bits))
+    stereo.setExtendedDisparity(bool(cfg.stereo_extended_disparity))
     stereo.setLeftRightCheck(bool(cfg.stereo_lr_check))
+    stereo.initialConfig.setLeftRightCheckThreshold(int(cfg.stereo_lr_threshold_px))
     stereo.setRectifyEdgeFillColor(RECTIFY_EDGE_FILL)
     stereo.setDepthAlign(dai.StereoDepthConfig.AlgorithmControl.DepthAlign.RECTIFIED_LEFT)
     stereo.initialConfig.setMedianFilter(getattr(dai.StereoDepthConfig.MedianFilter, _MEDIAN[cfg.stereo_median_px]))
@@ -126,11 +125,21 @@ def build_pipeline(dai: Any, device: Any, cfg: CameraConfig) -> StereoPipeline:
     queue = sync.out.createOutputQueue(maxSize=int(cfg.queue_frames), blocking=False)
     pipeline.start()
     log.info(
-        "OAK pipeline started: %dx%d, %s fps, preset %s, median %d px, confidence %d, subpixel %s, LR check %s%s",
+        "OAK pipeline started: %dx%d, %s fps, preset %s, median %d px, confidence %d, subpixel %s (%d bits), "
+        "extended %s, LR check %s (%d px)%s",
         size[0], size[1], fps or "max", cfg.stereo_preset, cfg.stereo_median_px, cfg.stereo_confidence_threshold,
-        cfg.stereo_subpixel, cfg.stereo_lr_check, ", colour aligned" if cfg.color else "",
+        cfg.stereo_subpixel, cfg.stereo_subpixel_bits, cfg.stereo_extended_disparity, cfg.stereo_lr_check,
+        cfg.stereo_lr_threshold_px, ", colour aligned" if cfg.color else "",
     )
     return StereoPipeline(pipeline=pipeline, queue=queue, with_color=bool(cfg.color))
+
+
+def stereo_settings(cfg: CameraConfig) -> dict[str, object]:
+    """The StereoDepth settings a pipeline built from ``cfg`` runs with (``stereo.json`` of a recording)."""
+    return {
+        "emulated": False, "preset": cfg.stereo_preset, "size": [cfg.device_width_px, cfg.device_height_px],
+        **StereoDepthSettings.from_camera_config(cfg).as_dict(),
+    }
 
 
 def read_calibration(dai: Any, device: Any, width: int, height: int, mount: Mount) -> Calibration:
@@ -192,7 +201,7 @@ def frame_from_group(group: Any, index: int, calibration: Calibration, with_colo
                 f"OAK camera: {what} frame is {arr.shape[1]}x{arr.shape[0]}, expected "
                 f"{calibration.width}x{calibration.height}"
             )
-    depth_m = depth_raw.astype(np.float32) * np.float32(DEPTH_UNIT_M)  # 0 mm (unknown) stays 0
+    depth_m = mm16_to_depth_m(depth_raw)  # 0 mm (unknown) stays 0
     color = None
     if with_color:
         color = np.ascontiguousarray(np.asarray(group[COLOR].getCvFrame()))

@@ -29,6 +29,7 @@ from camera.depthai_pipeline import (
     check_camera_config,
     frame_from_group,
     read_calibration,
+    stereo_settings,
 )
 from camera.frames import Calibration, Mount, StereoFrame
 from camera.source import FrameSource
@@ -126,6 +127,10 @@ class DepthAISource(FrameSource):
     @property
     def is_live(self) -> bool:
         return True
+
+    @property
+    def stereo_settings(self) -> dict[str, object] | None:
+        return stereo_settings(self.cam)
 
     @property
     def name(self) -> str:

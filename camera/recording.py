@@ -6,7 +6,13 @@ Layout::
     DIR/left/000000.png       8-bit gray or BGR, lossless
     DIR/right/000000.png
     DIR/color/000000.png      optional: the colour camera's frame, when the source has one
+    DIR/depth/000000.png      optional: the depth that ran live (on-device StereoDepth or its emulator),
+                              16-bit millimetres, 0 = unknown, in the rectified left view
+    DIR/stereo.json           with depth/: the StereoDepth settings that made it
     DIR/frames.csv            index,timestamp_ns - one row per frame
+
+A frame with depth may come without its right image (``right/`` then lacks that file); a frame
+without depth needs both views.
 
 Each frame's row is appended to ``frames.csv`` (and flushed) only after both
 PNGs are completely on disk, so a writer stopped at any moment (disk full,
@@ -15,6 +21,7 @@ power cut, Ctrl-C) leaves a readable recording of the frames before.
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 from pathlib import Path
@@ -25,12 +32,16 @@ import cv2
 import numpy as np
 
 from camera.calibration import CALIBRATION_FILE, save_calibration
+from camera.depth_units import depth_to_mm16
 from camera.frames import Calibration, StereoFrame
 from mowerd.errors import RecordingError
 
 log = logging.getLogger(__name__)
 
 FRAMES_CSV = "frames.csv"
+#: the optional folder of the depth that ran live, and the file of the StereoDepth settings that made it
+DEPTH_DIR = "depth"
+STEREO_SETTINGS_FILE = "stereo.json"
 FRAMES_CSV_HEADER = "index,timestamp_ns"
 #: file names are the frame number, zero-padded to this many digits
 NAME_DIGITS = 6
@@ -47,10 +58,18 @@ def frame_name(index: int) -> str:
 class RecordingWriter:
     """Write frames into a new (or empty) folder in the recording format."""
 
-    def __init__(self, out_dir: str | os.PathLike[str], calibration: Calibration, fsync: bool = False) -> None:
+    def __init__(
+        self,
+        out_dir: str | os.PathLike[str],
+        calibration: Calibration,
+        fsync: bool = False,
+        stereo_settings: dict[str, object] | None = None,
+    ) -> None:
         self.root = Path(out_dir)
         self.calibration = calibration
         self.fsync = fsync
+        #: written into stereo.json with the first frame that carries depth
+        self.stereo_settings = stereo_settings
         self.count = 0
         self._last_ts: int | None = None
         if self.root.exists():
@@ -69,7 +88,10 @@ class RecordingWriter:
             raise RecordingError(f"{self.root}: cannot create the recording ({exc.strerror or exc})") from exc
 
     def _check(self, name: str, img: np.ndarray) -> None:
-        if img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
+        if name.startswith(DEPTH_DIR):
+            if img.dtype != np.uint16 or img.ndim != 2:
+                raise RecordingError(f"{name}: depth must be 16-bit gray millimetres, got {img.dtype} {img.shape}")
+        elif img.dtype != np.uint8 or not (img.ndim == 2 or (img.ndim == 3 and img.shape[2] == 3)):
             raise RecordingError(f"{name}: image must be 8-bit gray or BGR, got {img.dtype} {img.shape}")
         h, w = img.shape[:2]
         if (w, h) != self.calibration.image_size and not name.startswith("color"):
@@ -94,22 +116,42 @@ class RecordingWriter:
         except OSError as exc:
             raise RecordingError(f"{path}: cannot write ({exc.strerror or exc})") from exc
 
+    def _write_stereo_settings(self) -> None:
+        path = self.root / STEREO_SETTINGS_FILE
+        try:
+            path.write_text(json.dumps(self.stereo_settings or {}, indent=2, sort_keys=True) + "\n", encoding="utf-8")
+        except OSError as exc:
+            raise RecordingError(f"{path}: cannot write ({exc.strerror or exc})") from exc
+
     def write(self, frame: StereoFrame) -> str:
-        """Append one frame; returns its file name.  Needs both views (``frame.right``)."""
+        """Append one frame; returns its file name.  Needs the right view, the depth, or both."""
         if self._csv is None:
             raise RecordingError(f"{self.root}: recording is closed")
-        if frame.right is None:
-            raise RecordingError(f"{self.root}: frame {frame.index} has no right image (depth-only frames cannot be recorded)")
+        if frame.right is None and frame.depth_m is None:
+            raise RecordingError(f"{self.root}: frame {frame.index} has neither a right image nor depth")
         name = frame_name(self.count)
         ts = int(frame.timestamp_ns)
         if self._last_ts is not None and ts <= self._last_ts:
             raise RecordingError(
                 f"{self.root / FRAMES_CSV}: frame {self.count}: timestamp_ns must increase ({ts} after {self._last_ts})"
             )
+        depth_mm = None if frame.depth_m is None else depth_to_mm16(frame.depth_m)
         self._check(f"left/{name}", frame.left)
-        self._check(f"right/{name}", frame.right)
+        if frame.right is not None:
+            self._check(f"right/{name}", frame.right)
+        if depth_mm is not None:
+            self._check(f"{DEPTH_DIR}/{name}", depth_mm)
         self._write_png(f"left/{name}", frame.left)
-        self._write_png(f"right/{name}", frame.right)
+        if frame.right is not None:
+            self._write_png(f"right/{name}", frame.right)
+        if depth_mm is not None:
+            if not (self.root / DEPTH_DIR).is_dir():
+                try:
+                    (self.root / DEPTH_DIR).mkdir()
+                except OSError as exc:
+                    raise RecordingError(f"{self.root / DEPTH_DIR}: cannot create ({exc.strerror or exc})") from exc
+                self._write_stereo_settings()
+            self._write_png(f"{DEPTH_DIR}/{name}", depth_mm)
         if frame.color is not None:
             (self.root / "color").mkdir(exist_ok=True)
             self._check(f"color/{name}", frame.color)

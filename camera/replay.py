@@ -11,6 +11,10 @@ one-line ``RecordingError`` / ``CalibrationError`` naming the file and field.
 A writer interrupted mid-frame leaves PNGs newer than the last ``frames.csv``
 row; those trailing files are skipped with a warning.
 
+With a ``depth/`` folder (the depth that ran live: 16-bit millimetres, 0 = unknown) every frame
+carries that depth (``StereoFrame.depth_m``) and the perception uses it instead of matching the pair,
+even where ``right/`` holds images; ``host_stereo`` ignores ``depth/`` and matches the pair.
+
 Options: ``loop`` restarts at the end (indices and timestamps keep
 increasing), ``pace`` delivers frames in real time at their recorded
 timestamps, or at ``fps`` when given.  Unrectified recordings are rectified
@@ -36,8 +40,9 @@ import cv2
 import numpy as np
 
 from camera.calibration import CALIBRATION_FILE, load_calibration
+from camera.depth_units import mm16_to_depth_m
 from camera.frames import Calibration, StereoFrame
-from camera.recording import DEFAULT_FRAME_INTERVAL_NS, FRAMES_CSV, FRAMES_CSV_HEADER
+from camera.recording import DEFAULT_FRAME_INTERVAL_NS, DEPTH_DIR, FRAMES_CSV, FRAMES_CSV_HEADER
 from camera.rectify import Rectifier
 from camera.source import FrameSource
 from mowerd.errors import ConfigError, RecordingError
@@ -51,6 +56,10 @@ _FRAME_NAME = re.compile(r"^(\d+)\.png$")
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 #: PNG colour types we accept: 0 = gray, 2 = RGB (stored BGR by OpenCV)
 _PNG_COLOR_TYPES = {0: "gray", 2: "colour"}
+
+
+#: the decoded files of one frame: left, right (None: a depth frame recorded without it), colour, depth (mm)
+_Images = tuple[np.ndarray, np.ndarray | None, np.ndarray | None, np.ndarray | None]
 
 
 @dataclass(frozen=True)
@@ -106,6 +115,7 @@ class ReplaySource(FrameSource):
         fps: float | None = None,
         clock: Callable[[], float] = time.monotonic,
         sleep: Callable[[float], None] = time.sleep,
+        host_stereo: bool = False,
     ) -> None:
         self.root = Path(path)
         self.loop = loop
@@ -129,6 +139,13 @@ class ReplaySource(FrameSource):
         self.calibration: Calibration = (
             self._rectifier.rectified_calibration if self._rectifier is not None else raw_calib
         )
+        #: the frames carry the recorded depth (a depth/ folder, unless host stereo is asked for)
+        self.has_depth = (self.root / DEPTH_DIR).is_dir() and not host_stereo
+        if self.has_depth and self._rectifier is not None:
+            raise RecordingError(
+                f"{self._rel(CALIBRATION_FILE)}: field 'rectified' must be true in a recording with "
+                f"{DEPTH_DIR}/ (the depth is in the rectified left view)"
+            )
         self.files = self._list_frames()
         self.has_color = (self.root / "color").is_dir()
         #: file name of the frame ``read`` returned last (``--save-depth`` names its output after it)
@@ -138,7 +155,7 @@ class ReplaySource(FrameSource):
         self._t0: float | None = None
         #: the next frame, decoded on a thread while the caller processes this one (imdecode releases the GIL)
         self._reader: ThreadPoolExecutor | None = None
-        self._ahead: tuple[int, Future[tuple[np.ndarray, np.ndarray, np.ndarray | None]]] | None = None
+        self._ahead: tuple[int, Future[_Images]] | None = None
         self._n = 0
         ts = [f.timestamp_ns for f in self.files]
         self._period_ns = int(np.median(np.diff(ts))) if len(ts) > 1 else DEFAULT_FRAME_INTERVAL_NS
@@ -149,12 +166,12 @@ class ReplaySource(FrameSource):
 
     @classmethod
     def from_spec(cls, arg: str, config: Config | None = None) -> ReplaySource:
-        """``PATH`` or ``PATH?loop=1&pace=1&fps=N`` (the query only if PATH itself is not a folder)."""
+        """``PATH`` or ``PATH?loop=1&pace=1&fps=N&host_stereo=1`` (the query only if PATH itself is not a folder)."""
         path, query = arg, ""
         if not Path(arg).is_dir() and "?" in arg:
             path, _, query = arg.rpartition("?")
         params = dict(urllib.parse.parse_qsl(query, keep_blank_values=True))
-        known = {"loop", "pace", "fps"}
+        known = {"loop", "pace", "fps", "host_stereo"}
         for key in params:
             if key not in known:
                 raise ConfigError(f"replay source: unknown parameter '{key}' (known: {', '.join(sorted(known))})")
@@ -162,17 +179,19 @@ class ReplaySource(FrameSource):
             fps = float(params["fps"]) if "fps" in params else None
         except ValueError as exc:
             raise ConfigError(f"replay source '{arg}': fps must be a number") from exc
-        flag = {k: params.get(k, "0") not in ("0", "", "false") for k in ("loop", "pace")}
-        return cls(path, loop=flag["loop"], pace=flag["pace"] or fps is not None, fps=fps)
+        flag = {k: params.get(k, "0") not in ("0", "", "false") for k in ("loop", "pace", "host_stereo")}
+        return cls(path, loop=flag["loop"], pace=flag["pace"] or fps is not None, fps=fps, host_stereo=flag["host_stereo"])
 
     # ------------------------------------------------------------------ validation
 
     def _rel(self, *parts: str) -> str:
         return str(self.root.joinpath(*parts))
 
-    def _numbered(self, sub: str) -> dict[int, str]:
+    def _numbered(self, sub: str, optional: bool = False) -> dict[int, str]:
         folder = self.root / sub
         if not folder.is_dir():
+            if optional:
+                return {}
             raise RecordingError(f"{self._rel(sub)}: folder is missing")
         out: dict[int, str] = {}
         for entry in os.scandir(folder):
@@ -187,13 +206,16 @@ class ReplaySource(FrameSource):
 
     def _list_frames(self) -> list[FrameFile]:
         left = self._numbered("left")
-        right = self._numbered("right")
+        # with the recorded depth a frame needs no right image (the perception does not match the pair)
+        right = self._numbered("right", optional=self.has_depth)
+        depth = self._numbered(DEPTH_DIR) if self.has_depth else {}
+        self.right_names = right
         if not left and not right:
             raise RecordingError(f"{self.root}: empty recording (no frames named like left/000000.png)")
         stamps = self._read_frames_csv()
         if stamps is not None:
             last = max(stamps) if stamps else -1
-            for side, names in (("left", left), ("right", right)):
+            for side, names in (("left", left), ("right", right), (DEPTH_DIR, depth)):
                 trailing = sorted(i for i in names if i > last)
                 if trailing:
                     log.warning(
@@ -202,7 +224,9 @@ class ReplaySource(FrameSource):
                     )
                     for i in trailing:
                         del names[i]
-        for a, b, names_a, names_b in (("left", "right", left, right), ("right", "left", right, left)):
+        pairs = [("right", "left", right, left)]
+        pairs += [("left", DEPTH_DIR, left, depth), (DEPTH_DIR, "left", depth, left)] if self.has_depth else [("left", "right", left, right)]
+        for a, b, names_a, names_b in pairs:
             for idx in sorted(names_a):
                 if names_b.get(idx) != names_a[idx]:
                     raise RecordingError(f"{self._rel(a, names_a[idx])}: has no matching {self._rel(b, names_a[idx])}")
@@ -220,11 +244,17 @@ class ReplaySource(FrameSource):
         w, h = self.raw_calibration.image_size
         files = []
         for idx in sorted(left):
-            for side in ("left", "right"):
+            sides = ["left"] + (["right"] if idx in right else []) + ([DEPTH_DIR] if self.has_depth else [])
+            for side in sides:
                 rel = self._rel(side, left[idx])
-                pw, ph, depth, ctype = png_header(self.root / side / left[idx], rel)
-                if depth != 8 or ctype not in _PNG_COLOR_TYPES:
-                    raise RecordingError(f"{rel}: must be an 8-bit gray or colour PNG (bit depth {depth}, colour type {ctype})")
+                pw, ph, bits, ctype = png_header(self.root / side / left[idx], rel)
+                if side == DEPTH_DIR:
+                    if bits != 16 or ctype != 0:
+                        raise RecordingError(
+                            f"{rel}: depth must be a 16-bit gray PNG in millimetres (bit depth {bits}, colour type {ctype})"
+                        )
+                elif bits != 8 or ctype not in _PNG_COLOR_TYPES:
+                    raise RecordingError(f"{rel}: must be an 8-bit gray or colour PNG (bit depth {bits}, colour type {ctype})")
                 if (pw, ph) != (w, h):
                     raise RecordingError(
                         f"{rel}: image size {pw}x{ph} differs from image_size {w}x{h} in {self._rel(CALIBRATION_FILE)}"
@@ -277,14 +307,14 @@ class ReplaySource(FrameSource):
         """
         if not (full or decode):
             return
-        sides = ["left", "right"] + (["color"] if self.has_color else [])
+        sides = ["left", "right"] + (["color"] if self.has_color else []) + ([DEPTH_DIR] if self.has_depth else [])
         for f in self.files:
             if decode:
                 self._load(f)
                 continue
             for side in sides:
                 path = self.root / side / f.name
-                if side == "color" and not path.exists():
+                if side == "color" and not path.exists() or side == "right" and f.index not in self.right_names:
                     continue
                 rel = self._rel(side, f.name)
                 try:
@@ -306,25 +336,30 @@ class ReplaySource(FrameSource):
             raise RecordingError(f"{rel}: cannot read ({exc.strerror or exc})") from exc
         check_png_chunks(data, rel)
         img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_UNCHANGED)
+        if side == DEPTH_DIR:
+            if img is None or img.dtype != np.uint16 or img.ndim != 2:
+                raise RecordingError(f"{rel}: not a readable 16-bit gray depth PNG")
+            return img
         if img is None or img.dtype != np.uint8 or img.ndim not in (2, 3) or (img.ndim == 3 and img.shape[2] != 3):
             raise RecordingError(f"{rel}: not a readable 8-bit gray or colour PNG image")
         return img
 
-    def _load(self, f: FrameFile) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    def _load(self, f: FrameFile) -> _Images:
         left = self._imread("left", f.name)
-        right = self._imread("right", f.name)
-        if left.shape[:2] != right.shape[:2]:
+        right = self._imread("right", f.name) if f.index in self.right_names else None
+        if right is not None and left.shape[:2] != right.shape[:2]:
             raise RecordingError(f"{self._rel('right', f.name)}: size differs from {self._rel('left', f.name)}")
         color = None
         if self.has_color and (self.root / "color" / f.name).exists():
             color = self._imread("color", f.name)
-        return left, right, color
+        depth = self._imread(DEPTH_DIR, f.name) if self.has_depth else None
+        return left, right, color, depth
 
-    def _load_rectified(self, f: FrameFile) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        left, right, color = self._load(f)
-        if self._rectifier is not None:
+    def _load_rectified(self, f: FrameFile) -> _Images:
+        left, right, color, depth = self._load(f)
+        if self._rectifier is not None and right is not None:  # (no depth/: __init__ refuses it unrectified)
             left, right = self._rectifier.rectify(left, right)
-        return left, right, color
+        return left, right, color, depth
 
     def _next_position(self) -> int | None:
         """Where the frame after the current position is, or None at the end of a recording without loop."""
@@ -341,7 +376,7 @@ class ReplaySource(FrameSource):
         f = self.files[self._pos]
         ahead, self._ahead = self._ahead, None
         # the frame read ahead (decoded while the caller processed the last one), or this one now
-        left, right, color = ahead[1].result() if ahead is not None and ahead[0] == self._pos else self._load_rectified(f)
+        left, right, color, depth = ahead[1].result() if ahead is not None and ahead[0] == self._pos else self._load_rectified(f)
         nxt = self._next_position()
         if nxt is not None:
             if self._reader is None:
@@ -359,6 +394,7 @@ class ReplaySource(FrameSource):
             left=left,
             right=right,
             calibration=self.calibration,
+            depth_m=None if depth is None else mm16_to_depth_m(depth),
             color=color,
         )
 

@@ -8,6 +8,7 @@ Modelled on python-can's ``BusABC``: ``open_source("replay:/data/run1")``,
 
 from __future__ import annotations
 
+import urllib.parse
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
 from types import TracebackType
@@ -52,6 +53,12 @@ class FrameSource(ABC):
         """Release the device or files."""
 
     @property
+    def stereo_settings(self) -> dict[str, object] | None:
+        """The StereoDepth settings of a source whose frames carry depth (``mowerd record`` writes them
+        into ``stereo.json``); ``None`` for a source of stereo pairs only."""
+        return None
+
+    @property
     def is_live(self) -> bool:
         """True for a camera, False for a recording or a synthetic scene."""
         return False
@@ -87,7 +94,42 @@ def resolve_backend(name: str) -> type[FrameSource]:
     return cls
 
 
+#: ``depth=`` values of a source spec: ``device`` computes each pair's depth as the OAK's StereoDepth
+#: would (``camera.device_depth``); ``host`` (the default) leaves the pairs to the host's matcher
+DEPTH_OPTIONS = ("device", "host")
+
+
+def split_depth_option(arg: str) -> tuple[str, str]:
+    """``(the spec without its depth= parameter, the depth option)`` of a spec's argument."""
+    if "?" not in arg:
+        return arg, "host"
+    head, _, query = arg.rpartition("?")
+    params = urllib.parse.parse_qsl(query, keep_blank_values=True)
+    values = [v for k, v in params if k == "depth"]
+    if not values:
+        return arg, "host"
+    if values[-1] not in DEPTH_OPTIONS:
+        raise ConfigError(f"camera source: parameter 'depth' must be one of {', '.join(DEPTH_OPTIONS)}, got '{values[-1]}'")
+    rest = [(k, v) for k, v in params if k != "depth"]
+    return (head + "?" + urllib.parse.urlencode(rest) if rest else head), values[-1]
+
+
 def open_source(spec: str, config: Config | None = None) -> FrameSource:
-    """Open a frame source from a spec such as ``replay:PATH``, ``synthetic:demo`` or ``depthai:MXID``."""
+    """Open a frame source from a spec such as ``replay:PATH``, ``synthetic:demo`` or ``depthai:MXID``.
+
+    ``?depth=device`` on a source of pairs (``synthetic:demo?depth=device``, ``replay:PATH?depth=device``)
+    gives its frames the depth the OAK's StereoDepth would compute (``camera.device_depth``), with the
+    ``[camera] stereo_*`` settings.
+    """
     name, _, arg = spec.partition(":")
-    return resolve_backend(name.strip().lower()).from_spec(arg, config)
+    name = name.strip().lower()
+    arg, depth = split_depth_option(arg)
+    if depth == "device" and name == "depthai":
+        raise ConfigError("camera source 'depthai': its depth is the device's already (no depth= parameter)")
+    source = resolve_backend(name).from_spec(arg, config)
+    if depth != "device":
+        return source
+    from camera.device_depth import EmulatedDeviceSource, StereoDepthSettings
+    from mowerd.config import Config as _Config
+
+    return EmulatedDeviceSource(source, StereoDepthSettings.from_camera_config((config or _Config()).camera))

@@ -65,6 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--json", action="store_true", help="print one JSON object per frame on stdout")
     p.add_argument("--save-depth", metavar="DIR", help="write each frame's depth as 16-bit PNG millimetres")
     _add_annotate(p)
+    p.add_argument("--host-stereo", action="store_true",
+                   help="match the pair on the host even where the recording holds depth/ (the depth that ran live)")
     _add_common(p)
 
     p = sub.add_parser("run", help="the daemon: camera -> perception -> MAVLink to the motor controller")

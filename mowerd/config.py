@@ -47,8 +47,15 @@ class CameraConfig:
     stereo_median_px: int = 7
     #: sub-pixel disparity: depth resolution at 8-12 m (a 1 px step is ~1 m there without it)
     stereo_subpixel: bool = True
+    #: sub-pixel fractional bits, 3..5 (Luxonis' default 3: disparity steps of 1/8 px)
+    stereo_subpixel_bits: int = 3
+    #: extended disparity: a search of 0..190 instead of 0..95 px, halving the minimum depth (35 -> 17 cm
+    #: at 640x400, 70 -> 35 cm at 1280x800) at the device's cost of a second matching pass
+    stereo_extended_disparity: bool = False
     #: left-right consistency check: removes the wrong matches at occlusion borders (obstacle edges)
     stereo_lr_check: bool = True
+    #: the LR check drops a pixel whose two matches differ by more than this (px; DepthAI v3's default 10)
+    stereo_lr_threshold_px: int = 10
     #: also stream the CAM_A colour camera, aligned to the depth, for the pedestrian detector
     color: bool = False
     #: host output queue length; small and non-blocking so a slow host sees recent frames, not a backlog

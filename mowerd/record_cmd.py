@@ -3,7 +3,9 @@
 Writes the recording format (``camera.recording.RecordingWriter``: left/ and
 right/ PNGs, optional color/, ``frames.csv`` timestamps, and the source's -
 for an OAK the device's - ``calibration.json``), so a field session replays
-bit-for-bit with ``mowerd replay DIR``.
+bit-for-bit with ``mowerd replay DIR``.  Frames with depth (an OAK's on-device
+StereoDepth, or its emulator ``?depth=device``) also get ``depth/`` and the
+StereoDepth settings in ``stereo.json``: the replay runs on the depth that ran live.
 
 * A non-empty ``DIR`` is refused before the camera is opened.
 * ``--seconds N`` counts wall-clock time from the first frame for a live camera
@@ -108,7 +110,7 @@ class Recorder:
 
     def _write(self, frame: StereoFrame) -> None:
         if self.writer is None:
-            self.writer = RecordingWriter(self.out, frame.calibration)
+            self.writer = RecordingWriter(self.out, frame.calibration, stereo_settings=self.source.stereo_settings)
             log.info("recording into %s (%dx%d)", self.out, frame.calibration.width, frame.calibration.height)
         elif frame.calibration != self.writer.calibration:
             raise RecordingError(

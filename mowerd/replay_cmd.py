@@ -1,4 +1,7 @@
-"""``mowerd replay RECORDING [--json] [--save-depth DIR]``: the perception over a recording folder.
+"""``mowerd replay RECORDING [--json] [--save-depth DIR] [--host-stereo]``: the perception over a recording.
+
+A recording with ``depth/`` replays on that depth (what ran live); ``--host-stereo`` matches the
+pair with host SGBM instead.
 
 With ``--json`` stdout carries exactly one JSON object per frame (the
 ``FrameResult.to_json()`` contract) and nothing else; logs go to stderr.
@@ -24,6 +27,7 @@ from typing import TextIO
 import cv2
 import numpy as np
 
+from camera.depth_units import depth_to_mm16
 from camera.frames import Calibration
 from camera.replay import ReplaySource
 from camera.source import FrameSource
@@ -34,18 +38,6 @@ from mowerd.progress import progress
 from perception.result import FrameResult
 
 log = logging.getLogger(__name__)
-
-#: 16-bit millimetres cannot hold more than 65.535 m; farther depth is written as unknown (0)
-DEPTH_PNG_MAX_MM = 65535
-
-
-def depth_to_mm16(depth_m: np.ndarray) -> np.ndarray:
-    """float metres (0 / NaN / inf unknown) -> uint16 millimetres, 0 where unknown or out of range."""
-    d = np.asarray(depth_m, dtype=np.float64)
-    mm = np.rint(np.where(np.isfinite(d), d, 0.0) * 1000.0)
-    mm[(mm <= 0) | (mm > DEPTH_PNG_MAX_MM)] = 0
-    return mm.astype(np.uint16)
-
 
 def save_depth_png(path: Path, depth_m: np.ndarray) -> None:
     try:
@@ -132,7 +124,7 @@ def main(args: argparse.Namespace) -> int:
     from mowerd.config_loader import load_config, overrides_from_args
 
     config = load_config(getattr(args, "config", None), overrides_from_args(args))
-    source = ReplaySource(args.recording)
+    source = ReplaySource(args.recording, host_stereo=bool(getattr(args, "host_stereo", False)))
     source.validate(full=True)
     depth_dir = prepare_depth_dir(args.save_depth) if args.save_depth else None
     annotations = annotation_writer(args, config, source.calibration, source.fps)

@@ -32,6 +32,8 @@ API_PATHS = [
     "node.Camera", "node.Camera.build", "node.Camera.requestOutput",
     "node.StereoDepth", "node.StereoDepth.build", "node.StereoDepth.setSubpixel",
     "node.StereoDepth.setLeftRightCheck", "node.StereoDepth.setRectifyEdgeFillColor",
+    "node.StereoDepth.setSubpixelFractionalBits", "node.StereoDepth.setExtendedDisparity",
+    "StereoDepthConfig.setLeftRightCheckThreshold",
     "node.StereoDepth.setDepthAlign", "node.StereoDepth.initialConfig",
     "node.StereoDepth.rectifiedLeft", "node.StereoDepth.rectifiedRight", "node.StereoDepth.depth",
     "node.StereoDepth.PresetMode.DEFAULT", "node.StereoDepth.PresetMode.ROBOTICS",
@@ -124,6 +126,7 @@ class StereoConfig:
     def __init__(self) -> None:
         self.median: MedianFilter | None = None
         self.confidence: int | None = None
+        self.lr_threshold: int | None = None
 
     def setMedianFilter(self, m: MedianFilter) -> StereoConfig:  # noqa: N802
         self.median = m
@@ -131,6 +134,10 @@ class StereoConfig:
 
     def setConfidenceThreshold(self, t: int) -> StereoConfig:  # noqa: N802
         self.confidence = t
+        return self
+
+    def setLeftRightCheckThreshold(self, t: int) -> StereoConfig:  # noqa: N802
+        self.lr_threshold = t
         return self
 
 
@@ -150,6 +157,12 @@ class StereoNode(Node):
 
     def setLeftRightCheck(self, on: bool) -> None:  # noqa: N802
         self.calls["lr_check"] = on
+
+    def setSubpixelFractionalBits(self, bits: int) -> None:  # noqa: N802
+        self.calls["subpixel_bits"] = bits
+
+    def setExtendedDisparity(self, on: bool) -> None:  # noqa: N802
+        self.calls["extended"] = on
 
     def setRectifyEdgeFillColor(self, c: int) -> None:  # noqa: N802
         self.calls["fill"] = c

@@ -111,7 +111,8 @@ def test_registered_as_depthai_backend() -> None:
 def test_pipeline_wiring() -> None:
     world = World()
     src = DepthAISource(config(fps=12.0, stereo_preset="robotics", stereo_median_px=5,
-                               stereo_confidence_threshold=180, queue_frames=3), dai=world.dai)
+                               stereo_confidence_threshold=180, queue_frames=3, stereo_subpixel_bits=4,
+                               stereo_extended_disparity=True, stereo_lr_threshold_px=6), dai=world.dai)
     connect(src, world)
     p = world.pipeline
     cams = p.of(CameraNode)
@@ -120,9 +121,10 @@ def test_pipeline_wiring() -> None:
     assert stereo.left_in is cams[0].outputs[0] and stereo.right_in is cams[1].outputs[0]
     assert cams[0].outputs[0].params == {"size": (W, H), "type": None, "fps": 12.0}
     assert stereo.preset is PresetMode.ROBOTICS
-    assert stereo.calls == {"subpixel": True, "lr_check": True, "fill": 0, "align": DepthAlign.RECTIFIED_LEFT}
+    assert stereo.calls == {"subpixel": True, "subpixel_bits": 4, "extended": True, "lr_check": True, "fill": 0,
+                            "align": DepthAlign.RECTIFIED_LEFT}
     assert stereo.initialConfig.median is MedianFilter.KERNEL_5x5
-    assert stereo.initialConfig.confidence == 180
+    assert stereo.initialConfig.confidence == 180 and stereo.initialConfig.lr_threshold == 6
     (sync,) = p.of(SyncNode)
     assert stereo.rectifiedLeft.links == [sync.inputs["left"]]
     assert stereo.rectifiedRight.links == [sync.inputs["right"]]

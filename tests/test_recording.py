@@ -63,7 +63,7 @@ def test_writer_refuses_non_empty_folder_and_bad_frames(tmp_path):
         writer.write(big)
     f = _frames(1)[0]
     f.right = None
-    with pytest.raises(RecordingError, match="no right image"):
+    with pytest.raises(RecordingError, match="neither a right image nor depth"):
         writer.write(f)
     f = _frames(1)[0]
     f.left = f.left.astype(np.uint16)
