@@ -11,8 +11,11 @@ Luxonis documentation of the DepthAI StereoDepth node (docs.luxonis.com, "Stereo
   **Extended disparity** "increases the maximum disparity search from 96 to 191" and so "cuts the
   minimum perceivable distance in half" (focal_length * baseline / 190 instead of / 95).
 * **below the minimum depth** (a disparity beyond the search) the device has no right answer and,
-  as its users report, returns wrong depth rather than none: the stand-in's matcher is left to find
-  its best wrong match there (no test removes it that the device would not have).
+  as its users report, returns random depth rather than none.  The stand-in's matcher finds its
+  best wrong match there, but its checks leave ~70 % of such a view empty (a brick wall at 0.25 m),
+  kinder than the device; so where the frame knows its true depth (a rendered frame's truth) every
+  textured pixel nearer than the minimum depth gets a random disparity of the search range before
+  the median, as the device's would.
 * **sub-pixel**: "a final disparity with 3 fractional bits ... (8 additional steps between the
   integer-pixel depth steps)", configurable to 3..5 bits (``setSubpixelFractionalBits``); the
   disparity is quantised to 1/2**bits px.  The stand-in's matcher resolves 1/16 px: 5 bits give
@@ -24,8 +27,9 @@ Luxonis documentation of the DepthAI StereoDepth node (docs.luxonis.com, "Stereo
 * **confidence threshold** (``setConfidenceThreshold``, 0..255): disparities whose confidence value
   (0 most confident, 255 least) is above the threshold are invalidated.  The device's value comes
   from its matching costs, which flat surfaces leave indistinct; the stand-in's value is
-  ``255 * exp(-texture / 5)`` of the mean absolute horizontal gradient over the window (sensor
-  noise alone, 1.0-1.4 grey levels, gives 192-210; grass, 8-15, gives 13-51).
+  ``255 * exp(-texture / 10)`` of the mean absolute horizontal gradient over the window (a rendered
+  sky of sensor noise alone, 0.9-2.0 grey levels (5-95 %), gives 209-233, above the default 200;
+  the lawn, 5-14 in its median and 95th percentile, 63-155).
 * **median filter** (``setMedianFilter``: off, 3x3, 5x5, 7x7) over the disparity, holes (0) included.
 * **depth** "output is U16 (in millimeters)", depth = focal_length_in_pixels * baseline / disparity,
   0 where the disparity is invalid, aligned to the rectified left view (``setDepthAlign
@@ -65,8 +69,12 @@ MATCH_WINDOW_PX = 5
 #: the stand-in matcher resolves disparities to 1/16 px (OpenCV's fixed point): at most 4 bits
 MATCHER_FRACTIONAL_BITS = 4
 #: the confidence stand-in: 255 * exp(-texture / this), texture in grey levels per pixel
-CONFIDENCE_TEXTURE_SCALE = 5.0
+CONFIDENCE_TEXTURE_SCALE = 10.0
 MEDIAN_SIZES = (0, 3, 5, 7)
+#: OpenCV's semi-global matcher always runs its left-right check (a non-positive difference is the
+#: strictest, not "off", measured: 80.0 % valid at -1, 0 and 1, 84.5 % at 100 and more on a box scene),
+#: so "no LR check" is a difference no disparity reaches
+_NO_LR_CHECK_PX = 10_000
 
 
 @dataclass(frozen=True)
@@ -137,7 +145,7 @@ class DeviceDepthEmulator:
             blockSize=MATCH_WINDOW_PX,
             P1=8 * area,
             P2=32 * area,
-            disp12MaxDiff=settings.lr_threshold_px if settings.lr_check else -1,
+            disp12MaxDiff=settings.lr_threshold_px if settings.lr_check else _NO_LR_CHECK_PX,
             preFilterCap=63,
             uniquenessRatio=0,
             speckleWindowSize=0,
@@ -151,8 +159,13 @@ class DeviceDepthEmulator:
         texture = cv2.blur(np.abs(gx), (MATCH_WINDOW_PX, MATCH_WINDOW_PX))
         return np.asarray(255.0 * np.exp(-texture / CONFIDENCE_TEXTURE_SCALE), dtype=np.float32)
 
-    def disparity(self, left_gray: np.ndarray, right_gray: np.ndarray) -> np.ndarray:
-        """float32 disparity in pixels on the device's grid of 1/2**bits px, 0 = invalid."""
+    def disparity(
+        self, left_gray: np.ndarray, right_gray: np.ndarray, true_depth_m: np.ndarray | None = None, seed: int = 0
+    ) -> np.ndarray:
+        """float32 disparity in pixels on the device's grid of 1/2**bits px, 0 = invalid.
+
+        ``true_depth_m`` (a rendered frame's exact depth, 0 = sky) marks where the truth is nearer than
+        the search reaches: there the device's random values replace the stand-in's answer."""
         s = self.settings
         pad = self.num_disparities
         # black columns on the left let the search cover every disparity a pixel can have (up to its
@@ -162,16 +175,25 @@ class DeviceDepthEmulator:
         raw = self.matcher.compute(lp, rp)[:, pad:].astype(np.float32) / np.float32(16.0)
         cols = np.arange(raw.shape[1], dtype=np.float32)[None, :]
         valid = (raw > 0) & (raw <= s.max_disparity_px) & (cols - raw >= 0)
-        valid &= self.confidence(left_gray) <= s.confidence_threshold
+        confident = self.confidence(left_gray) <= s.confidence_threshold
+        valid &= confident
+        if true_depth_m is not None:
+            focal = self.calib.fx * self.calib.baseline_m
+            too_near = (true_depth_m > 0) & (true_depth_m < focal / s.max_disparity_px) & confident
+            rng = np.random.default_rng(seed)
+            raw = np.where(too_near, rng.uniform(0.0, s.max_disparity_px, raw.shape), raw)
+            valid |= too_near
         steps = 1.0 / s.step_px
         fixed = np.where(valid, np.rint(raw * steps), 0.0).astype(np.uint16)  # the device's fixed point
         if s.median_px:
             fixed = ndimage.median_filter(fixed, size=s.median_px, mode="nearest")
         return fixed.astype(np.float32) / np.float32(steps)
 
-    def depth_mm(self, left_gray: np.ndarray, right_gray: np.ndarray) -> np.ndarray:
+    def depth_mm(
+        self, left_gray: np.ndarray, right_gray: np.ndarray, true_depth_m: np.ndarray | None = None, seed: int = 0
+    ) -> np.ndarray:
         """uint16 millimetres of the rectified left view, 0 where unknown."""
-        d = self.disparity(left_gray, right_gray)
+        d = self.disparity(left_gray, right_gray, true_depth_m, seed)
         focal_mm = self.calib.fx * self.calib.baseline_m / DEPTH_UNIT_M
         with np.errstate(divide="ignore"):
             mm = np.where(d > 0, np.rint(focal_mm / np.maximum(d, 1e-6)), 0.0)
@@ -183,7 +205,8 @@ class DeviceDepthEmulator:
         right = frame.right_gray
         if right is None:
             raise ConfigError(f"depth=device: frame {frame.index} has no right image to match")
-        depth = mm16_to_depth_m(self.depth_mm(frame.left_gray, right))
+        truth = None if frame.truth is None else frame.truth.depth_m
+        depth = mm16_to_depth_m(self.depth_mm(frame.left_gray, right, truth, seed=frame.index))
         return dataclasses.replace(frame, depth_m=depth)
 
 
