@@ -7,7 +7,10 @@
    error (median and max over the variations) next to the paper's numbers;
 2. recall for obstacles from a 20 cm stone to a 1.1 m trash can within 10 m, over camera
    heights 0.25-0.5 m and pitches 0-15 degrees;
-3. false obstacles per frame on empty lawns: flat, 5 and 10 degree slopes, +-2 degree pitch error.
+3. false obstacles per frame on empty lawns: flat, 5 and 10 degree slopes, +-2 degree pitch error;
+4. the same tables on the OAK's own depth (the StereoDepth emulator ``camera.device_depth``), without
+   and with the host's face refinement, beside the Luxonis accuracy spec (< 2 % below 4 m, < 4 % at
+   4-7 m, < 6 % at 7-10 m).
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from dataclasses import dataclass, replace
 from pathlib import Path
 
 from bench import quick_flag, script
+from camera.device_depth import DeviceDepthEmulator, StereoDepthSettings
 from camera.frames import Mount, StereoFrame, TruthObstacle
 from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, render
 from mowerd.config import Config
@@ -38,6 +42,8 @@ BOX_DEPTH_M = 0.40
 #: the paper's distance error rates where quoted (%), and its size error bound (m)
 PAPER_DISTANCE_ERROR_PCT = {1.342: 1.7, 5.138: 3.7, 10.556: 4.6}
 PAPER_SIZE_ERROR_M = 0.06
+#: the Luxonis accuracy spec of the OAK-D's on-device depth: (up to this distance m, error %)
+LUXONIS_SPEC_PCT = ((4.0, 2.0), (7.0, 4.0), (10.0, 6.0))
 #: the targets (half the paper's error) and the size target
 TARGET_DISTANCE_ERROR_PCT = {1.342: 0.9, 5.138: 1.9, 10.556: 2.3}
 TARGET_SIZE_ERROR_M = 0.03
@@ -72,17 +78,34 @@ def match(obstacles: Sequence[Obstacle], truth: TruthObstacle) -> Obstacle | Non
     return best
 
 
-def _process(
-    perception: Perception, scene: Scene, calib_mount: Mount, seed: int, size: tuple[int, int] = (640, 400)
-) -> tuple[StereoFrame, list[Obstacle]]:
+def luxonis_spec_pct(distance_m: float) -> float | None:
+    """The Luxonis depth accuracy spec at a distance (None beyond 10 m)."""
+    for up_to, pct in LUXONIS_SPEC_PCT:
+        if distance_m < up_to:
+            return pct
+    return None
+
+
+def _frame(scene: Scene, calib_mount: Mount, seed: int, size: tuple[int, int], config: Config, device: bool) -> StereoFrame:
+    """A rendered frame; with ``device`` its depth as the OAK's StereoDepth gives it (the emulator)."""
     calib = oakd_calibration(size[0], size[1], mount=calib_mount)
     frame = render(replace(scene, seed=seed), calib)
+    if device:
+        frame = DeviceDepthEmulator(StereoDepthSettings.from_camera_config(config.camera), calib).apply(frame)
+    return frame
+
+
+def _process(
+    perception: Perception, scene: Scene, calib_mount: Mount, seed: int, size: tuple[int, int] = (640, 400),
+    device: bool = False,
+) -> tuple[StereoFrame, list[Obstacle]]:
+    frame = _frame(scene, calib_mount, seed, size, perception.config, device)
     return frame, perception.process(frame).obstacles
 
 
 def box_table(
     config: Config, distances: Iterable[float], laterals: Sequence[float], textures: Sequence[str],
-    size: tuple[int, int] = (640, 400),
+    size: tuple[int, int] = (640, 400), device: bool = False,
 ) -> list[Row]:
     perception = Perception(config, oakd_calibration(size[0], size[1], mount=BENCH_MOUNT))
     rows = []
@@ -91,7 +114,7 @@ def box_table(
         for j, lateral in enumerate(laterals):
             for k, tex in enumerate(textures):
                 box = Box.at_distance(dist, lateral, PAPER_BOX_M[0], BOX_DEPTH_M, PAPER_BOX_M[1], texture=tex)
-                frame, obstacles = _process(perception, Scene((box,)), BENCH_MOUNT, 1000 * i + 10 * j + k, size)
+                frame, obstacles = _process(perception, Scene((box,)), BENCH_MOUNT, 1000 * i + 10 * j + k, size, device)
                 assert frame.truth is not None
                 truth = frame.truth.obstacles[0]
                 ob = match(obstacles, truth)
@@ -115,16 +138,17 @@ def print_box_table(rows: list[Row], variations: int, size: tuple[int, int] = (6
     fx = oakd_calibration(size[0], size[1]).fx
     print(f"\nTable I/III: the paper's box 58.9 x 55.8 cm at {size[0]}x{size[1]}, fx {fx:.0f} px, B 7.5 cm; "
           f"{variations} variations per distance (lateral offsets x textures){'; ' + note if note else ''}")
-    print(f"{'dist m':>7} | {'paper %':>7} {'target %':>8} | {'dist err % med':>14} {'max':>6} | "
+    print(f"{'dist m':>7} | {'paper %':>7} {'target %':>8} {'Luxonis %':>9} | {'dist err % med':>14} {'max':>6} | "
           f"{'width err cm med':>16} {'max':>5} | {'height err cm med':>17} {'max':>5} | missed")
     for r in rows:
         paper = PAPER_DISTANCE_ERROR_PCT.get(r.distance_m)
         target = TARGET_DISTANCE_ERROR_PCT.get(r.distance_m)
+        spec = luxonis_spec_pct(r.distance_m)
         dm, dx = _fmt(r.dist_err_pct)
         wm, wx = _fmt(r.width_err_m, 100.0, 1)
         hm, hx = _fmt(r.height_err_m, 100.0, 1)
-        print(f"{r.distance_m:7.3f} | {paper if paper else '-':>7} {target if target else '-':>8} | {dm:>14} {dx:>6} | "
-              f"{wm:>16} {wx:>5} | {hm:>17} {hx:>5} | {r.missed}")
+        print(f"{r.distance_m:7.3f} | {paper if paper else '-':>7} {target if target else '-':>8} {spec if spec else '-':>9} | "
+              f"{dm:>14} {dx:>6} | {wm:>16} {wx:>5} | {hm:>17} {hx:>5} | {r.missed}")
     print(f"paper: size error < {PAPER_SIZE_ERROR_M * 100:.0f} cm; target: <= {TARGET_SIZE_ERROR_M * 100:.0f} cm up to 10 m")
 
 
@@ -141,8 +165,9 @@ def _recall_object(name: str, height: float, dist: float, lateral: float) -> Sce
     return Box.at_distance(dist, lateral, 0.40, 0.30, height, texture="cardboard", name=name)
 
 
-def recall_table(config: Config, distances: Sequence[float], mounts: Sequence[Mount]) -> None:
-    print(f"\nRecall: obstacles within 10 m, mounts {', '.join(f'{m.height_m:.2f} m/{m.pitch_deg:.0f} deg' for m in mounts)}")
+def recall_table(config: Config, distances: Sequence[float], mounts: Sequence[Mount], device: bool = False) -> None:
+    print(f"\nRecall{' (on-device depth, emulated)' if device else ''}: obstacles within 10 m, mounts "
+          f"{', '.join(f'{m.height_m:.2f} m/{m.pitch_deg:.0f} deg' for m in mounts)}")
     print(f"{'object':>16} | " + " ".join(f"{d:>5.1f}m" for d in distances) + " | recall")
     for n, (name, height) in enumerate(_recall_objects()):
         cells = []
@@ -152,7 +177,7 @@ def recall_table(config: Config, distances: Sequence[float], mounts: Sequence[Mo
             for j, mount in enumerate(mounts):
                 perception = Perception(config, oakd_calibration(mount=mount))
                 obj = _recall_object(name, height, dist, 0.3 if j % 2 else -0.2)
-                frame, obstacles = _process(perception, Scene((obj,)), mount, 7919 * n + 101 * i + j)
+                frame, obstacles = _process(perception, Scene((obj,)), mount, 7919 * n + 101 * i + j, device=device)
                 assert frame.truth is not None
                 if not frame.truth.obstacles:
                     continue  # not in view from this mount
@@ -164,7 +189,7 @@ def recall_table(config: Config, distances: Sequence[float], mounts: Sequence[Mo
         print(f"{name:>16} | " + " ".join(f"{c:>6}" for c in cells) + f" | {100.0 * found_all / max(1, total_all):.0f} %")
 
 
-def false_obstacle_table(config: Config, mounts: Sequence[Mount], frames: int) -> None:
+def false_obstacle_table(config: Config, mounts: Sequence[Mount], frames: int, device: bool = False) -> None:
     lawns = [
         ("flat", 0.0, 0.0),
         ("slope 5 deg", 5.0, 0.0),
@@ -173,10 +198,12 @@ def false_obstacle_table(config: Config, mounts: Sequence[Mount], frames: int) -
         ("pitch error -2 deg", 0.0, -2.0),
         ("slope 5 deg to the side", -5.0, 0.0),
     ]
-    print(f"\nFalse obstacles on empty lawns ({frames} frames x {len(mounts)} mounts each)")
-    print(f"{'lawn':>24} | {'frames':>6} | {'false obstacles':>15} | {'per frame':>9} | {'unsure frames':>13}")
+    print(f"\nFalse obstacles on empty lawns{' (on-device depth, emulated)' if device else ''} "
+          f"({frames} frames x {len(mounts)} mounts each)")
+    print(f"{'lawn':>24} | {'frames':>6} | {'false obstacles':>15} | {'per frame':>9} | {'unsure frames':>13} | "
+          f"{'near-unknown frames':>19}")
     for n, (name, slope, pitch_err) in enumerate(lawns):
-        count = unsure = total = 0
+        count = unsure = near = total = 0
         for j, mount in enumerate(mounts):
             perception = Perception(config, oakd_calibration(mount=mount))
             true_mount = Mount(mount.height_m, mount.pitch_deg + pitch_err, mount.roll_deg)
@@ -185,12 +212,34 @@ def false_obstacle_table(config: Config, mounts: Sequence[Mount], frames: int) -
                     (), mount=true_mount, ground_slope_deg=abs(slope), ground_slope_dir_deg=90.0 if slope < 0 else 0.0,
                     camera_forward_m=0.7 * f, grass_tint_bgr=(0.9 + 0.05 * f, 1.0, 1.0),
                 )
-                frame = render(replace(scene, seed=31 * n + 7 * j + f), oakd_calibration(mount=mount))
+                frame = _frame(scene, mount, 31 * n + 7 * j + f, (640, 400), config, device)
                 res = perception.process(frame)
                 count += len(res.obstacles)
                 unsure += not res.confident
+                near += res.near_unknown is not None and bool(res.near_unknown.any())
                 total += 1
-        print(f"{name:>24} | {total:>6} | {count:>15} | {count / max(1, total):>9.2f} | {unsure:>13}")
+        print(f"{name:>24} | {total:>6} | {count:>15} | {count / max(1, total):>9.2f} | {unsure:>13} | {near:>19}")
+
+
+def device_tables(
+    config: Config, distances: Sequence[float], laterals: Sequence[float], textures: Sequence[str],
+    recall_d: Sequence[float], mounts: Sequence[Mount], frames: int,
+) -> None:
+    """The same tables for the path that runs on the mower: the OAK's own depth (camera.device_depth),
+    without and with the host's face refinement on the rectified pair it streams beside the depth."""
+    variations = len(laterals) * len(textures)
+    settings = StereoDepthSettings.from_camera_config(config.camera)
+    what = (f"on-device depth (emulated StereoDepth: {settings.max_disparity_px + 1} disparities, "
+            f"{settings.subpixel_bits} fractional bits, median {settings.median_px}, LR check {settings.lr_threshold_px} px)")
+    plain = copy.deepcopy(config)
+    plain.depth.refine_device_depth = False
+    print_box_table(box_table(plain, distances, laterals, textures, device=True), variations, note=what)
+    refined = copy.deepcopy(config)
+    refined.depth.refine_device_depth = True
+    print_box_table(box_table(refined, distances, laterals, textures, device=True), variations,
+                    note=what + " + host face refinement on the streamed pair (depth.refine_device_depth)")
+    recall_table(config, recall_d, mounts, device=True)
+    false_obstacle_table(config, mounts, frames, device=True)
 
 
 def run(quick: bool = False, config: Config | None = None, plots: Path | None = None) -> int:
@@ -230,6 +279,7 @@ def run(quick: bool = False, config: Config | None = None, plots: Path | None = 
         print(f"plot: {path}")
     recall_table(config, recall_d, mounts)
     false_obstacle_table(config, mounts, frames)
+    device_tables(config, distances, laterals, textures, recall_d, mounts, frames)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
     return 0
 

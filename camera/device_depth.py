@@ -75,6 +75,12 @@ MEDIAN_SIZES = (0, 3, 5, 7)
 #: strictest, not "off", measured: 80.0 % valid at -1, 0 and 1, 84.5 % at 100 and more on a box scene),
 #: so "no LR check" is a difference no disparity reaches
 _NO_LR_CHECK_PX = 10_000
+#: how far the device depth's obstacle mask reaches beyond a face's edges (px), per median size: the
+#: matcher's window and the median smear a face into its background.  Measured with the emulator on
+#: the bench's boxes (the paper's box at 1.3-9.1 m, 3 lateral offsets x cardboard/brick, 54 frames):
+#: the medians of (measured - true) / (2 px) in width and (measured - true) / px in height, with no
+#: correction applied, averaged over both (they agree within 0.4 px); host SGBM's is 3 px
+DEVICE_MASK_FAT_PX = {0: 3.6, 3: 3.8, 5: 3.8, 7: 3.8}
 
 
 @dataclass(frozen=True)

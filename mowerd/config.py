@@ -147,6 +147,9 @@ class DepthConfig:
     #: refine each obstacle's disparity by direct photometric alignment of its face (a linear disparity
     #: model, Gauss-Newton); removes SGBM's pixel-locking bias, up to 0.2-0.3 px (see tests/test_depth.py)
     refine_faces: bool = True
+    #: also refine the faces of on-device depth (the OAK streams the rectified right image beside its
+    #: depth): the same alignment on the device's depth as the start; measured in bench/accuracy.py
+    refine_device_depth: bool = False
     #: the face's disparity model: "upright" (a vertical face of any yaw, 2 parameters: obstacles on a
     #: lawn stand up, and the model cannot tilt to absorb the ground at their foot) or "plane" (free, 3)
     face_model: str = "upright"

@@ -349,6 +349,9 @@ class Daemon:
             reasons |= encode.REASON_PEDESTRIAN
         if not result.confident:
             reasons |= encode.REASON_UNSURE
+        near = result.near_unknown is not None and bool(result.near_unknown.any())
+        if near:
+            reasons |= encode.REASON_NEAR_UNKNOWN
         late = latency > self.config.service.max_latency_ms
         if late:
             reasons |= encode.REASON_LATE
@@ -359,7 +362,7 @@ class Daemon:
             self._last_frame_t = now
             self._camera_lost = False
             self._frame_reasons = reasons
-            self._frame_degraded = late or not result.confident
+            self._frame_degraded = late or not result.confident or near
             self._last_latency_ms = latency
             self._last_nearest = result.nearest_m
             self._last_count = len(result.obstacles)

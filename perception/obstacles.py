@@ -112,6 +112,9 @@ class FrameViews:
     #: the rectified pair for the face refinement (None: on-device depth, no right image)
     left_gray: np.ndarray | None
     right_gray: np.ndarray | None
+    #: how far the depth's obstacle mask reaches beyond a face's edges (px): a property of the
+    #: depth's source (host SGBM: half its window + 1; the OAK's StereoDepth: camera.device_depth)
+    mask_fat_px: float = 0.0
 
 
 def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -496,9 +499,13 @@ class ObstacleExtractor:
         plane: GroundPlane,
         left_gray: np.ndarray | None = None,
         right_gray: np.ndarray | None = None,
+        mask_fat_px: float | None = None,
     ) -> list[Obstacle]:
-        """The obstacles of one frame; without both images (on-device depth) the faces are not refined."""
-        views = FrameViews(depth, plane, left_gray, right_gray)
+        """The obstacles of one frame; without both images the faces are not refined.  ``mask_fat_px``
+        is the depth source's fattening of a face's mask (None: host SGBM's)."""
+        if mask_fat_px is None:
+            mask_fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
+        views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px)
         m = self.mask(depth, plane)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
         count, labels, stats = join_fragments(
@@ -729,12 +736,12 @@ class ObstacleExtractor:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette
             (lo,) = percentiles(left_edge_pts, [p])
             (hi,) = percentiles(right_edge_pts, [100.0 - p])
-            fat_px = _SILHOUETTE_FAT_PX
+            fat_px: float = _SILHOUETTE_FAT_PX
         else:
             sel = pts.consistent if pts.consistent.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
             ext_height = pts.height_m[sel]
             lo, hi = percentiles(pts.right_m[sel], [p, 100.0 - p])
-            fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
+            fat_px = views.mask_fat_px
         # percentiles of a uniform spread cut p % off each side; the outermost pixel centres lie half
         # a pixel inside the edges, and the mask is fattened by fat_px on each side
         pixel_m = z_med / self.calib.fx

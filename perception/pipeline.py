@@ -18,12 +18,14 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from camera.device_depth import DEVICE_MASK_FAT_PX
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from mowerd.errors import ConfigError
 from perception.depth import DepthMap, PendingDepth, StereoDepth
 from perception.geometry import GroundPlane, back_project
 from perception.ground import GroundEstimator, GroundFit
+from perception.near_zone import near_zone_columns
 from perception.obstacles import ObstacleExtractor
 from perception.pedestrians.stage import PedestrianStages
 from perception.result import FrameResult, Obstacle
@@ -50,6 +52,8 @@ class FrameContext:
     confident: bool = True
     #: how far this frame resolves an obstacle from the ground (ground.resolve_sigmas); clear means clear to here
     range_m: float = float("inf")
+    #: (W,) image columns where something may be nearer than depth.min_range_m (perception.near_zone)
+    near_unknown: np.ndarray | None = None
     stop: bool = False
     stage_ms: dict[str, float] = field(default_factory=dict)
 
@@ -91,6 +95,7 @@ class Perception:
             ("depth_start", self.stage_depth_start),
             ("depth", self.stage_depth),
             ("ground", self.stage_ground),
+            ("near_zone", self.stage_near_zone),
             ("obstacles", self.stage_obstacles),
         ]
         # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
@@ -146,11 +151,21 @@ class Perception:
         assert ctx.depth is not None and ctx.points is not None
         ctx.ground = self.ground_estimator.estimate(ctx.points, ctx.depth.valid)
 
+    def stage_near_zone(self, ctx: FrameContext) -> None:
+        assert ctx.depth is not None
+        ctx.near_unknown = near_zone_columns(ctx.depth, ctx.plane, self.calibration, self.config.depth.min_range_m)
+        if ctx.near_unknown.any():
+            log.debug("frame %d: %d columns may hold something nearer than %.2f m", ctx.frame.index,
+                      int(ctx.near_unknown.sum()), self.config.depth.min_range_m)
+
     def stage_obstacles(self, ctx: FrameContext) -> None:
         assert ctx.depth is not None
-        # the face refinement aligns the host pair; on-device depth has no right image here
-        right = ctx.right_gray if ctx.frame.depth_m is None else None
-        found = self.extractor.extract(ctx.depth, ctx.plane, ctx.left_gray, right)
+        # the face refinement aligns the pair: the host's, or the rectified pair the OAK streams beside its
+        # depth (depth.refine_device_depth)
+        right = ctx.right_gray if ctx.frame.depth_m is None or self.config.depth.refine_device_depth else None
+        # the mask's fattening is the depth source's: host SGBM's (the extractor's default) or the device's
+        fat = None if ctx.frame.depth_m is None else DEVICE_MASK_FAT_PX[self.config.camera.stereo_median_px]
+        found = self.extractor.extract(ctx.depth, ctx.plane, ctx.left_gray, right, mask_fat_px=fat)
         assert ctx.ground is not None
         # "unknown beyond R": where stereo cannot tell the height band from the ground, a low blob is no
         # evidence of an obstacle (a tall one still is)
@@ -177,4 +192,5 @@ class Perception:
             depth_m=ctx.depth.depth_m,
             confident=ctx.confident,
             range_m=ctx.range_m,
+            near_unknown=ctx.near_unknown,
         )

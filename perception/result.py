@@ -61,6 +61,9 @@ class FrameResult:
     #: the range out to which this frame resolves an obstacle from the ground: nothing seen means clear only
     #: up to here (perception.ground.GroundEstimator.resolvable_range_m)
     range_m: float = float("inf")
+    #: (W,) bool image columns where something may be nearer than the minimum range, where depth is
+    #: unknown (perception.near_zone; not serialized): their OBSTACLE_DISTANCE sectors are UINT16_MAX
+    near_unknown: np.ndarray | None = None
 
     @property
     def nearest_m(self) -> float | None:

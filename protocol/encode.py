@@ -6,8 +6,9 @@
   ``angle_offset = -HFOV/2`` and ``increment_f = HFOV/72`` (positive = right,
   ``MAV_FRAME_BODY_FRD``).  A sector holds the distance (cm) of the nearest
   obstacle whose bearing span touches it, ``max_distance + 1`` when clear and
-  ``UINT16_MAX`` when unknown (too little valid depth in its image columns, or the
-  perception is unsure of the frame).  Distances are clamped to
+  ``UINT16_MAX`` when unknown (too little valid depth in its image columns, something may be
+  nearer than the minimum range there (``perception.near_zone``), or the perception is unsure
+  of the frame).  Distances are clamped to
   ``[min_distance, max_distance]`` so a very close obstacle is never ignored.
 - ``DISTANCE_SENSOR``: the nearest obstacle, orientation forward.
 - ``MOWER_OBSTACLE`` (our dialect): one per obstacle with its sizes and class.
@@ -41,6 +42,7 @@ REASON_LATE = 4
 REASON_CAMERA_LOST = 8
 REASON_ERROR = 16
 REASON_SHUTDOWN = 32
+REASON_NEAR_UNKNOWN = 64
 
 CLASS_UNKNOWN = 0
 CLASS_STATIC = 1
@@ -70,23 +72,39 @@ def sectors_of_span(lo_deg: float, hi_deg: float, hfov_deg: float) -> range:
     return range(max(first, 0), min(last, SECTORS - 1) + 1)
 
 
-def sector_known(depth_m: np.ndarray | None, calibration: Calibration, min_valid_fraction: float) -> np.ndarray:
-    """Per sector: does at least ``min_valid_fraction`` of its image columns' pixels have depth?"""
-    if depth_m is None:
-        return np.ones(SECTORS, dtype=bool)
-    valid_per_column = (np.asarray(depth_m) > 0).mean(axis=0)
-    width = valid_per_column.shape[0]
+def sector_columns(calibration: Calibration, width: int) -> list[tuple[int, int]]:
+    """Per sector, the image columns [u0, u1) it spans (empty where it lies outside the image)."""
     offset, inc = sector_geometry(calibration.hfov_deg)
-    known = np.zeros(SECTORS, dtype=bool)
+    spans = []
     for k in range(SECTORS):
         a = math.radians(offset + k * inc)
         b = math.radians(offset + (k + 1) * inc)
         u0 = int(math.floor(calibration.cx + calibration.fx * math.tan(a)))
         u1 = int(math.ceil(calibration.cx + calibration.fx * math.tan(b)))
-        u0, u1 = max(u0, 0), min(u1, width)
+        spans.append((max(u0, 0), min(u1, width)))
+    return spans
+
+
+def sector_known(depth_m: np.ndarray | None, calibration: Calibration, min_valid_fraction: float) -> np.ndarray:
+    """Per sector: does at least ``min_valid_fraction`` of its image columns' pixels have depth?"""
+    if depth_m is None:
+        return np.ones(SECTORS, dtype=bool)
+    valid_per_column = (np.asarray(depth_m) > 0).mean(axis=0)
+    known = np.zeros(SECTORS, dtype=bool)
+    for k, (u0, u1) in enumerate(sector_columns(calibration, valid_per_column.shape[0])):
         if u1 > u0:
             known[k] = float(valid_per_column[u0:u1].mean()) >= min_valid_fraction
     return known
+
+
+def sector_near_unknown(near_unknown: np.ndarray | None, calibration: Calibration) -> np.ndarray:
+    """Per sector: does it span an image column where something may be nearer than the minimum range?"""
+    out = np.zeros(SECTORS, dtype=bool)
+    if near_unknown is None or not near_unknown.any():
+        return out
+    for k, (u0, u1) in enumerate(sector_columns(calibration, near_unknown.shape[0])):
+        out[k] = u1 > u0 and bool(near_unknown[u0:u1].any())
+    return out
 
 
 def _cm(distance_m: float, link: LinkConfig) -> int:
@@ -110,6 +128,9 @@ def obstacle_sectors_cm(result: FrameResult, calibration: Calibration, link: Lin
         for k in sectors_of_span(lo, hi, calibration.hfov_deg):
             if distances[k] in (clear, UINT16_MAX) or cm < distances[k]:
                 distances[k] = cm
+    # nearer than the minimum range the depth is unknown (random on the OAK): neither clear nor a distance
+    for k in np.flatnonzero(sector_near_unknown(result.near_unknown, calibration)).tolist():
+        distances[k] = UINT16_MAX
     return distances
 
 

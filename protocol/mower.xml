@@ -57,6 +57,9 @@
       <entry value="32" name="MOWER_STOP_REASON_SHUTDOWN">
         <description>The daemon is shutting down (the last status it sends).</description>
       </entry>
+      <entry value="64" name="MOWER_STOP_REASON_NEAR_UNKNOWN">
+        <description>Something may be nearer than the minimum range, where stereo depth is unknown (the OAK gives random values there); the OBSTACLE_DISTANCE sectors it covers are UINT16_MAX.</description>
+      </entry>
     </enum>
   </enums>
   <messages>

@@ -76,9 +76,10 @@ def test_dialect_ids_are_in_a_free_range_and_enums_match_the_encoder() -> None:
     assert (encode.CLASS_UNKNOWN, encode.CLASS_STATIC, encode.CLASS_PEDESTRIAN) == (
         d.MOWER_OBSTACLE_CLASS_UNKNOWN, d.MOWER_OBSTACLE_CLASS_STATIC, d.MOWER_OBSTACLE_CLASS_PEDESTRIAN)
     reasons = [encode.REASON_PEDESTRIAN, encode.REASON_UNSURE, encode.REASON_LATE, encode.REASON_CAMERA_LOST,
-               encode.REASON_ERROR, encode.REASON_SHUTDOWN]
+               encode.REASON_ERROR, encode.REASON_SHUTDOWN, encode.REASON_NEAR_UNKNOWN]
     assert reasons == [d.MOWER_STOP_REASON_PEDESTRIAN, d.MOWER_STOP_REASON_UNSURE, d.MOWER_STOP_REASON_LATE,
-                       d.MOWER_STOP_REASON_CAMERA_LOST, d.MOWER_STOP_REASON_ERROR, d.MOWER_STOP_REASON_SHUTDOWN]
+                       d.MOWER_STOP_REASON_CAMERA_LOST, d.MOWER_STOP_REASON_ERROR, d.MOWER_STOP_REASON_SHUTDOWN,
+                       d.MOWER_STOP_REASON_NEAR_UNKNOWN]
 
 
 # ------------------------------------------------------------------ OBSTACLE_DISTANCE
