@@ -148,8 +148,10 @@ class DepthConfig:
     #: model, Gauss-Newton); removes SGBM's pixel-locking bias, up to 0.2-0.3 px (see tests/test_depth.py)
     refine_faces: bool = True
     #: also refine the faces of on-device depth (the OAK streams the rectified right image beside its
-    #: depth): the same alignment on the device's depth as the start; measured in bench/accuracy.py
-    refine_device_depth: bool = False
+    #: depth): the same alignment, from the device's depth; it removes the device's sub-pixel bias
+    #: (emulated, the demo scene: the paper's box at 4 m 2.5 -> 0.3 %, the wall at 9 m 5 -> 1 %; the
+    #: tables in bench/accuracy.py), for the obstacle stage's time only (no matching on the host)
+    refine_device_depth: bool = True
     #: the face's disparity model: "upright" (a vertical face of any yaw, 2 parameters: obstacles on a
     #: lawn stand up, and the model cannot tilt to absorb the ground at their foot) or "plane" (free, 3)
     face_model: str = "upright"
