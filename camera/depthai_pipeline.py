@@ -73,6 +73,16 @@ def check_camera_config(dai: Any, cfg: CameraConfig) -> None:
     StereoDepthSettings.from_camera_config(cfg)  # median, confidence, sub-pixel bits, LR threshold
     presets = dai.node.StereoDepth.PresetMode
     _enum(presets, cfg.stereo_preset.upper(), "stereo_preset", _enum_names(presets))
+    for name in ("mono_ae_max_exposure_us", "mono_ae_max_iso", "mono_manual_exposure_us", "mono_manual_iso"):
+        if getattr(cfg, name) < 0:
+            raise ConfigError(f"[camera] {name}: must not be negative (0 = the device's own), got {getattr(cfg, name)}")
+    if (cfg.mono_manual_exposure_us > 0) != (cfg.mono_manual_iso > 0):
+        raise ConfigError("[camera] mono_manual_exposure_us/mono_manual_iso: set both for a fixed exposure, or neither")
+    for name in ("ir_projector_intensity", "ir_flood_intensity"):
+        if not 0.0 <= getattr(cfg, name) <= 1.0:
+            raise ConfigError(f"[camera] {name}: expected 0..1, got {getattr(cfg, name)}")
+    if cfg.temperature_period_s <= 0:
+        raise ConfigError(f"[camera] temperature_period_s: must be positive, got {cfg.temperature_period_s}")
     for name in ("device_width_px", "device_height_px", "queue_frames"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"[camera] {name}: must be at least 1, got {getattr(cfg, name)}")
@@ -96,6 +106,8 @@ def build_pipeline(dai: Any, device: Any, cfg: CameraConfig) -> StereoPipeline:
     pipeline = dai.Pipeline(device)
     left_cam = pipeline.create(dai.node.Camera).build(dai.CameraBoardSocket.CAM_B)
     right_cam = pipeline.create(dai.node.Camera).build(dai.CameraBoardSocket.CAM_C)
+    for cam in (left_cam, right_cam):
+        set_exposure(cam.initialControl, cfg)
     stereo = pipeline.create(dai.node.StereoDepth).build(
         left_cam.requestOutput(size, fps=fps), right_cam.requestOutput(size, fps=fps), presetMode=preset
     )
@@ -132,6 +144,32 @@ def build_pipeline(dai: Any, device: Any, cfg: CameraConfig) -> StereoPipeline:
         cfg.stereo_lr_threshold_px, ", colour aligned" if cfg.color else "",
     )
     return StereoPipeline(pipeline=pipeline, queue=queue, with_color=bool(cfg.color))
+
+
+def set_exposure(control: Any, cfg: CameraConfig) -> None:
+    """The mono cameras' exposure on a ``dai.CameraControl``: fixed, or auto within the configured caps."""
+    if cfg.mono_manual_exposure_us > 0:
+        control.setManualExposure(int(cfg.mono_manual_exposure_us), int(cfg.mono_manual_iso))
+        return
+    if cfg.mono_ae_max_exposure_us > 0:
+        control.setAutoExposureLimit(int(cfg.mono_ae_max_exposure_us))
+    if cfg.mono_ae_max_iso > 0:
+        control.setAutoExposureMaxISO(int(cfg.mono_ae_max_iso))
+
+
+def set_ir(device: Any, cfg: CameraConfig) -> None:
+    """The IR dot projector and flood light (an OAK-D Pro's; off by default): an OAK without them says no."""
+    for what, call, value in (
+        ("dot projector", device.setIrLaserDotProjectorIntensity, cfg.ir_projector_intensity),
+        ("flood light", device.setIrFloodLightIntensity, cfg.ir_flood_intensity),
+    ):
+        try:
+            ok = call(float(value))
+        except RuntimeError as exc:  # (an XLinkError is one too: the caller's next read reports the loss)
+            log.debug("IR %s: %s", what, exc)
+            continue
+        if not ok and value > 0:
+            log.warning("IR %s: this OAK has none (intensity %.2f ignored)", what, value)
 
 
 def stereo_settings(cfg: CameraConfig) -> dict[str, object]:

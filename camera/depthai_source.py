@@ -8,6 +8,10 @@ mower stops) and keeps calling ``read``.  After a loss (unplugged, USB reset,
 no frame for ``camera.frame_timeout_s``) the source reconnects by itself with
 a doubling back-off from ``camera.reconnect_min_s`` to ``camera.reconnect_max_s``.
 
+The chip temperature is read every ``camera.temperature_period_s`` and X_LINK errors are counted
+(``health``; the daemon's status message carries both, the log names each); an X_LINK error is a
+lost camera: the source reconnects as after an unplug.
+
 The ``dai`` module is a constructor parameter (default: ``import depthai``) so
 tests drive the backend with a fake of the API surface in ``camera.depthai_pipeline``.
 """
@@ -29,10 +33,11 @@ from camera.depthai_pipeline import (
     check_camera_config,
     frame_from_group,
     read_calibration,
+    set_ir,
     stereo_settings,
 )
 from camera.frames import Calibration, Mount, StereoFrame
-from camera.source import FrameSource
+from camera.source import CameraHealth, FrameSource
 from mowerd.config import CameraConfig, Config
 from mowerd.errors import CameraError, CameraLostError, ConfigError
 
@@ -119,6 +124,11 @@ class DepthAISource(FrameSource):
         self._index = 0
         self._calibration: Calibration | None = None
         self.connects = 0  # successful connections (1 + reconnects)
+        #: X_LINK errors (the USB/PoE link to the device failed) since the source was opened
+        self.xlink_errors = 0
+        self.chip_temperature_c: float | None = None
+        self._next_temperature_t = 0.0
+        self._temperature_logged: float | None = None
 
     @classmethod
     def from_spec(cls, arg: str, config: Config | None = None) -> DepthAISource:
@@ -131,6 +141,10 @@ class DepthAISource(FrameSource):
     @property
     def stereo_settings(self) -> dict[str, object] | None:
         return stereo_settings(self.cam)
+
+    @property
+    def health(self) -> CameraHealth:
+        return CameraHealth(self.chip_temperature_c, self.xlink_errors)
 
     @property
     def name(self) -> str:
@@ -187,6 +201,7 @@ class DepthAISource(FrameSource):
         device = dai.Device(info)
         try:
             calib = read_calibration(dai, device, self.cam.device_width_px, self.cam.device_height_px, self.mount)
+            set_ir(device, self.cam)
             stereo = build_pipeline(dai, device, self.cam)
             device_id = str(device.getDeviceId())
         except BaseException:
@@ -228,6 +243,34 @@ class DepthAISource(FrameSource):
         self._last_error = message
         return CameraLostError(f"{message}; retrying in {retry_in:.1f} s")
 
+    def _is_xlink(self, exc: BaseException) -> bool:
+        """A failure of the link to the device (depthai raises XLinkError, or names X_LINK in its message)."""
+        kind = getattr(self.dai, "XLinkError", None)
+        return (isinstance(kind, type) and isinstance(exc, kind)) or "X_LINK" in str(exc)
+
+    def _link_failed(self, exc: BaseException) -> CameraLostError:
+        """The device went away mid-stream: count an X_LINK error, drop the connection, reconnect later."""
+        if self._is_xlink(exc):
+            self.xlink_errors += 1
+            log.warning("%s: X_LINK error #%d: %s", self.name, self.xlink_errors, exc)
+        return self._disconnect(f"{self.name}: lost ({type(exc).__name__}: {exc})")
+
+    def _read_temperature(self, conn: _Connection) -> None:
+        """Every ``camera.temperature_period_s``: the chip temperature, logged when it moved or is high."""
+        now = self._clock()
+        if now < self._next_temperature_t:
+            return
+        self._next_temperature_t = now + self.cam.temperature_period_s
+        t = float(conn.device.getChipTemperature().average)
+        self.chip_temperature_c = t
+        if t >= self.cam.chip_temperature_warn_c:
+            log.warning("%s: chip temperature %.1f C (warning level %.0f C)", self.name, t, self.cam.chip_temperature_warn_c)
+        elif self._temperature_logged is None or abs(t - self._temperature_logged) >= 5.0:
+            log.info("%s: chip temperature %.1f C", self.name, t)
+        else:
+            return
+        self._temperature_logged = t
+
     def _disconnect(self, message: str) -> CameraLostError:
         conn, self._conn = self._conn, None
         if conn is not None:
@@ -266,6 +309,7 @@ class DepthAISource(FrameSource):
         result = self._attempt_result
         if isinstance(result, _Connection):
             self._conn = result
+            self._next_temperature_t = 0.0  # read it at once
             self._calibration = result.calibration
             self._backoff_s = self.cam.reconnect_min_s
             self._last_error = "connected"  # so the next loss is logged, even for the same reason
@@ -303,6 +347,7 @@ class DepthAISource(FrameSource):
             try:
                 if not conn.stereo.pipeline.isRunning():
                     raise self._disconnect(f"{self.name}: the pipeline stopped (device lost?)")
+                self._read_temperature(conn)
                 group = conn.stereo.queue.get(timedelta(seconds=wait)) if wait > 0 else conn.stereo.queue.tryGet()
                 if group is not None and self.cam.drop_stale_frames:
                     while (newer := conn.stereo.queue.tryGet()) is not None:
@@ -310,7 +355,7 @@ class DepthAISource(FrameSource):
             except CameraLostError:
                 raise
             except Exception as exc:  # XLink errors, closed queues: the device went away
-                raise self._disconnect(f"{self.name}: lost ({type(exc).__name__}: {exc})") from exc
+                raise self._link_failed(exc) from exc
             now = self._clock()
             if group is not None:
                 self._last_frame_t = now

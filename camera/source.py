@@ -11,6 +11,7 @@ from __future__ import annotations
 import urllib.parse
 from abc import ABC, abstractmethod
 from collections.abc import Iterator
+from dataclasses import dataclass
 from types import TracebackType
 from typing import TYPE_CHECKING
 
@@ -27,6 +28,16 @@ BACKENDS: dict[str, str] = {
     "synthetic": "camera.synthetic:SyntheticSource",
     "depthai": "camera.depthai_source:DepthAISource",
 }
+
+
+@dataclass(frozen=True)
+class CameraHealth:
+    """What a live camera reports about itself (the status message and the logs carry it)."""
+
+    #: chip temperature in degrees C (None: not read yet)
+    chip_temperature_c: float | None = None
+    #: link errors since the source was opened (each one a reconnect)
+    link_errors: int = 0
 
 
 class FrameSource(ABC):
@@ -56,6 +67,11 @@ class FrameSource(ABC):
     def stereo_settings(self) -> dict[str, object] | None:
         """The StereoDepth settings of a source whose frames carry depth (``mowerd record`` writes them
         into ``stereo.json``); ``None`` for a source of stereo pairs only."""
+        return None
+
+    @property
+    def health(self) -> CameraHealth | None:
+        """A live camera's health; ``None`` for a recording or a synthetic scene."""
         return None
 
     @property

@@ -56,6 +56,22 @@ class CameraConfig:
     stereo_lr_check: bool = True
     #: the LR check drops a pixel whose two matches differ by more than this (px; DepthAI v3's default 10)
     stereo_lr_threshold_px: int = 10
+    #: the mono cameras' auto-exposure in sun: the longest exposure (us) and the highest ISO it may
+    #: choose (0 = the device's own limits); a cap on the exposure keeps the mower's motion and the grass
+    #: from blurring, and a cap on the ISO keeps the noise down in the shade
+    mono_ae_max_exposure_us: int = 0
+    mono_ae_max_iso: int = 0
+    #: a fixed exposure (us) and ISO instead of auto-exposure (both > 0), e.g. for a field test
+    mono_manual_exposure_us: int = 0
+    mono_manual_iso: int = 0
+    #: the OAK-D Pro's IR dot projector and flood light, 0..1: off (0) by default - outdoors the sun
+    #: washes the dots out, they only cost power and heat (ignored by an OAK without them)
+    ir_projector_intensity: float = 0.0
+    ir_flood_intensity: float = 0.0
+    #: the chip temperature is read every this many seconds (status message, logs), and a warning is
+    #: logged at or above the warning level (the RVC2's rated maximum is 105 degrees C)
+    temperature_period_s: float = 5.0
+    chip_temperature_warn_c: float = 85.0
     #: also stream the CAM_A colour camera, aligned to the depth, for the pedestrian detector
     color: bool = False
     #: host output queue length; small and non-blocking so a slow host sees recent frames, not a backlog

@@ -195,6 +195,8 @@ class Daemon:
             while self._frame_times and now - self._frame_times[0] > _FPS_WINDOW_S:
                 self._frame_times.popleft()
             fps = len(self._frame_times) / _FPS_WINDOW_S
+            source = self.source
+            health = source.health if source is not None else None
             return encode.PerceptionStatus(
                 state=state,
                 stop=reasons != 0,
@@ -206,6 +208,8 @@ class Daemon:
                 errors=self.errors,
                 obstacle_count=self._last_count,
                 uptime_us=int((now - self._t0) * 1e6),
+                camera_temperature_c=None if health is None else health.chip_temperature_c,
+                camera_link_errors=0 if health is None else health.link_errors,
             )
 
     def _starting(self, now: float) -> bool:

@@ -29,6 +29,7 @@ from perception.result import FrameResult, Obstacle
 
 SECTORS = 72
 UINT16_MAX = 65535
+INT16_MAX = 32767
 
 # mirrors of the dialect's enums (checked against the generated code by the tests)
 STATE_OK = 0
@@ -233,6 +234,9 @@ class PerceptionStatus:
     errors: int = 0
     obstacle_count: int = 0
     uptime_us: int = 0
+    #: the camera's chip temperature (degrees C; None = unknown) and its link errors since start
+    camera_temperature_c: float | None = None
+    camera_link_errors: int = 0
 
     @property
     def state_name(self) -> str:
@@ -251,6 +255,9 @@ def status_message(codec_mav: Any, status: PerceptionStatus) -> Any:
         state=status.state,
         stop=1 if status.stop else 0,
         obstacle_count=min(status.obstacle_count, 255),
+        camera_temperature=INT16_MAX if status.camera_temperature_c is None
+        else int(max(-32768, min(32766, round(status.camera_temperature_c * 100.0)))),
+        camera_link_errors=status.camera_link_errors & 0xFFFFFFFF,
     )
 
 

@@ -91,6 +91,9 @@
       <field type="uint8_t" name="state" enum="MOWER_PERCEPTION_STATE">Health of the perception.</field>
       <field type="uint8_t" name="stop">1 while the perception requests the mower to stop, else 0.</field>
       <field type="uint8_t" name="obstacle_count">Obstacles in the last frame.</field>
+      <extensions/>
+      <field type="int16_t" name="camera_temperature" units="cdegC">Camera chip temperature (OAK: the average of its sensors), INT16_MAX when unknown (no live camera, or not read yet).</field>
+      <field type="uint32_t" name="camera_link_errors">Camera link errors (OAK: X_LINK errors, each followed by a reconnect) since start.</field>
     </message>
   </messages>
 </mavlink>

@@ -48,6 +48,9 @@ API_PATHS = [
     "Node.Output.link", "Node.Output.createOutputQueue",
     "MessageQueue.get", "MessageQueue.tryGet", "MessageGroup.__getitem__",
     "ImgFrame.getCvFrame", "ImgFrame.getFrame", "ImgFrame.getTimestamp", "ImgFrame.Type.BGR888i",
+    "node.Camera.initialControl", "CameraControl.setAutoExposureLimit", "CameraControl.setAutoExposureMaxISO",
+    "CameraControl.setManualExposure", "Device.setIrLaserDotProjectorIntensity", "Device.setIrFloodLightIntensity",
+    "Device.getChipTemperature", "ChipTemperature.average", "XLinkError", "XLinkReadError",
 ]
 
 
@@ -110,10 +113,30 @@ class Node:
         self.calls: dict[str, Any] = {}
 
 
+class CameraControl:
+    """Records the controls set on it (``dai.CameraControl``'s setters return the control)."""
+
+    def __init__(self) -> None:
+        self.calls: dict[str, Any] = {}
+
+    def setAutoExposureLimit(self, us: int) -> CameraControl:  # noqa: N802
+        self.calls["ae_max_exposure_us"] = us
+        return self
+
+    def setAutoExposureMaxISO(self, iso: int) -> CameraControl:  # noqa: N802
+        self.calls["ae_max_iso"] = iso
+        return self
+
+    def setManualExposure(self, us: int, iso: int) -> CameraControl:  # noqa: N802
+        self.calls["manual"] = (us, iso)
+        return self
+
+
 class CameraNode(Node):
     def build(self, socket: CameraBoardSocket) -> CameraNode:
         self.socket = socket
         self.outputs: list[Output] = []
+        self.initialControl = CameraControl()
         return self
 
     def requestOutput(self, size: tuple[int, int], type: Any = None, fps: float | None = None) -> Output:  # noqa: N802,A002
@@ -223,6 +246,9 @@ class Pipeline:
         self.world.queue = self.queue  # frames flow once the pipeline runs
 
     def isRunning(self) -> bool:  # noqa: N802
+        if self.world.xlink_failure:
+            message, self.world.xlink_failure = self.world.xlink_failure, ""
+            raise real_dai.XLinkReadError(message)  # what depthai raises when the link to the device breaks
         return self.running and self.device.plugged
 
     def stop(self) -> None:
@@ -276,6 +302,18 @@ class Device:
     def getDeviceId(self) -> str:  # noqa: N802
         return self.info.deviceId or self.info.name
 
+    def getChipTemperature(self) -> SimpleNamespace:  # noqa: N802
+        t = self.world.temperature_c
+        return SimpleNamespace(average=t, css=t, mss=t, upa=t, dss=t)
+
+    def setIrLaserDotProjectorIntensity(self, intensity: float, mask: int = -1) -> bool:  # noqa: N802
+        self.world.ir["projector"] = intensity
+        return self.world.has_ir
+
+    def setIrFloodLightIntensity(self, intensity: float, mask: int = -1) -> bool:  # noqa: N802
+        self.world.ir["flood"] = intensity
+        return self.world.has_ir
+
     def close(self) -> None:
         self.closed = True
 
@@ -302,6 +340,12 @@ class World:
         self.intrinsics_requests: list[Any] = []
         self.queue: Any = None
         self.fail_start = ""
+        #: the chip temperature the device reports; its IR emitters (an OAK-D Pro) and what was set on them
+        self.temperature_c = 48.5
+        self.has_ir = False
+        self.ir: dict[str, float] = {}
+        #: the message of an X_LINK error the running pipeline raises once (``xlink_error``)
+        self.xlink_failure = ""
         world = self
 
         class _Device(Device):
@@ -318,6 +362,7 @@ class World:
                 MedianFilter=MedianFilter, AlgorithmControl=SimpleNamespace(DepthAlign=DepthAlign)
             ),
             ImgFrame=SimpleNamespace(Type=ImgType),
+            XLinkError=real_dai.XLinkError,
         )
 
     @property
@@ -339,6 +384,10 @@ class World:
             img.setTimestamp(timedelta(microseconds=ts_ns // 1000))
             g[name] = img
         self.queue.send(g)
+
+    def xlink_error(self, message: str = "Couldn't read data from stream: '__x_0_1' (X_LINK_ERROR)") -> None:
+        """The USB link drops for a moment (a brown-out, EMI from the blade motor): the device stays plugged."""
+        self.xlink_failure = message
 
     def unplug(self) -> None:
         self.plugged_ids.clear()
