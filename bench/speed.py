@@ -11,7 +11,8 @@ the main thread's CPU milliseconds (what a stage costs itself, nearly independen
 a shared machine; OpenCV's worker threads, used by the "3way" and "hh4" modes, are not counted),
 then frames per second; once with the SSD person detector (``pedestrians.detector = "ssd"``,
 which runs on the perception's worker thread behind the stereo's second band, ``depth.bands``) and once without
-(``"none"``).  The full run adds SGBM alone and the depth stage per matching mode, with the
+(``"none"``); then on the OAK's own depth (the StereoDepth emulator), with and without the host's face
+refinement (``depth.refine_device_depth``).  The full run adds SGBM alone and the depth stage per matching mode, with the
 process's CPU milliseconds (all threads).
 """
 
@@ -30,6 +31,7 @@ import cv2
 import numpy as np
 
 from bench import quick_flag, script
+from camera.device_depth import DeviceDepthEmulator, StereoDepthSettings
 from camera.frames import Calibration, StereoFrame
 from camera.synthetic import SyntheticSource
 from mowerd.config import Config
@@ -60,6 +62,15 @@ def run(quick: bool = False, config: Config | None = None, plots: Path | None = 
         cfg.pedestrians.detector = detector
         latencies[f"detector {detector}"] = _table(f"pedestrians.detector = {detector}", cfg, src.calibration,
                                                     frames, repeats)
+    # the mower's path: the OAK's own depth (emulated), with and without the host's face refinement
+    emulator = DeviceDepthEmulator(StereoDepthSettings.from_camera_config(config.camera), src.calibration)
+    device_frames = [emulator.apply(f) for f in frames]
+    for refine in (True,) if quick else (True, False):
+        cfg = copy.deepcopy(config)
+        cfg.depth.refine_device_depth = refine
+        latencies[f"device depth, refine {refine}"] = _table(
+            f"on-device depth (emulated), depth.refine_device_depth = {refine}, pedestrians.detector = "
+            f"{cfg.pedestrians.detector}", cfg, src.calibration, device_frames, repeats)
     if plots is not None:
         from bench.plots import latency_histogram
 
