@@ -50,7 +50,9 @@ class CameraConfig:
     #: sub-pixel fractional bits, 3..5 (Luxonis' default 3: disparity steps of 1/8 px)
     stereo_subpixel_bits: int = 3
     #: extended disparity: a search of 0..190 instead of 0..95 px, halving the minimum depth (35 -> 17 cm
-    #: at 640x400, 70 -> 35 cm at 1280x800) at the device's cost of a second matching pass
+    #: at 640x400, 70 -> 35 cm at 1280x800); its cost is a second matching pass on the device (Luxonis'
+    #: stereo FPS table, 720p: 150 -> 60 fps, with the LR check 30) and twice the matching in the emulator
+    #: (host CPU 57 -> 117 ms a frame); off: the mower stops for anything nearer than 50 cm anyway
     stereo_extended_disparity: bool = False
     #: left-right consistency check: removes the wrong matches at occlusion borders (obstacle edges)
     stereo_lr_check: bool = True
