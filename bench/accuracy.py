@@ -223,23 +223,29 @@ def false_obstacle_table(config: Config, mounts: Sequence[Mount], frames: int, d
 
 def device_tables(
     config: Config, distances: Sequence[float], laterals: Sequence[float], textures: Sequence[str],
-    recall_d: Sequence[float], mounts: Sequence[Mount], frames: int,
-) -> None:
+    recall_d: Sequence[float], mounts: Sequence[Mount], frames: int, quick: bool = False,
+) -> list[tuple[str, list[Row]]]:
     """The same tables for the path that runs on the mower: the OAK's own depth (camera.device_depth),
-    without and with the host's face refinement on the rectified pair it streams beside the depth."""
+    without (not with ``quick``) and with the host's face refinement on the rectified pair it streams
+    beside the depth."""
     variations = len(laterals) * len(textures)
     settings = StereoDepthSettings.from_camera_config(config.camera)
     what = (f"on-device depth (emulated StereoDepth: {settings.max_disparity_px + 1} disparities, "
             f"{settings.subpixel_bits} fractional bits, median {settings.median_px}, LR check {settings.lr_threshold_px} px)")
-    plain = copy.deepcopy(config)
-    plain.depth.refine_device_depth = False
-    print_box_table(box_table(plain, distances, laterals, textures, device=True), variations, note=what)
+    tables: list[tuple[str, list[Row]]] = []
+    if not quick:
+        plain = copy.deepcopy(config)
+        plain.depth.refine_device_depth = False
+        tables.append(("device depth", box_table(plain, distances, laterals, textures, device=True)))
+        print_box_table(tables[-1][1], variations, note=what)
     refined = copy.deepcopy(config)
     refined.depth.refine_device_depth = True
-    print_box_table(box_table(refined, distances, laterals, textures, device=True), variations,
+    tables.append(("device depth + refinement", box_table(refined, distances, laterals, textures, device=True)))
+    print_box_table(tables[-1][1], variations,
                     note=what + " + host face refinement on the streamed pair (depth.refine_device_depth)")
     recall_table(config, recall_d, mounts, device=True)
     false_obstacle_table(config, mounts, frames, device=True)
+    return tables
 
 
 def run(quick: bool = False, config: Config | None = None, plots: Path | None = None) -> int:
@@ -271,15 +277,16 @@ def run(quick: bool = False, config: Config | None = None, plots: Path | None = 
         hybrid.depth.sgbm_downscale = 2
         rows = box_table(hybrid, far, laterals, textures, HIRES_SIZE)
         print_box_table(rows, len(laterals) * len(textures), HIRES_SIZE, "SGBM at half size (depth.sgbm_downscale = 2)")
+    recall_table(config, recall_d, mounts)
+    false_obstacle_table(config, mounts, frames)
+    for label, device_rows in device_tables(config, distances, laterals, textures, recall_d, mounts, frames, quick):
+        series.append(_series(label, device_rows))
     if plots is not None:
         from bench.plots import error_vs_distance
 
         path = error_vs_distance(plots / "accuracy-distance-error.png", series, PAPER_DISTANCE_ERROR_PCT,
                                  TARGET_DISTANCE_ERROR_PCT)
         print(f"plot: {path}")
-    recall_table(config, recall_d, mounts)
-    false_obstacle_table(config, mounts, frames)
-    device_tables(config, distances, laterals, textures, recall_d, mounts, frames)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
     return 0
 

@@ -68,9 +68,8 @@ def run(quick: bool = False, config: Config | None = None, plots: Path | None = 
     for refine in (True,) if quick else (True, False):
         cfg = copy.deepcopy(config)
         cfg.depth.refine_device_depth = refine
-        latencies[f"device depth, refine {refine}"] = _table(
-            f"on-device depth (emulated), depth.refine_device_depth = {refine}, pedestrians.detector = "
-            f"{cfg.pedestrians.detector}", cfg, src.calibration, device_frames, repeats)
+        _table(f"on-device depth (emulated), depth.refine_device_depth = {refine}, pedestrians.detector = "
+               f"{cfg.pedestrians.detector}", cfg, src.calibration, device_frames, repeats)
     if plots is not None:
         from bench.plots import latency_histogram
 

@@ -19,7 +19,8 @@ def test_bench_accuracy_quick_prints_the_tables(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr[-2000:]
     assert "Table I/III" in out.stdout and "Recall" in out.stdout and "False obstacles" in out.stdout
     rows = [line for line in out.stdout.splitlines() if line.strip().startswith(("1.342", "5.138", "10.556"))]
-    assert len(rows) == 3
+    assert len(rows) == 6  # the host path's table and the on-device depth's (emulated)
+    assert "on-device depth (emulated StereoDepth" in out.stdout and "Luxonis %" in out.stdout
     # the plot of the error against distance, with the paper's curve, is saved next to the table
     plot = tmp_path / "accuracy-distance-error.png"
     assert f"plot: {plot}" in out.stdout
