@@ -171,12 +171,15 @@ def recording(root: Path, family: str, seed: int, frames: int) -> Path:
     return out
 
 
-def perceive(rec: Path, config: Config) -> list[Json]:
-    """The perception over a recording, as ``mowerd replay --json`` runs it: its JSON objects."""
+def perceive(rec: Path, config: Config, depth: str = "host") -> list[Json]:
+    """The perception over a recording, as ``mowerd replay --json`` runs it: its JSON objects; with
+    ``depth = "device"`` on the depth the OAK's StereoDepth would compute from its pairs (the emulator)."""
+    from camera.source import open_source
     from perception.pipeline import Perception
 
-    source = ReplaySource(str(rec))
-    source.validate(full=True)
+    replay = ReplaySource(str(rec))
+    replay.validate(full=True)
+    source = replay if depth == "host" else open_source(f"replay:{rec}?depth={depth}", config)
     perception = Perception(config, source.calibration)
     out = io.StringIO()
     try:
@@ -202,8 +205,8 @@ def recording_noise_dn(family: str, seed: int) -> float:
     return 0.0 if faults is None else faults.noise_sigma_dn
 
 
-def evaluate(root: Path, splits: dict[str, tuple[int, ...]], frames: dict[str, int], config: Config
-             ) -> tuple[dict[str, dict[str, Tally]], dict[str, dict[str, Tally]]]:
+def evaluate(root: Path, splits: dict[str, tuple[int, ...]], frames: dict[str, int], config: Config,
+             depth: str = "host") -> tuple[dict[str, dict[str, Tally]], dict[str, dict[str, Tally]]]:
     """split -> family -> tally, and split -> the cameras' noise band -> tally (all families)."""
     out: dict[str, dict[str, Tally]] = {}
     by_noise: dict[str, dict[str, Tally]] = {}
@@ -215,7 +218,7 @@ def evaluate(root: Path, splits: dict[str, tuple[int, ...]], frames: dict[str, i
             for seed in seeds:
                 rec = recording(root, family, seed, n)
                 truth = json.loads((rec / TRUTH_FILE).read_text(encoding="utf-8"))
-                results = perceive(rec, config)
+                results = perceive(rec, config, depth)
                 noise = per_noise.setdefault(noise_band(recording_noise_dn(family, seed)), Tally())
                 for t, r in zip(truth, results, strict=True):
                     tally.add(t, r["obstacles"])
@@ -332,7 +335,7 @@ def verdict(per_family: dict[str, Tally]) -> list[tuple[str, bool, str]]:
 
 
 def run(quick: bool = False, config: Config | None = None, cache: Path | None = None,
-        foreign: Path | None = None) -> int:
+        foreign: Path | None = None, depth: str = "host") -> int:
     config = config or Config()
     t0 = time.perf_counter()
     if foreign is not None and not foreign.is_dir():
@@ -342,11 +345,12 @@ def run(quick: bool = False, config: Config | None = None, cache: Path | None = 
     with tempfile.TemporaryDirectory(prefix="mowerd-bench-field-") as tmp:
         root = Path(tmp) if quick else (cache or CACHE_ROOT) / generator_digest()
         root.mkdir(parents=True, exist_ok=True)
-        results, by_noise = evaluate(root, splits, frames, config)
+        results, by_noise = evaluate(root, splits, frames, config, depth)
     foreign_boxes: list[str] = []
     if foreign is not None:
         results[FOREIGN_SPLIT], foreign_boxes = evaluate_folder(foreign, config)
-    print("Field scenes (camera.field_scenes), seeds: " + "; ".join(
+    print(f"Field scenes (camera.field_scenes), {depth} depth"
+          f"{' (the emulated StereoDepth, camera.device_depth)' if depth == 'device' else ''}, seeds: " + "; ".join(
         f"{name} {seeds[0]}-{seeds[-1]}" for name, seeds in splits.items())
         + (f"; {FOREIGN_SPLIT}: {foreign}" if foreign is not None else ""))
     for family, title in (
@@ -371,7 +375,8 @@ def run(quick: bool = False, config: Config | None = None, cache: Path | None = 
 
 def main(args: argparse.Namespace | None = None) -> int:
     foreign = getattr(args, "foreign", None)
-    return run(quick=quick_flag(args), foreign=Path(foreign) if foreign else None)
+    return run(quick=quick_flag(args), foreign=Path(foreign) if foreign else None,
+               depth=getattr(args, "depth", None) or "host")
 
 
 if __name__ == "__main__":

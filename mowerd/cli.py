@@ -113,6 +113,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--foreign", metavar="DIR",
                    help="field: also report the recordings with a truth.json in DIR (not in the verdict)")
     p.add_argument("--plots", metavar="DIR", help="where accuracy and speed save their plots (default var/bench)")
+    p.add_argument("--depth", choices=["host", "device"], default="host",
+                   help="field: the depth the perception runs on: host SGBM, or the OAK's (emulated StereoDepth)")
     p.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")
