@@ -47,8 +47,33 @@ class CameraConfig:
     stereo_median_px: int = 7
     #: sub-pixel disparity: depth resolution at 8-12 m (a 1 px step is ~1 m there without it)
     stereo_subpixel: bool = True
+    #: sub-pixel fractional bits, 3..5 (Luxonis' default 3: disparity steps of 1/8 px)
+    stereo_subpixel_bits: int = 3
+    #: extended disparity: a search of 0..190 instead of 0..95 px, halving the minimum depth (35 -> 17 cm
+    #: at 640x400, 70 -> 35 cm at 1280x800); its cost is a second matching pass on the device (Luxonis'
+    #: stereo FPS table, 720p: 150 -> 60 fps, with the LR check 30) and twice the matching in the emulator
+    #: (host CPU 57 -> 117 ms a frame); off: the mower stops for anything nearer than 50 cm anyway
+    stereo_extended_disparity: bool = False
     #: left-right consistency check: removes the wrong matches at occlusion borders (obstacle edges)
     stereo_lr_check: bool = True
+    #: the LR check drops a pixel whose two matches differ by more than this (px; DepthAI v3's default 10)
+    stereo_lr_threshold_px: int = 10
+    #: the mono cameras' auto-exposure in sun: the longest exposure (us) and the highest ISO it may
+    #: choose (0 = the device's own limits); a cap on the exposure keeps the mower's motion and the grass
+    #: from blurring, and a cap on the ISO keeps the noise down in the shade
+    mono_ae_max_exposure_us: int = 0
+    mono_ae_max_iso: int = 0
+    #: a fixed exposure (us) and ISO instead of auto-exposure (both > 0), e.g. for a field test
+    mono_manual_exposure_us: int = 0
+    mono_manual_iso: int = 0
+    #: the OAK-D Pro's IR dot projector and flood light, 0..1: off (0) by default - outdoors the sun
+    #: washes the dots out, they only cost power and heat (ignored by an OAK without them)
+    ir_projector_intensity: float = 0.0
+    ir_flood_intensity: float = 0.0
+    #: the chip temperature is read every this many seconds (status message, logs), and a warning is
+    #: logged at or above the warning level (the RVC2's rated maximum is 105 degrees C)
+    temperature_period_s: float = 5.0
+    chip_temperature_warn_c: float = 85.0
     #: also stream the CAM_A colour camera, aligned to the depth, for the pedestrian detector
     color: bool = False
     #: host output queue length; small and non-blocking so a slow host sees recent frames, not a backlog
@@ -140,6 +165,11 @@ class DepthConfig:
     #: refine each obstacle's disparity by direct photometric alignment of its face (a linear disparity
     #: model, Gauss-Newton); removes SGBM's pixel-locking bias, up to 0.2-0.3 px (see tests/test_depth.py)
     refine_faces: bool = True
+    #: also refine the faces of on-device depth (the OAK streams the rectified right image beside its
+    #: depth): the same alignment, from the device's depth; it removes the device's sub-pixel bias
+    #: (emulated, the demo scene: the paper's box at 4 m 2.5 -> 0.3 %, the wall at 9 m 5 -> 1 %; the
+    #: tables in bench/accuracy.py), for the obstacle stage's time only (no matching on the host)
+    refine_device_depth: bool = True
     #: the face's disparity model: "upright" (a vertical face of any yaw, 2 parameters: obstacles on a
     #: lawn stand up, and the model cannot tilt to absorb the ground at their foot) or "plane" (free, 3)
     face_model: str = "upright"

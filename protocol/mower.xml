@@ -57,6 +57,9 @@
       <entry value="32" name="MOWER_STOP_REASON_SHUTDOWN">
         <description>The daemon is shutting down (the last status it sends).</description>
       </entry>
+      <entry value="64" name="MOWER_STOP_REASON_NEAR_UNKNOWN">
+        <description>Something may be nearer than the minimum range, where stereo depth is unknown (the OAK gives random values there); the OBSTACLE_DISTANCE sectors it covers are UINT16_MAX.</description>
+      </entry>
     </enum>
   </enums>
   <messages>
@@ -88,6 +91,9 @@
       <field type="uint8_t" name="state" enum="MOWER_PERCEPTION_STATE">Health of the perception.</field>
       <field type="uint8_t" name="stop">1 while the perception requests the mower to stop, else 0.</field>
       <field type="uint8_t" name="obstacle_count">Obstacles in the last frame.</field>
+      <extensions/>
+      <field type="int16_t" name="camera_temperature" units="cdegC">Camera chip temperature (OAK: the average of its sensors), INT16_MAX when unknown (no live camera, or not read yet).</field>
+      <field type="uint32_t" name="camera_link_errors">Camera link errors (OAK: X_LINK errors, each followed by a reconnect) since start.</field>
     </message>
   </messages>
 </mavlink>
