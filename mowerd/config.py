@@ -293,9 +293,17 @@ class PedestrianConfig:
     #: bench/pedestrians.py no SSD box >= 0.05 fell on a carton, post, bin, stone or wall, and 0.15 took
     #: the recall of people <= 8 m with the head in view from 97.7 % (at 0.3) to 100 %
     fused_score_threshold: float = 0.15
-    #: the SSD looks at the frame through this many square windows spread across it (2 for 640x400);
-    #: squashing the whole 640x400 frame into 300x300 narrows people by 0.6 and loses the far ones
-    ssd_tiles: int = 2
+    #: the SSD looks at the frame through square windows: 0 = automatic, as many as cover the frame of any
+    #: size and aspect with neighbours overlapping by a third of a window (640x400: 2, 1224x370: 5;
+    #: perception/pedestrians/ssd.py tile_windows); N >= 1 = N full-height windows spread across (the old
+    #: meaning: 2 left the middle of a 1224x370 frame unsearched). Squashing the whole 640x400 frame
+    #: into 300x300 narrows people by 0.6 and loses the far ones
+    ssd_tiles: int = 0
+    #: automatic tiling: a person at the stop distance (1.7 m tall, the camera's fy) must be at least this
+    #: tall at the model's 300x300 input, else the windows shrink below the frame's height (more of them).
+    #: On real photos (vtest walkers) the model finds some people from 16-20 px and most from 35-40 px;
+    #: 50 is well above. Full-height windows give 70 px at 640x400 (OAK-D) and ~124 px at 1224x370 (KITTI)
+    ssd_min_person_px: float = 50.0
     #: run the SSD on the perception's worker thread, queued behind the stereo's other band, while the
     #: perception thread matches its band and extracts the obstacles (bench/speed.py, bench/pedestrians.py)
     concurrent: bool = True
@@ -312,8 +320,10 @@ class PedestrianConfig:
     roi_margin_frac: float = 0.2
     #: HOG SVM margin a window must exceed (OpenCV's hitThreshold); 0 is the SVM's own decision boundary
     hog_hit_threshold: float = 0.0
-    #: full-frame HOG/cascade only: upscale the frame by this factor so people under 128 px tall fit the window
-    full_frame_upscale: float = 1.0
+    #: full-frame HOG/cascade only: upscale the frame by this factor so people under 128 px tall fit the
+    #: window; 0 = automatic: a person at the stop distance becomes 1.25 times the detector's smallest
+    #: person (HOG 96 px, cascade 56 px; 640x400 OAK-D: HOG x1.28, cascade x1)
+    full_frame_upscale: float = 0.0
     #: Haar cascade: raw hits that must overlap to report a body (OpenCV's minNeighbors; 3 is its default)
     cascade_min_neighbors: int = 3
     #: classic detectors (hog, cascade) only: a second look at the stereo candidates that the image's top

@@ -21,6 +21,10 @@ if TYPE_CHECKING:
 
 Box = tuple[int, int, int, int]  # x, y, w, h in pixels
 
+#: the whole-frame search of the classic detectors makes a person at the stop distance this many times
+#: the detector's smallest person (HOG: 96 px, the person in its 64x128 window)
+STOP_PERSON_MARGIN = 1.25
+
 
 @dataclass(frozen=True)
 class PersonBox:
@@ -48,6 +52,15 @@ class PersonDetector(ABC):
     name: str = ""
     #: True when ``detect`` uses ``rois`` (searches obstacle candidates only)
     uses_rois: bool = False
+    #: the height of a person at the stop distance as a fraction of the image's height (``set_view``);
+    #: None = unknown (a photo without a camera): the whole-frame search keeps its default scale
+    stop_person_frac: float | None = None
+
+    def set_view(self, stop_person_frac: float | None) -> None:
+        """Tell the detector how tall (fraction of the image's height) a person at the stop distance is:
+        detectors that search the whole frame choose their scale so that such a person stays well above
+        their smallest findable size (the pedestrian stage sets it from the camera's calibration)."""
+        self.stop_person_frac = stop_person_frac
 
     @classmethod
     @abstractmethod
@@ -73,6 +86,8 @@ class SlidingWindowDetector(PersonDetector):
 
     #: the detector's training window (w, h)
     window: tuple[int, int] = (0, 0)
+    #: the smallest person (pixels tall) the whole-frame search finds
+    min_person_px: float = 0.0
 
     def __init__(
         self,
@@ -124,8 +139,18 @@ class SlidingWindowDetector(PersonDetector):
                 gray, rois, self.roi_margin_frac, self.roi_height_px(), self.window, self.detect_crop
             )
         else:
-            boxes = detect_upscaled(gray, self.full_frame_upscale, self.detect_frame)
+            boxes = detect_upscaled(gray, self.frame_upscale(gray.shape[0]), self.detect_frame)
         return merge_overlapping(boxes, self.nms_iou)
+
+    def frame_upscale(self, img_h: int) -> float:
+        """The whole-frame search's upscale: ``full_frame_upscale``, or when that is 0 (automatic) the
+        factor that makes a person at the stop distance ``STOP_PERSON_MARGIN`` times the detector's
+        smallest person (``min_person_px``), never below 1 (1 when the view is unknown)."""
+        if self.full_frame_upscale > 0:
+            return self.full_frame_upscale
+        if not self.stop_person_frac or self.stop_person_frac <= 0 or img_h <= 0:
+            return 1.0
+        return max(1.0, STOP_PERSON_MARGIN * self.min_person_px / (self.stop_person_frac * img_h))
 
     def detect_legs(self, image: np.ndarray, candidates: Sequence[Box]) -> list[PersonBox]:
         """The second look at candidates the image's top cuts (``legs_second_look``): the search window
@@ -212,12 +237,16 @@ def box_intersection(a: Box, b: Box) -> int:
 
 
 def merge_overlapping(boxes: list[PersonBox], iou_threshold: float) -> list[PersonBox]:
-    """Greedy non-maximum suppression: keep the best-scored of boxes overlapping by more than the threshold."""
-    kept: list[PersonBox] = []
-    for b in sorted(boxes, key=lambda p: p.score, reverse=True):
-        if all(box_iou(b.bbox, k.bbox) <= iou_threshold for k in kept):
-            kept.append(b)
-    return kept
+    """Greedy non-maximum suppression (OpenCV's ``cv2.dnn.NMSBoxes``): of boxes overlapping by more than
+    ``iou_threshold`` (intersection over union) the best-scored is kept; best first."""
+    if not boxes:
+        return []
+    import cv2
+
+    keep = cv2.dnn.NMSBoxes(
+        [list(b.bbox) for b in boxes], [max(float(b.score), 1e-9) for b in boxes], 0.0, float(iou_threshold)
+    )
+    return [boxes[int(i)] for i in np.asarray(keep).reshape(-1)]
 
 
 def detect_in_windows(

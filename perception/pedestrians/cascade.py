@@ -28,6 +28,8 @@ ROI_HEIGHT_PX = 160
 class CascadeDetector(SlidingWindowDetector):
     name = "cascade"
     window = WINDOW
+    #: ``detect_frame``'s minSize
+    min_person_px = WINDOW[1] * 2
 
     def __init__(
         self, min_neighbors: int = 3, cascade_path: str | Path | None = None, legs_min_neighbors: int = 3,
@@ -84,4 +86,4 @@ class CascadeDetector(SlidingWindowDetector):
         return self._run(gray, self._min_height_px(), self.legs_min_neighbors)
 
     def detect_frame(self, gray: np.ndarray) -> list[PersonBox]:
-        return self._run(gray, WINDOW[1] * 2)
+        return self._run(gray, int(self.min_person_px))

@@ -34,6 +34,7 @@ def _window_to_person(x: float, y: float, w: float, h: float, score: float) -> P
 class HOGDetector(SlidingWindowDetector):
     name = "hog"
     window = WINDOW
+    min_person_px = WINDOW[1] * PERSON_FRACTION
 
     def __init__(self, hit_threshold: float = 0.0, legs_hit_threshold: float = 0.0, **window: Any) -> None:
         """``window``: the ``SlidingWindowDetector`` options (roi_only, roi_margin_frac, ...);

@@ -16,6 +16,7 @@ The person class id is configurable.  A missing or unusable model is a
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -24,7 +25,14 @@ import cv2
 import numpy as np
 
 from mowerd.errors import ModelError
-from perception.pedestrians.base import Box, PersonBox, PersonDetector, merge_overlapping, to_bgr
+from perception.pedestrians.base import (
+    Box,
+    PersonBox,
+    PersonDetector,
+    box_intersection,
+    merge_overlapping,
+    to_bgr,
+)
 
 if TYPE_CHECKING:
     from mowerd.config import PedestrianConfig
@@ -36,6 +44,12 @@ BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "models" / "person_ssdl
 
 TF_OUTPUTS = ("num_detections", "detection_boxes", "detection_scores", "detection_classes")
 TORCHVISION_OUTPUTS = ("boxes", "labels", "scores")
+#: neighbouring windows of the automatic tiling overlap by at least this fraction of a window
+TILE_OVERLAP = 1.0 / 3.0
+#: a box this close (window pixels) to a window's edge inside the frame is cut by the window
+CUT_EDGE_PX = 2
+#: a cut box gives way to a whole box of another window holding this fraction of its area
+CUT_HELD = 0.7
 
 
 def _base_name(name: str) -> str:
@@ -88,8 +102,9 @@ class SSDDetector(PersonDetector):
         score_threshold: float = 0.5,
         input_size_px: int = 300,
         threads: int = 0,
-        tiles: int = 1,
+        tiles: int = 0,
         nms_iou: float = 0.4,
+        min_person_px: float = 0.0,
         legs_top_pad_frac: float = 1.2,
         legs_context: float = 1.3,
         legs_blur_sigma_px: float = 0.8,
@@ -98,7 +113,8 @@ class SSDDetector(PersonDetector):
         self.model_path = path
         self.person_class_id = int(person_class_id)
         self.score_threshold = float(score_threshold)
-        self.tiles = max(1, int(tiles))
+        self.tiles = max(0, int(tiles))
+        self.min_person_px = float(min_person_px)
         self.nms_iou = float(nms_iou)
         self.legs_top_pad_frac = float(legs_top_pad_frac)
         self.legs_context = float(legs_context)
@@ -146,6 +162,7 @@ class SSDDetector(PersonDetector):
             input_size_px=config.ssd_input_px,
             threads=config.ssd_threads,
             tiles=config.ssd_tiles,
+            min_person_px=config.ssd_min_person_px,
             legs_top_pad_frac=config.legs_top_pad_frac,
             legs_context=config.legs_context,
             legs_blur_sigma_px=config.legs_blur_sigma_px,
@@ -160,27 +177,58 @@ class SSDDetector(PersonDetector):
             t = np.transpose(t, (2, 0, 1))
         return np.ascontiguousarray(t[None])
 
-    def tile_windows(self, img_w: int, img_h: int) -> list[Box]:
-        """``tiles`` windows of the model's aspect (square for 300x300), spread evenly across a wide frame.
+    def window_side(self, img_w: int, img_h: int) -> int:
+        """The side (image pixels) of the square windows of the automatic tiling: the frame's height
+        (its shorter side), or less when a person at the stop distance (``stop_person_frac``) would
+        then be under ``min_person_px`` tall at the model's input."""
+        side = min(img_w, img_h)
+        if self.stop_person_frac is not None and self.stop_person_frac > 0 and self.min_person_px > 0:
+            person_px = self.stop_person_frac * img_h
+            side = min(side, int(person_px * min(self.input_w, self.input_h) / self.min_person_px))
+        return max(1, side)
 
-        A 640x400 frame squashed into 300x300 shrinks people horizontally by 0.6; square tiles keep
-        their aspect (the SSD finds far people much better: bench/pedestrians.py), for one inference
-        per tile.  Neighbouring tiles overlap, so a person narrower than the overlap is whole in one.
+    def tile_windows(self, img_w: int, img_h: int) -> list[Box]:
+        """The windows the SSD looks at the frame through; together they cover all of it.
+
+        ``tiles`` = 0 (automatic): square windows (the model's 300x300 aspect: a 640x400 frame squashed
+        into 300x300 narrows people by 0.6 and loses the far ones) of ``window_side``, as many across
+        (and down, when the side is under the height) as it takes for neighbours to overlap by at least
+        ``TILE_OVERLAP`` of a window: a person narrower than that is whole in one window.  640x400 gets
+        2 windows (overlap 160 px), 1224x370 gets 5 (overlap 158 px), 400x640 gets 2 down.
+        ``tiles`` = N >= 1: N full-height windows spread across (1 = the whole frame squashed into one).
         """
-        if self.tiles <= 1:
+        if self.tiles == 1:
             return [(0, 0, img_w, img_h)]
-        tw = min(img_w, int(round(img_h * self.input_w / self.input_h)))
-        xs = np.linspace(0, img_w - tw, self.tiles)
-        return [(int(round(x)), 0, tw, img_h) for x in xs]
+        if self.tiles > 1:
+            tw = min(img_w, int(round(img_h * self.input_w / self.input_h)))
+            return [(int(round(x)), 0, tw, img_h) for x in np.linspace(0, img_w - tw, self.tiles)]
+        side = self.window_side(img_w, img_h)
+        return [(x, y, side, side) for y in _tile_starts(img_h, side) for x in _tile_starts(img_w, side)]
 
     def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
-        """Whole-image detection, in ``tiles`` windows (``rois`` are not needed: the SSD sees everything)."""
+        """Whole-image detection through ``tile_windows`` (``rois`` are not needed: the SSD sees everything);
+        the detections of overlapping windows are merged by non-maximum suppression, and a box cut by
+        a window's inner edge gives way to a box of another window that holds it (the whole person)."""
         bgr = to_bgr(image)
+        img_h, img_w = bgr.shape[:2]
+        windows = self.tile_windows(img_w, img_h)
         boxes: list[PersonBox] = []
-        for x0, y0, w, h in self.tile_windows(bgr.shape[1], bgr.shape[0]):
+        cut: list[bool] = []
+        for x0, y0, w, h in windows:
             for b in self._detect_window(bgr[y0 : y0 + h, x0 : x0 + w]):
                 boxes.append(PersonBox(b.x + x0, b.y + y0, b.w, b.h, b.score))
-        return merge_overlapping(boxes, self.nms_iou) if self.tiles > 1 else boxes
+                cut.append(
+                    (b.x <= CUT_EDGE_PX and x0 > 0) or (b.x + b.w >= w - CUT_EDGE_PX and x0 + w < img_w)
+                    or (b.y <= CUT_EDGE_PX and y0 > 0) or (b.y + b.h >= h - CUT_EDGE_PX and y0 + h < img_h)
+                )
+        if len(windows) == 1:
+            return boxes
+        whole = [b for b, c in zip(boxes, cut, strict=True) if not c]
+        boxes = whole + [
+            b for b, c in zip(boxes, cut, strict=True)
+            if c and not any(box_intersection(b.bbox, k.bbox) >= CUT_HELD * b.area for k in whole)
+        ]
+        return merge_overlapping(boxes, self.nms_iou)
 
     def legs_window(self, box: Box) -> Box:
         """The square window the second look at a legs-only candidate sees, in image pixels (it may reach
@@ -263,6 +311,15 @@ class SSDDetector(PersonDetector):
             if bx1 > bx0 and by1 > by0:
                 result.append(PersonBox(bx0, by0, bx1 - bx0, by1 - by0, float(scores[i])))
         return result
+
+
+def _tile_starts(length: int, side: int) -> list[int]:
+    """Where windows of ``side`` start along a frame side of ``length`` so that they cover it, spread
+    evenly, neighbours overlapping by at least ``TILE_OVERLAP`` of a window."""
+    if length <= side:
+        return [0]
+    n = 1 + math.ceil((length - side) / (side * (1.0 - TILE_OVERLAP)) - 1e-9)
+    return [int(round(x)) for x in np.linspace(0, length - side, n)]
 
 
 def pad_window(image: np.ndarray, x0: int, y0: int, side: int) -> np.ndarray:

@@ -44,6 +44,18 @@ log = logging.getLogger(__name__)
 _DEFAULT = object()
 
 
+#: the person the whole-frame search is scaled for (issue 9: a person at the stop distance, fy * 1.7 / 8 px)
+PERSON_HEIGHT_M = 1.7
+
+
+def stop_person_frac(calibration: Calibration, stop_distance_m: float) -> float | None:
+    """How tall a ``PERSON_HEIGHT_M`` person at the stop distance is, as a fraction of the image's height
+    (the same for a colour view of another resolution and the same field of view)."""
+    if stop_distance_m <= 0 or calibration.height <= 0:
+        return None
+    return calibration.fy * PERSON_HEIGHT_M / stop_distance_m / calibration.height
+
+
 def _scale_box(b: Box, sx: float, sy: float) -> Box:
     return (int(round(b[0] * sx)), int(round(b[1] * sy)), int(round(b[2] * sx)), int(round(b[3] * sy)))
 
@@ -63,6 +75,8 @@ class PedestrianStages:
         self.detector: PersonDetector | None = (
             make_detector(pc.detector, pc) if detector is _DEFAULT else detector  # type: ignore[assignment]
         )
+        if self.detector is not None:
+            self.detector.set_view(stop_person_frac(calibration, config.stop.stop_distance_m))
         self.tracker = ObstacleTracker(
             pc.track_gate_m, pc.track_max_missed_frames, pc.fusion_min_overlap, pc.track_confirm_frames
         )
