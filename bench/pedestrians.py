@@ -487,8 +487,9 @@ def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str
         if crops:
             det.run(np.concatenate([det.input_tensor(c) for c in crops]))
         batch_ms.append((time.perf_counter() - t0) * 1e3)
+    n_windows = len(det.tile_windows(frames[0].calibration.width, frames[0].calibration.height))
     crop_rows = [
-        [f"{det.tiles} full-height tiles (concurrent with the stereo)", f"{det.tiles}", f"{med(tiles_ms):.1f}", "no"],
+        [f"{n_windows} square windows (concurrent with the stereo)", f"{n_windows}", f"{med(tiles_ms):.1f}", "no"],
         ["1 crop per obstacle candidate, sequential", f"{med(n_crops):.0f} (max {max(n_crops):.0f})",
          f"{med(seq_ms):.1f}", "yes"],
         ["1 crop per obstacle candidate, one batch", f"{med(n_crops):.0f} (max {max(n_crops):.0f})",
