@@ -30,11 +30,21 @@ import sys
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import cv2
 import numpy as np
 
+from bench.people import (
+    BASKETBALL_MAN,
+    KITTI_WIDE,
+    VTEST_WALKERS,
+    cutouts,
+    kitti_calibration,
+    leuven_street,
+    load,
+    paste_person,
+    wide_vtest,
+)
 from camera.frames import Mount, StereoFrame, TruthObstacle
 from camera.synthetic import Billboard, Box, Scene, SceneObject, Stone, oakd_calibration, render
 from mowerd.config import Config
@@ -47,9 +57,6 @@ from perception.result import FrameResult
 
 log = logging.getLogger(__name__)
 
-REPO = Path(__file__).resolve().parent.parent
-PEOPLE_DIR = REPO / "tests" / "data" / "people"
-PHOTOS_DIR = REPO / "tests" / "data"
 BENCH_MOUNT = Mount(height_m=0.35, pitch_deg=8.0)
 FPS = 10.0
 FRAME_NS = int(1e9 / FPS)
@@ -65,14 +72,15 @@ TARGET_FPS = 15.0
 TARGET_STOP_MS = 150.0
 #: a truth and a detected obstacle are the same object when they overlap this much (fusion.overlap)
 MATCH_OVERLAP = 0.5
-#: the hand-drawn truth of the real photos (as tests/people_data.py)
-BASKETBALL_MAN = (35, 85, 130, 392)
-VTEST_WALKERS = [(188, 158, 30, 75), (244, 158, 26, 60), (298, 158, 25, 72), (315, 209, 29, 87),
-                 (583, 158, 28, 77), (619, 157, 24, 76)]
+#: a person crossing the mower's path in gray frames is labelled in this share of the frames (issue 9)
+TARGET_RECALL_CROSSING = 0.90
+CROSSING_DISTANCES_M = (3.0, 4.5, 6.0)
+WALK_SPEED_MPS = 1.4
 
 
-def people() -> list[np.ndarray]:
-    return [np.asarray(cv2.imread(str(p), cv2.IMREAD_UNCHANGED)) for p in sorted(PEOPLE_DIR.glob("*.png"))]
+def people(set_name: str = "tuning") -> list[np.ndarray]:
+    """The real people's cut-outs of one set (bench/people.py: "tuning" or "held-out")."""
+    return cutouts(set_name)
 
 
 def person_billboard(img: np.ndarray, forward_m: float, lateral_m: float, height_m: float) -> Billboard:
@@ -102,11 +110,18 @@ class Case:
     label: str = ""
 
 
-def single_cases(quick: bool, seed: int) -> list[Case]:
+def _quick_people(set_name: str, quick: bool, n: int) -> list[np.ndarray]:
+    """The set's people; with ``quick`` ``n`` of them (the tuning set's first is skipped, as before)."""
+    imgs = people(set_name)
+    if not quick:
+        return imgs
+    start = 1 if set_name == "tuning" and len(imgs) > n else 0
+    return imgs[start : start + n]
+
+
+def single_cases(quick: bool, seed: int, set_name: str = "tuning") -> list[Case]:
     rng = np.random.default_rng(seed)
-    imgs = people()
-    if quick:
-        imgs = imgs[1:3]
+    imgs = _quick_people(set_name, quick, 2)
     distances = (2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0, 10.0) if not quick else (3.0, 5.5, 8.0, 9.5)
     calib = oakd_calibration(640, 400, BENCH_MOUNT)
     cases = []
@@ -123,11 +138,9 @@ def single_cases(quick: bool, seed: int) -> list[Case]:
     return cases
 
 
-def walkup_cases(quick: bool, seed: int) -> list[Case]:
+def walkup_cases(quick: bool, seed: int, set_name: str = "tuning") -> list[Case]:
     rng = np.random.default_rng(seed + 1)
-    imgs = people()
-    if quick:
-        imgs = imgs[1:2]
+    imgs = _quick_people(set_name, quick, 1)
     calib = oakd_calibration(640, 400, BENCH_MOUNT)
     step = 1.8 / FPS  # closing speed: 1.4 m/s walking + 0.4 m/s mowing
     cases = []
@@ -147,11 +160,31 @@ def walkup_cases(quick: bool, seed: int) -> list[Case]:
     return cases
 
 
-def stepin_cases(quick: bool, seed: int) -> list[Case]:
+def crossing_cases(quick: bool, seed: int, set_name: str = "tuning") -> list[Case]:
+    """A person walks across the mower's path at 3, 4.5 and 6 m (1.4 m/s, 10 fps, gray frames as the
+    OAK-D's mono cameras give them), from fully in view at one side to the other; the camera cuts the
+    head at 3 m.  Every frame should label them."""
+    imgs = _quick_people(set_name, quick, 1)
+    calib = oakd_calibration(640, 400, BENCH_MOUNT)
+    cases = []
+    for k, img in enumerate(imgs):
+        for d in CROSSING_DISTANCES_M if not quick else (4.5,):
+            half_view_m = d * math.tan(math.radians(calib.hfov_deg / 2))
+            width_m = 1.75 * img.shape[1] / img.shape[0]
+            lateral, i, frames = -half_view_m + width_m / 2, 0, []
+            while lateral <= half_view_m - width_m / 2:
+                objs = [person_billboard(img, d, lateral, 1.75)]
+                frames.append(render(Scene(objs, seed=seed + 3000 + 100 * k + i), calib, supersample=1, index=i,
+                                     timestamp_ns=i * FRAME_NS))
+                lateral += WALK_SPEED_MPS / FPS
+                i += 1
+            cases.append(Case(frames, "crossing", f"person{k} {d:.1f} m"))
+    return cases
+
+
+def stepin_cases(quick: bool, seed: int, set_name: str = "tuning") -> list[Case]:
     """A person steps in from outside the view, 5 m ahead, at 1.4 m/s."""
-    imgs = people()
-    if quick:
-        imgs = imgs[1:2]
+    imgs = _quick_people(set_name, quick, 1)
     calib = oakd_calibration(640, 400, BENCH_MOUNT)
     half_view_m = 5.0 * math.tan(math.radians(calib.hfov_deg / 2))
     cases = []
@@ -225,6 +258,8 @@ class DetectorResult:
     far: Tally = field(default_factory=Tally)  # 8-10 m
     walk_legs: Tally = field(default_factory=Tally)  # legs only 2-4 m in walk-ups (tracking)
     walk_head: Tally = field(default_factory=Tally)
+    crossing: Tally = field(default_factory=Tally)  # every frame of the crossings at 3-6 m (tracking)
+    crossing_at: dict[float, Tally] = field(default_factory=dict)  # the same by distance
     stops_near: Tally = field(default_factory=Tally)  # single frames with a person <= 8 m that stop
     labels_true: int = 0
     labels_all: int = 0
@@ -265,6 +300,12 @@ def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], Non
                 result = FrameResult(frame.index, frame.timestamp_ns, [])
             truth = person_truth(frame)
             count_labels(res, result, truth)
+            if case.kind == "crossing":
+                if truth is not None:
+                    hit = labelled_as_pedestrian(result, truth)
+                    res.crossing.add(hit)
+                    res.crossing_at.setdefault(round(truth.distance_m * 2) / 2, Tally()).add(hit)
+                continue
             if case.kind == "empty":
                 res.false_stops.add(result.stop)
                 res.false_labels += sum(o.pedestrian for o in result.obstacles)
@@ -313,39 +354,81 @@ def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], Non
 # --------------------------------------------------------------------------- real photos
 
 
-def photo_table(names: Sequence[str]) -> list[list[str]]:
+Truth = list[tuple[int, int, int, int]]
+
+
+def photo_sets() -> dict[str, list[tuple[str, np.ndarray, Truth]]]:
+    """Real photographs with hand-drawn person boxes, by set (bench/people.py), and real photos without
+    anyone: the tuning people's own photos (basketball1, vtest frame 300, and that frame at KITTI's
+    1224x370 with four walkers in the middle); the held-out people (scikit-image's astronaut, and the
+    held-out cut-outs standing 165 px tall, 8.4 m in KITTI's camera, in the middle of a real 1224x370
+    street); the negatives (coffee, cat, rocket, grass, a street, a building, cartons on a table)."""
     import skimage.data
 
-    bb = np.asarray(cv2.imread(str(PHOTOS_DIR / "basketball1.png"), cv2.IMREAD_GRAYSCALE))
-    vt = np.asarray(cv2.imread(str(PHOTOS_DIR / "vtest_frame300.jpg")))
-    astro = cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR)
-    positives: list[tuple[np.ndarray, list[tuple[int, int, int, int]]]] = [
-        (bb, [BASKETBALL_MAN]), (vt, VTEST_WALKERS), (astro, [(0, 30, 380, 482)]),
+    street = leuven_street()
+    held: list[tuple[str, np.ndarray, Truth]] = [
+        ("astronaut", cv2.cvtColor(skimage.data.astronaut(), cv2.COLOR_RGB2BGR), [(0, 30, 380, 482)]),
     ]
-    negatives = [skimage.data.coffee()[:, :, ::-1], skimage.data.chelsea()[:, :, ::-1],
-                 skimage.data.rocket()[:, :, ::-1], skimage.data.grass()]
+    for k, cut in enumerate(cutouts("held-out")):
+        img, box = paste_person(street, cut, KITTI_WIDE[0] // 2, 330, 165)
+        held.append((f"held-out person {k} on a 1224x370 street", img, [box]))
+    wide, walkers = wide_vtest()
+    return {
+        "tuning": [("basketball1", load("basketball1.png", cv2.IMREAD_GRAYSCALE), [BASKETBALL_MAN]),
+                   ("vtest frame 300", load("vtest_frame300.jpg"), VTEST_WALKERS),
+                   ("vtest frame 300 at 1224x370", wide, walkers)],
+        "held-out": held,
+        "negatives": [("coffee", skimage.data.coffee()[:, :, ::-1], []), ("cat", skimage.data.chelsea()[:, :, ::-1], []),
+                      ("rocket", skimage.data.rocket()[:, :, ::-1], []), ("grass", skimage.data.grass(), []),
+                      ("street 1224x370", street, []), ("building", load("building.jpg"), []),
+                      ("cartons", load("box_in_scene.png"), [])],
+    }
+
+
+@dataclass
+class PhotoScore:
+    found: int = 0
+    total: int = 0
+    reported: int = 0
+    false: int = 0
+    ms: list[float] = field(default_factory=list)
+
+
+def photo_scores(name: str, photos: Sequence[tuple[str, np.ndarray, Truth]], gray: bool = False) -> PhotoScore:
+    """One detector on whole photos (no stereo: the classic detectors slide over the whole frame, upscaled
+    2x so that 60-90 px walkers fill the 64x128 window), at the production score threshold; a box is a
+    person found at IoU >= 0.4 with a truth box and false below IoU 0.3 with all of them."""
+    cfg = Config().pedestrians
+    cfg.roi_only = False
+    cfg.full_frame_upscale = 2.0
+    det = make_detector(name, cfg)
+    assert det is not None
+    res = PhotoScore()
+    for _, img, truths in photos:
+        view = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY) if gray and img.ndim == 3 else img
+        t0 = time.perf_counter()
+        boxes: list[PersonBox] = [b for b in det.detect(view) if b.score >= cfg.score_threshold]
+        res.ms.append((time.perf_counter() - t0) * 1e3)
+        res.total += len(truths)
+        res.found += sum(any(box_iou(b.bbox, t) >= 0.4 for b in boxes) for t in truths)
+        res.reported += len(boxes)
+        res.false += sum(all(box_iou(b.bbox, t) < 0.3 for t in truths) for b in boxes)
+    return res
+
+
+def photo_table(names: Sequence[str]) -> list[list[str]]:
+    """Per branch, colour and gray: people found in the tuning and the held-out photos, precision, and
+    boxes on the photos without people."""
+    sets = photo_sets()
     rows = []
     for name in names:
-        cfg = Config().pedestrians
-        cfg.roi_only = False  # no stereo here: the classic detectors slide over the whole photo,
-        cfg.full_frame_upscale = 2.0  # upscaled 2x so that 60-90 px walkers fill the 64x128 window
-        det = make_detector(name, cfg)
-        assert det is not None
-        found = total = fp = reported = 0
-        ms = []
-        for img, truths in positives:
-            t0 = time.perf_counter()
-            boxes: list[PersonBox] = [b for b in det.detect(img) if b.score >= Config().pedestrians.score_threshold]
-            ms.append((time.perf_counter() - t0) * 1e3)
-            total += len(truths)
-            found += sum(any(box_iou(b.bbox, t) >= 0.4 for b in boxes) for t in truths)
-            reported += len(boxes)
-            fp += sum(all(box_iou(b.bbox, t) < 0.3 for t in truths) for b in boxes)
-        neg_fp = 0
-        for img in negatives:
-            neg_fp += sum(b.score >= Config().pedestrians.score_threshold for b in det.detect(img))
-        rows.append([BRANCH[name], f"{found}/{total}", pct(1 - fp / reported) if reported else "-",
-                     str(neg_fp), f"{statistics.median(ms):.0f}"])
+        for gray in (False, True):
+            tune, held, neg = (photo_scores(name, sets[k], gray) for k in ("tuning", "held-out", "negatives"))
+            reported = tune.reported + held.reported
+            rows.append([BRANCH[name], "gray" if gray else "as shot", f"{tune.found}/{tune.total}",
+                         f"{held.found}/{held.total}",
+                         pct(1 - (tune.false + held.false) / reported) if reported else "-", str(neg.reported),
+                         f"{med(tune.ms + held.ms):.0f}"])
     return rows
 
 
@@ -374,6 +457,12 @@ def paper_hog_rows(frames: Sequence[StereoFrame], hog_roi_ms: float, repeats: in
 
 
 # --------------------------------------------------------------------------- tables
+
+
+def _meets(t: Tally, target: float) -> bool:
+    """A tally meets its target (an empty one has nothing to miss)."""
+    rate = t.rate()
+    return rate is None or rate >= target
 
 
 def pct(x: float | None) -> str:
@@ -498,28 +587,89 @@ def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str
     return option_rows, crop_rows
 
 
+def ssd_size_rows(frames: Sequence[StereoFrame], repeats: int) -> list[list[str]]:
+    """The SSD's whole-frame cost (automatic windows) on the 640x400 gray bench frames and on real
+    1224x370 frames (bench/people.py, KITTI's camera: the stage's ``set_view``), interleaved."""
+    from perception.pedestrians.ssd import SSDDetector
+    from perception.pedestrians.stage import stop_person_frac
+
+    cfg = Config()
+    small = SSDDetector.from_config(cfg.pedestrians)
+    small.set_view(stop_person_frac(frames[0].calibration, cfg.stop.stop_distance_m))
+    wide = SSDDetector.from_config(cfg.pedestrians)
+    wide.set_view(stop_person_frac(kitti_calibration(), cfg.stop.stop_distance_m))
+    street = leuven_street()
+    wide_imgs = [wide_vtest()[0], street, *[paste_person(street, c, KITTI_WIDE[0] // 2, 330, 165)[0]
+                                           for c in cutouts("held-out")]]
+    wide_imgs += [cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) for i in wide_imgs]
+    ms: dict[str, list[float]] = {"small": [], "wide": []}
+    small.detect(frames[0].left)
+    wide.detect(wide_imgs[0])  # warm-up
+    for _ in range(repeats):
+        for f, img in zip(frames, [wide_imgs[i % len(wide_imgs)] for i in range(len(frames))], strict=True):
+            for key, det, view in (("small", small, f.left), ("wide", wide, img)):
+                t0 = time.perf_counter()
+                det.detect(view)
+                ms[key].append((time.perf_counter() - t0) * 1e3)
+    rows = []
+    for key, det, (w, h) in (("small", small, frames[0].calibration.image_size), ("wide", wide, KITTI_WIDE)):
+        n = len(det.tile_windows(w, h))
+        rows.append([f"{w}x{h}", str(n), f"{med(ms[key]):.1f}", f"{med(ms[key]) / n:.1f}"])
+    return rows
+
+
 def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], None] = print) -> int:
     t0 = time.perf_counter()
-    cases = single_cases(quick, seed) + walkup_cases(quick, seed) + stepin_cases(quick, seed) + empty_cases(quick, seed)
-    n_frames = sum(len(c.frames) for c in cases)
-    out(f"rendered {n_frames} frames ({len(cases)} scenes) in {time.perf_counter() - t0:.0f} s")
-    results = []
+    cases = (single_cases(quick, seed) + walkup_cases(quick, seed) + stepin_cases(quick, seed)
+             + crossing_cases(quick, seed) + empty_cases(quick, seed))
+    held_cases = (single_cases(quick, seed, "held-out") + walkup_cases(quick, seed, "held-out")
+                  + crossing_cases(quick, seed, "held-out"))
+    n_frames = sum(len(c.frames) for c in cases + held_cases)
+    out(f"rendered {n_frames} frames ({len(cases) + len(held_cases)} scenes) in {time.perf_counter() - t0:.0f} s")
+    results, held = [], []
     for name in names:
         t1 = time.perf_counter()
         results.append(evaluate(name, cases))
+        held.append(evaluate(name, held_cases))
         log.info("%s: %.0f s", name, time.perf_counter() - t1)
 
+    photo_neg = {name: sum(photo_scores(name, photo_sets()["negatives"], g).reported for g in (False, True))
+                 for name in names}
+    rows = []
+    for r, h in zip(results, held, strict=True):
+        for set_name, x in (("tuning", r), ("held-out", h)):
+            verdict = ""
+            if set_name == "held-out":
+                ok = (_meets(x.head, TARGET_RECALL_HEAD) and _meets(x.legs, TARGET_RECALL_LEGS)
+                      and _meets(x.crossing, TARGET_RECALL_CROSSING) and _meets(x.walk_legs, TARGET_RECALL_LEGS)
+                      and x.labels_all == x.labels_true)
+                verdict = "PASS" if ok else "FAIL"
+            rows.append([BRANCH[r.name], set_name, tally(x.head), tally(x.legs), tally(x.far), tally(x.walk_legs),
+                         tally(x.crossing), pct(x.labels_true / x.labels_all) if x.labels_all else "-", verdict])
     table(
-        "Recall of pedestrians (single frames, a real person's photo among a carton and a post)",
-        ["branch", f"head in view <= 8 m (target {pct(TARGET_RECALL_HEAD)})",
-         f"legs only 2-4 m (target {pct(TARGET_RECALL_LEGS)})", "8-10 m", "precision", "stop, person <= 8 m"],
-        [[BRANCH[r.name], tally(r.head), tally(r.legs), tally(r.far),
-          pct(r.labels_true / r.labels_all) if r.labels_all else "-", tally(r.stops_near)] for r in results],
+        "Recall of pedestrians on the people tuned on and on people held out (bench/people.py; real cut-outs "
+        "among a carton and a post, gray frames); pass/fail on the held-out people",
+        ["branch", "people", f"head in view <= 8 m (target {pct(TARGET_RECALL_HEAD)})",
+         f"legs only 2-4 m (target {pct(TARGET_RECALL_LEGS)})", "8-10 m",
+         f"walk-up legs only (target {pct(TARGET_RECALL_LEGS)})",
+         f"crossing 3-6 m, every frame (target {pct(TARGET_RECALL_CROSSING)})", "precision", "held-out"],
+        rows,
     )
     table(
-        "Walk-ups (7 m -> 2 m at 1.8 m/s, 10 fps): the track keeps the label when only legs show",
-        ["branch", "head in view <= 8 m", f"legs only 2-4 m (target {pct(TARGET_RECALL_LEGS)})"],
-        [[BRANCH[r.name], tally(r.walk_head), tally(r.walk_legs)] for r in results],
+        "Crossings (1.4 m/s across the path, 10 fps, gray): share of the frames that label the person",
+        ["branch", "people", *[f"{d:.1f} m" for d in CROSSING_DISTANCES_M]],
+        [[BRANCH[r.name], set_name, *[tally(x.crossing_at.get(d, Tally())) for d in CROSSING_DISTANCES_M]]
+         for r, h in zip(results, held, strict=True) for set_name, x in (("tuning", r), ("held-out", h))],
+    )
+    table(
+        "Nothing that is not a person is labelled a person (target: zero everywhere)",
+        ["branch", "obstacle-only scenes: false labels", "frames with a stop",
+         "labels off the person in person scenes", "boxes on real photos without people (as shot + gray)", ""],
+        [[BRANCH[r.name], str(r.false_labels), f"{r.false_stops.hits}/{r.false_stops.total}",
+          str(r.labels_all - r.labels_true + h.labels_all - h.labels_true), str(photo_neg[r.name]),
+          "PASS" if r.false_labels == 0 and r.false_stops.hits == 0 and photo_neg[r.name] == 0
+          and r.labels_all == r.labels_true and h.labels_all == h.labels_true else "FAIL"]
+         for r, h in zip(results, held, strict=True)],
     )
     table(
         f"Stop latency: a person steps into view 5 m ahead (target {TARGET_STOP_MS:.0f} ms at 10 fps)",
@@ -529,14 +679,10 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
           str(sum(not math.isfinite(x) for x in r.stop_latency_ms))] for r in results],
     )
     table(
-        "Obstacle-only scenes (cartons, posts, bins, stones, walls; target: zero stops)",
-        ["branch", "frames with a stop", "false pedestrian labels"],
-        [[BRANCH[r.name], f"{r.false_stops.hits}/{r.false_stops.total}", str(r.false_labels)] for r in results],
-    )
-    table(
-        "Real photographs directly, whole frame (HOG/cascade upscaled 2x) (basketball1, vtest frame 300, astronaut;"
-        " negatives: coffee, cat, rocket, grass)",
-        ["branch", "people found", "precision", "boxes on negatives", "ms per photo"],
+        "Real photographs directly, whole frame (HOG/cascade upscaled 2x): tuning people's photos (basketball1, "
+        "vtest frame 300, the same at 1224x370), held-out (astronaut; held-out people in a 1224x370 street); "
+        "negatives: coffee, cat, rocket, grass, street, building, cartons",
+        ["branch", "image", "tuning found", "held-out found", "precision", "boxes on negatives", "ms per photo"],
         photo_table(names),
     )
     speed_frames = [c.frames[0] for c in cases if c.kind == "single"][: 6 if quick else 20]
@@ -572,6 +718,11 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
             "SSD cost per 300x300 window (medians; preprocessing = resize + colour + tensor)",
             ["onnxruntime session", "preprocess ms", "session.run ms", "best ms", "decode ms"],
             option_rows,
+        )
+        table(
+            "SSD whole frame by frame size (automatic square windows covering the frame; medians)",
+            ["frame", "windows", "ms per frame", "ms per window"],
+            ssd_size_rows(speed_frames, 1 if quick else 3),
         )
         table(
             "SSD per frame: full-height tiles vs one crop per stereo obstacle candidate (medians)",

@@ -1,78 +1,34 @@
-"""Real person photos for the pedestrian tests (see tests/data/PROVENANCE.md), with hand-drawn truth boxes."""
+"""Real person photos for the pedestrian tests (see tests/data/PROVENANCE.md), with hand-drawn truth boxes:
+the benchmark's loaders (bench/people.py), under the names the tests use."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
-import cv2
 import numpy as np
 
-DATA = Path(__file__).resolve().parent / "data"
+from bench.people import (
+    BASKETBALL_MAN,
+    DATA,
+    KITTI_FX,
+    KITTI_WIDE,
+    VTEST_WALKERS,
+    cutouts,
+    kitti_calibration,
+    leuven_street,
+    load,
+    paste_person,
+    wide_vtest,
+)
 
-#: the upright man on the left of basketball1.png (x, y, w, h), drawn by hand from head to shoes
-BASKETBALL_MAN = (35, 85, 130, 392)
-#: the six walkers of vtest_frame300.jpg (x, y, w, h), drawn by hand
-VTEST_WALKERS = [
-    (188, 158, 30, 75),
-    (244, 158, 26, 60),
-    (298, 158, 25, 72),
-    (315, 209, 29, 87),
-    (583, 158, 28, 77),
-    (619, 157, 24, 76),
-]
-
-
-def load(name: str, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
-    img = cv2.imread(str(DATA / name), flags)
-    assert img is not None, f"cannot read {DATA / name}"
-    return img
+__all__ = ["BASKETBALL_MAN", "DATA", "KITTI_FX", "KITTI_WIDE", "VTEST_WALKERS", "heldout_cutouts", "kitti_calibration",
+           "leuven_street",
+           "load", "paste_person", "person_cutouts", "wide_vtest"]
 
 
 def person_cutouts() -> list[np.ndarray]:
-    """BGRA cut-outs of real people (alpha 0 around them), for photo billboards."""
-    return [load(f"people/{p.name}") for p in sorted((DATA / "people").glob("*.png"))]
+    """BGRA cut-outs of real people (alpha 0 around them), for photo billboards: the tuning set."""
+    return cutouts("tuning")
 
 
 def heldout_cutouts() -> list[np.ndarray]:
     """BGRA cut-outs of people from other photographs than ``person_cutouts`` (held out from the tuning)."""
-    return [load(f"people_heldout/{p.name}") for p in sorted((DATA / "people_heldout").glob("*.png"))]
-
-
-#: KITTI's rectified left camera at 1224x370 (fx of the 2012 calibration, ~721 px at 1242 wide)
-KITTI_WIDE = (1224, 370)
-KITTI_FX = 711.0
-
-
-def wide_vtest() -> tuple[np.ndarray, list[tuple[int, int, int, int]]]:
-    """A real 1224x370 frame of KITTI's size and aspect: vtest frame 300 enlarged 2.2x (the walkers
-    become 130-190 px tall, a person at ~8 m in KITTI's camera) and cut to 1224x370; four of the
-    walkers are in the middle (x 413-756), which two full-height tiles never saw.  With their boxes."""
-    s, top = 2.2, 250
-    big = cv2.resize(load("vtest_frame300.jpg"), None, fx=s, fy=s, interpolation=cv2.INTER_CUBIC)
-    frame = big[top : top + KITTI_WIDE[1], : KITTI_WIDE[0]]
-    boxes = []
-    for x, y, w, h in VTEST_WALKERS:
-        x0, y0 = int(x * s), int(y * s) - top
-        x1, y1 = min(KITTI_WIDE[0], int((x + w) * s)), min(KITTI_WIDE[1], int((y + h) * s) - top)
-        if x1 - x0 > 10:
-            boxes.append((x0, y0, x1 - x0, y1 - y0))
-    return np.ascontiguousarray(frame), boxes
-
-
-def paste_person(
-    background: np.ndarray, cutout: np.ndarray, center_x: int, foot_y: int, height_px: int
-) -> tuple[np.ndarray, tuple[int, int, int, int]]:
-    """``background`` with the BGRA ``cutout`` scaled to ``height_px`` tall, standing on row ``foot_y``
-    at column ``center_x`` (alpha-blended); and the person's box."""
-    scale = height_px / cutout.shape[0]
-    person = cv2.resize(cutout, (max(1, round(cutout.shape[1] * scale)), height_px), interpolation=cv2.INTER_AREA)
-    h, w = person.shape[:2]
-    x0, y0 = center_x - w // 2, foot_y - h
-    out = background.copy()
-    region = out[y0 : y0 + h, x0 : x0 + w].astype(np.float32)
-    alpha = person[:, :, 3:].astype(np.float32) / 255.0
-    color = person[:, :, :3].astype(np.float32)
-    if out.ndim == 2:
-        color, alpha = cv2.cvtColor(person[:, :, :3], cv2.COLOR_BGR2GRAY).astype(np.float32), alpha[:, :, 0]
-    out[y0 : y0 + h, x0 : x0 + w] = np.clip(color * alpha + region * (1 - alpha), 0, 255).astype(np.uint8)
-    return out, (x0, y0, w, h)
+    return cutouts("held-out")

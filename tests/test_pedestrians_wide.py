@@ -6,19 +6,24 @@ from __future__ import annotations
 import cv2
 import numpy as np
 import pytest
-from people_data import KITTI_FX, KITTI_WIDE, heldout_cutouts, load, paste_person, person_cutouts, wide_vtest
+from people_data import (
+    KITTI_FX,
+    KITTI_WIDE,
+    heldout_cutouts,
+    kitti_calibration,
+    leuven_street,
+    paste_person,
+    person_cutouts,
+    wide_vtest,
+)
 
-from camera.frames import Calibration, Mount
 from mowerd.config import Config, PedestrianConfig
 from perception.pedestrians import make_detector
 from perception.pedestrians.base import SlidingWindowDetector, box_iou
 from perception.pedestrians.ssd import TILE_OVERLAP, SSDDetector
 from perception.pedestrians.stage import PedestrianStages, stop_person_frac
 
-KITTI = Calibration(
-    width=KITTI_WIDE[0], height=KITTI_WIDE[1], fx=KITTI_FX, fy=KITTI_FX, cx=KITTI_WIDE[0] / 2, cy=KITTI_WIDE[1] / 2,
-    baseline_m=0.54, mount=Mount(height_m=1.65, pitch_deg=0.0),
-)
+KITTI = kitti_calibration()
 #: a person at the 8 m stop distance in KITTI's camera, as a fraction of the frame's height (151 px of 370)
 KITTI_STOP_FRAC = KITTI_FX * 1.7 / 8.0 / KITTI_WIDE[1]
 
@@ -95,15 +100,10 @@ def test_walkers_in_the_middle_of_a_real_wide_frame_are_found() -> None:
     assert not any(box_iou(b.bbox, t) > 0.4 for b in old.detect(frame) for t in middle)
 
 
-def _leuven() -> np.ndarray:
-    """A real street (leuvenA.jpg's lower band) at KITTI's 1224x370."""
-    return cv2.resize(load("leuven_street_band.jpg"), KITTI_WIDE, interpolation=cv2.INTER_CUBIC)
-
-
 def test_a_person_at_the_stop_distance_in_the_middle_of_a_real_street(ssd: SSDDetector) -> None:
     """Real people photographed elsewhere, 165 px tall (8.4 m in KITTI's camera), standing in the middle of
     a real street photograph; the street alone has no person."""
-    street = _leuven()
+    street = leuven_street()
     assert [b for b in ssd.detect(street) if b.score >= ssd.score_threshold] == []
     for cut in [*heldout_cutouts(), *person_cutouts()[1:3]]:
         img, truth = paste_person(street, cut, KITTI_WIDE[0] // 2, 330, 165)
@@ -125,7 +125,7 @@ def test_whole_frame_hog_is_scaled_for_the_person_at_the_stop_distance() -> None
     assert hog.frame_upscale(400) * oakd_frac * 400 >= 1.25 * 96 - 1e-6
     hog.set_view(KITTI_STOP_FRAC)
     assert hog.frame_upscale(370) == 1.0
-    street = _leuven()
+    street = leuven_street()
     found = 0
     cuts = person_cutouts()[1:]
     for cut in cuts:

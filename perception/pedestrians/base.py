@@ -184,6 +184,11 @@ def to_bgr(image: np.ndarray) -> np.ndarray:
     return img
 
 
+def is_gray(image: np.ndarray) -> bool:
+    """Whether ``image`` is single-channel (the OAK-D's mono cameras), ``(H, W)`` or ``(H, W, 1)``."""
+    return image.ndim == 2 or (image.ndim == 3 and image.shape[2] == 1)
+
+
 def to_gray(image: np.ndarray) -> np.ndarray:
     """An 8-bit single-channel image (BGR is converted, grayscale passes through)."""
     img = np.asarray(image)

@@ -30,6 +30,7 @@ from perception.pedestrians.base import (
     PersonBox,
     PersonDetector,
     box_intersection,
+    is_gray,
     merge_overlapping,
     to_bgr,
 )
@@ -108,6 +109,8 @@ class SSDDetector(PersonDetector):
         legs_top_pad_frac: float = 1.2,
         legs_context: float = 1.3,
         legs_blur_sigma_px: float = 0.8,
+        gray_stretch: bool = True,
+        legs_gray_stretch: bool = True,
     ) -> None:
         path = Path(model_path) if model_path else BUNDLED_MODEL
         self.model_path = path
@@ -119,6 +122,8 @@ class SSDDetector(PersonDetector):
         self.legs_top_pad_frac = float(legs_top_pad_frac)
         self.legs_context = float(legs_context)
         self.legs_blur_sigma_px = float(legs_blur_sigma_px)
+        self.gray_stretch = bool(gray_stretch)
+        self.legs_gray_stretch = bool(legs_gray_stretch)
         if not path.is_file():
             raise ModelError(f"pedestrian model {path}: no such file")
         self.session = _session(path, int(threads))
@@ -166,6 +171,8 @@ class SSDDetector(PersonDetector):
             legs_top_pad_frac=config.legs_top_pad_frac,
             legs_context=config.legs_context,
             legs_blur_sigma_px=config.legs_blur_sigma_px,
+            gray_stretch=config.ssd_gray_stretch,
+            legs_gray_stretch=config.ssd_gray_stretch,
         )
 
     def _tensor(self, rgb: np.ndarray) -> np.ndarray:
@@ -212,10 +219,11 @@ class SSDDetector(PersonDetector):
         bgr = to_bgr(image)
         img_h, img_w = bgr.shape[:2]
         windows = self.tile_windows(img_w, img_h)
+        stretch = self.gray_stretch and is_gray(image)
         boxes: list[PersonBox] = []
         cut: list[bool] = []
         for x0, y0, w, h in windows:
-            for b in self._detect_window(bgr[y0 : y0 + h, x0 : x0 + w]):
+            for b in self._detect_window(bgr[y0 : y0 + h, x0 : x0 + w], stretch=stretch):
                 boxes.append(PersonBox(b.x + x0, b.y + y0, b.w, b.h, b.score))
                 cut.append(
                     (b.x <= CUT_EDGE_PX and x0 > 0) or (b.x + b.w >= w - CUT_EDGE_PX and x0 + w < img_w)
@@ -254,13 +262,14 @@ class SSDDetector(PersonDetector):
         boxes clipped to the image."""
         bgr = to_bgr(image)
         img_h, img_w = bgr.shape[:2]
+        stretch = self.legs_gray_stretch and is_gray(image)
         found: list[PersonBox] = []
         for box in candidates:
             wx, wy, side, _ = self.legs_window(box)
             window = pad_window(bgr, wx, wy, side)
-            hits = self._detect_window(window)
+            hits = self._detect_window(window, stretch=stretch)
             if not hits and self.legs_blur_sigma_px > 0:
-                hits = self._detect_window(window, self.legs_blur_sigma_px)
+                hits = self._detect_window(window, self.legs_blur_sigma_px, stretch)
             for b in hits:
                 x0, y0 = max(0, b.x + wx), max(0, b.y + wy)
                 x1, y1 = min(img_w, b.x + b.w + wx), min(img_h, b.y + b.h + wy)
@@ -268,14 +277,17 @@ class SSDDetector(PersonDetector):
                     found.append(PersonBox(x0, y0, x1 - x0, y1 - y0, b.score))
         return merge_overlapping(found, self.nms_iou)
 
-    def _detect_window(self, bgr: np.ndarray, blur_sigma_px: float = 0.0) -> list[PersonBox]:
+    def _detect_window(self, bgr: np.ndarray, blur_sigma_px: float = 0.0, stretch: bool = False) -> list[PersonBox]:
         img_h, img_w = bgr.shape[:2]
-        return self.decode(self.run(self.input_tensor(bgr, blur_sigma_px)), img_w, img_h)
+        return self.decode(self.run(self.input_tensor(bgr, blur_sigma_px, stretch)), img_w, img_h)
 
-    def input_tensor(self, bgr: np.ndarray, blur_sigma_px: float = 0.0) -> np.ndarray:
-        """The preprocessing: a BGR window resized to the model's input (then blurred by ``blur_sigma_px``
-        when given), as its input tensor (batch of 1)."""
+    def input_tensor(self, bgr: np.ndarray, blur_sigma_px: float = 0.0, stretch: bool = False) -> np.ndarray:
+        """The preprocessing: a BGR window resized to the model's input (its levels stretched to 0-255
+        with ``stretch``: ``gray_stretch``; then blurred by ``blur_sigma_px`` when given), as its input
+        tensor (batch of 1)."""
         small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
+        if stretch:
+            small = cv2.normalize(small, np.empty_like(small), 0, 255, cv2.NORM_MINMAX)
         if blur_sigma_px > 0:
             small = cv2.GaussianBlur(small, (0, 0), blur_sigma_px)
         return self._tensor(cv2.cvtColor(small, cv2.COLOR_BGR2RGB))
