@@ -5,19 +5,25 @@ HOG with the default people SVM, and the Haar full-body cascade) with PD-DL (SSD
 onnxruntime), each inside the whole pipeline (stereo -> obstacles -> detector -> fusion -> tracking
 -> stop) on rendered OAK-D stereo frames (640x400, 35 cm high, 8 degrees down):
 
-1. single frames (tracks reset before each): photo billboards of real people (tests/data/people,
-   see tests/data/PROVENANCE.md) at 2-10 m among a carton and a post: recall of the person as a
-   pedestrian obstacle, split into "head in view, <= 8 m", "legs only, 2-4 m" and "8-10 m";
-   precision of the pedestrian labels; stops;
+1. single frames (tracks reset before each): photo billboards of real people at 2-10 m among a carton
+   and a post: recall of the person as a pedestrian obstacle, split into "head in view, <= 8 m", "legs
+   only, 2-4 m" and "8-10 m"; precision of the pedestrian labels; stops.  Twice, side by side: on the
+   people the parameters were tuned on (tests/data/people) and on people held out from the tuning
+   (tests/data/people_heldout; bench/people.py, tests/data/PROVENANCE.md); pass/fail on the held out;
 2. walk-ups: a person walks up to the mower from 7 m (10 fps, 1.8 m/s closing speed); recall per
    legs-only frame at 2-4 m, where the track carries the label of the earlier, whole-body frames;
-3. stop latency: a person steps into view 5 m ahead; time from the first frame showing them to the
+3. crossings: a person walks across the path at 3, 4.5 and 6 m (1.4 m/s, gray frames as the OAK-D's
+   mono cameras give them); the share of frames that label them (target 90 %);
+4. stop latency: a person steps into view 5 m ahead; time from the first frame showing them to the
    stop (frames x 100 ms + that frame's processing);
-4. obstacle-only scenes (cartons, posts, bins, stones, walls): frames with a stop (false stops);
-5. the real photographs directly (no stereo: the classic detectors slide over the whole frame);
-6. speed: milliseconds per frame of each detector and of the whole pipeline, against SGBM alone;
-7. the SSD's cost: preprocessing and inference per window under onnxruntime session options, and
-   2 full-height tiles against one crop per stereo obstacle candidate (sequential and batched).
+5. nothing that is not a person is labelled a person: obstacle-only scenes (cartons, posts, bins, stones,
+   walls), labels off the person in the person scenes, and boxes on real photos without people;
+6. the real photographs directly (no stereo: the classic detectors slide over the whole frame), tuning
+   and held-out people, including real 1224x370 frames (KITTI's size) with people in the middle;
+7. speed: milliseconds per frame of each detector and of the whole pipeline, against SGBM alone;
+8. the SSD's cost: its whole-frame windows at 640x400 and 1224x370, preprocessing and inference per
+   window under onnxruntime session options, and the windows against one crop per stereo obstacle
+   candidate (sequential and batched).
 """
 
 from __future__ import annotations
@@ -106,8 +112,10 @@ def distractors(rng: np.random.Generator, person_lateral_m: float) -> list[Scene
 @dataclass
 class Case:
     frames: list[StereoFrame]
-    kind: str  # "single", "walkup", "stepin", "empty"
+    kind: str  # "single", "walkup", "stepin", "crossing", "empty"
     label: str = ""
+    #: the crossing's distance ahead
+    distance_m: float = 0.0
 
 
 def _quick_people(set_name: str, quick: bool, n: int) -> list[np.ndarray]:
@@ -178,7 +186,7 @@ def crossing_cases(quick: bool, seed: int, set_name: str = "tuning") -> list[Cas
                                      timestamp_ns=i * FRAME_NS))
                 lateral += WALK_SPEED_MPS / FPS
                 i += 1
-            cases.append(Case(frames, "crossing", f"person{k} {d:.1f} m"))
+            cases.append(Case(frames, "crossing", f"person{k} {d:.1f} m", d))
     return cases
 
 
@@ -304,7 +312,7 @@ def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], Non
                 if truth is not None:
                     hit = labelled_as_pedestrian(result, truth)
                     res.crossing.add(hit)
-                    res.crossing_at.setdefault(round(truth.distance_m * 2) / 2, Tally()).add(hit)
+                    res.crossing_at.setdefault(case.distance_m, Tally()).add(hit)
                 continue
             if case.kind == "empty":
                 res.false_stops.add(result.stop)

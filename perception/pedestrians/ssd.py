@@ -110,7 +110,6 @@ class SSDDetector(PersonDetector):
         legs_context: float = 1.3,
         legs_blur_sigma_px: float = 0.8,
         gray_stretch: bool = True,
-        legs_gray_stretch: bool = True,
     ) -> None:
         path = Path(model_path) if model_path else BUNDLED_MODEL
         self.model_path = path
@@ -123,7 +122,6 @@ class SSDDetector(PersonDetector):
         self.legs_context = float(legs_context)
         self.legs_blur_sigma_px = float(legs_blur_sigma_px)
         self.gray_stretch = bool(gray_stretch)
-        self.legs_gray_stretch = bool(legs_gray_stretch)
         if not path.is_file():
             raise ModelError(f"pedestrian model {path}: no such file")
         self.session = _session(path, int(threads))
@@ -172,7 +170,6 @@ class SSDDetector(PersonDetector):
             legs_context=config.legs_context,
             legs_blur_sigma_px=config.legs_blur_sigma_px,
             gray_stretch=config.ssd_gray_stretch,
-            legs_gray_stretch=config.ssd_gray_stretch,
         )
 
     def _tensor(self, rgb: np.ndarray) -> np.ndarray:
@@ -262,7 +259,7 @@ class SSDDetector(PersonDetector):
         boxes clipped to the image."""
         bgr = to_bgr(image)
         img_h, img_w = bgr.shape[:2]
-        stretch = self.legs_gray_stretch and is_gray(image)
+        stretch = self.gray_stretch and is_gray(image)
         found: list[PersonBox] = []
         for box in candidates:
             wx, wy, side, _ = self.legs_window(box)
