@@ -306,9 +306,11 @@ class PedestrianConfig:
     ssd_min_person_px: float = 50.0
     #: grayscale frames (the OAK-D's mono cameras): each SSD window's levels are stretched to 0-255
     #: (cv2.normalize, min-max) before the model, which was trained on full-contrast colour photographs.
-    #: Chosen on the tuning people (bench/pedestrians.py crossing at 3/4.5/6 m, gray, SSD windows alone,
+    #: Chosen on the tuning people (bench/pedestrians.py crossings at 3/4.5/6 m, gray, SSD windows alone,
     #: box >= 0.5 on the person): 74/95/95 % -> 80/100/97 %; the held-out people then went 44/89/63 % ->
-    #: 56/100/74 %, and the highest score on obstacle-only scenes fell from 0.23 to 0.15
+    #: 56/100/74 %, and the highest score on obstacle-only scenes fell from 0.23 to 0.15. In the whole
+    #: pipeline (tracking, second looks) the crossings' labelled frames went 722 -> 720 of 744 (tuning)
+    #: and 222 -> 243 of 248 (held out; at 6 m 92 -> 112 of 114)
     ssd_gray_stretch: bool = True
     #: run the SSD on the perception's worker thread, queued behind the stereo's other band, while the
     #: perception thread matches its band and extracts the obstacles (bench/speed.py, bench/pedestrians.py)
