@@ -26,8 +26,7 @@ from perception.pipeline import Perception
 def test_held_out_player_crossing_at_6_m_in_gray_is_labelled() -> None:
     """The messi5 player (mid-kick, 1.75 m tall) crosses 6 m ahead at 1.4 m/s, 10 fps, from where the whole
     of them comes into view at the left to where they leave it at the right (44 frames); the first frames,
-    the outstretched hand at the image's edge, are the hard ones. Before the gray stretch
-    (``ssd_gray_stretch``) a crossing of the same person labelled 35 of 57 frames."""
+    the outstretched hand at the image's edge, are the hard ones (40 of 44 are labelled)."""
     player = heldout_cutouts()[1]
     calib = oakd_calibration(640, 400, BENCH_MOUNT)
     assert render(Scene([]), calib, supersample=1).color is None  # gray frames, as the OAK-D's mono cameras
