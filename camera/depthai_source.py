@@ -138,6 +138,9 @@ class DepthAISource(FrameSource):
     def is_live(self) -> bool:
         return True
 
+    #: DepthAI stamps messages with dai::Clock, the host's steady (monotonic) clock
+    monotonic_timestamps = True
+
     @property
     def stereo_settings(self) -> dict[str, object] | None:
         return stereo_settings(self.cam)

@@ -45,6 +45,9 @@ class FrameSource(ABC):
 
     #: the calibration of the frames this source delivers
     calibration: Calibration
+    #: True when ``timestamp_ns`` is the host's monotonic clock at capture (a live camera): the daemon
+    #: then counts a frame's latency from its capture, so a camera that delivers frames late makes them late
+    monotonic_timestamps: bool = False
 
     @classmethod
     @abstractmethod

@@ -13,6 +13,12 @@ telemetry for a stop command to wait behind.
 
 On every (re)connection queued telemetry is discarded (it is stale) and
 ``on_connect`` is called, so the owner can send a fresh status at once.
+
+A write that times out (the far end stopped reading: the OS buffers are full)
+is counted; a priority item is put back in front of the lane, and the bytes
+stuck in the OS output buffer are discarded (``Link.discard_output``): they are
+old telemetry, and a stop command must not wait behind them once the far end
+reads again.
 """
 
 from __future__ import annotations
@@ -43,6 +49,10 @@ class LinkStats:
     sent_messages: int = 0
     sent_bytes: int = 0
     write_timeouts: int = 0
+    #: priority items put back after a failed write (sent again, never dropped)
+    requeued_priority: int = 0
+    #: times the OS output buffer was discarded after a write timeout
+    output_discards: int = 0
 
 
 class Connection:
@@ -199,12 +209,16 @@ class Connection:
             self.link.write(item.data)
         except TimeoutError:
             self.stats.write_timeouts += 1
-            if item.lane == PRIORITY:
-                self.queue.requeue_priority(item)
+            if self.stats.write_timeouts == 1:
+                log.warning("link %s: a write timed out (the far end does not read); unsent telemetry is "
+                            "discarded, the priority lane retries", self.link.name)
+            self.link.discard_output()
+            self.stats.output_discards += 1
+            self._wire_free_at = 0.0
+            self._requeue(item)
             return
         except LinkLostError as exc:
-            if item.lane == PRIORITY:
-                self.queue.requeue_priority(item)
+            self._requeue(item)
             self._mark_lost(exc)
             return
         self.stats.sent_messages += 1
@@ -213,3 +227,8 @@ class Connection:
         if rate:
             now = time.monotonic()
             self._wire_free_at = max(now, self._wire_free_at) + len(item.data) / rate
+
+    def _requeue(self, item: Outgoing) -> None:
+        if item.lane == PRIORITY:
+            self.stats.requeued_priority += 1
+            self.queue.requeue_priority(item)

@@ -55,6 +55,9 @@ class Link(ABC):
         """What the wire carries (None = as fast as the writer goes); the writer paces telemetry to it."""
         return None
 
+    def discard_output(self) -> None:  # noqa: B027 - optional: a link without OS buffers has nothing to drop
+        """Drop the bytes written but not yet sent (the OS and adapter buffers), if the link can."""
+
     @abstractmethod
     def write(self, data: bytes) -> None:
         """Send all of ``data``; raises ``LinkLostError`` on a lost port, ``TimeoutError`` on back-pressure."""

@@ -82,6 +82,16 @@ class SerialLink(Link):
             raise LinkLostError(f"serial port {self.port}: lost ({_reason(exc)})") from exc
 
 
+    def discard_output(self) -> None:
+        ser = self._serial
+        if ser is None:
+            return
+        try:
+            ser.reset_output_buffer()  # tcflush(TCOFLUSH): the bytes the far end has not taken yet
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            log.debug("discarding the output of %s: %s", self.port, exc)
+
+
 def _reason(exc: BaseException) -> str:
     text = str(exc).strip() or type(exc).__name__
     return text.splitlines()[0]

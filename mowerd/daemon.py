@@ -14,10 +14,18 @@ Three activities, each in its own thread, none waiting for another:
 
 The mower is asked to stop (status stop flag + the stop command) whenever the
 perception decides so (pedestrian), is unsure (``FrameResult.confident`` false),
-late (latency above ``service.max_latency_ms``), failed on the last frame, or
-has had no frame for ``stop.camera_lost_after_ms``.  Before the first frame the
-status carries the stop flag too; the command follows only once the start-up
-grace (``stop.startup_grace_ms``) is over without a frame.
+late (latency above ``service.max_latency_ms``; for a live camera counted from
+the frame's capture, so a camera that delivers late makes the frame late),
+failed on the last frame (an error, a wrong-size image, a timestamp not after
+the previous frame's), or has had no frame for ``stop.camera_lost_after_ms``.
+The telemetry of a late or failed frame is not sent: what the controller gets
+as OBSTACLE_DISTANCE is never older than ``service.max_latency_ms``.
+
+Before the first frame the status carries the stop flag too; the command
+follows only once the start-up grace (``stop.startup_grace_ms``) is over without
+a frame.  Inside the grace, until the first frame on time, a frame that is only
+late (the warm-up of SGBM and the ONNX session) does not send the command
+either; a pedestrian, a covered lens or a failed frame does.
 
 Hooks for the service manager: the ``notifier`` (``mowerd.sdnotify.Notifier``
 or anything with ``ready/status/stopping/watchdog_tick``) is told READY once
@@ -114,7 +122,6 @@ class Daemon:
         loop: bool = False,
         json_out: TextIO | None = None,
         notifier: Any = None,
-        stop_override: Callable[[FrameResult], bool] | None = None,
         on_frame: Callable[[FrameResult], None] | None = None,
         observers: Sequence[DaemonObserver] = (),
     ) -> None:
@@ -124,8 +131,6 @@ class Daemon:
         self.loop = loop
         self.json_out = json_out
         self.notifier = notifier if notifier is not None else _NullNotifier()
-        #: test/bench hook: force a stop for a result (until the pedestrian stage decides by itself)
-        self.stop_override = stop_override
         self.on_frame = on_frame
         self.observers = list(observers)
         self._processor_factory = processor_factory or _default_processor
@@ -162,6 +167,12 @@ class Daemon:
         self._camera_lost = False
         self._frame_reasons = encode.REASON_UNSURE  # no frame yet: the perception knows nothing
         self._frame_degraded = True
+        #: a frame arrived in time since the start (ends the start-up grace for a late first frame)
+        self._on_time = False
+        #: the timestamp of the last frame taken from the source (frames must move forward in time)
+        self._last_timestamp_ns: int | None = None
+        #: frames rejected before the perception (timestamp not after the previous one)
+        self.rejected = 0
         self.frames = 0
         self.errors = 0
         self._last_latency_ms = 0.0
@@ -212,18 +223,26 @@ class Daemon:
                 camera_link_errors=0 if health is None else health.link_errors,
             )
 
-    def _starting(self, now: float) -> bool:
-        """Start-up grace: no frame yet, for less than ``stop.startup_grace_ms``.
+    def _stop_commanded(self, status: encode.PerceptionStatus, now: float) -> bool:
+        """Whether the status's stop request sends the stop command (the start-up grace may hold it back).
 
-        The status already carries the stop flag then (the perception is blind),
-        but the stop *command* waits until the grace is over, so a daemon restart
-        does not put a mower in HOLD whose controller already holds by its
-        fail-safe (no status for 500 ms) and would then need an operator.
+        Within ``stop.startup_grace_ms`` and before the first frame on time the status already carries
+        the stop flag (the perception is blind or warming up), but the *command* waits, so a daemon
+        restart does not put a mower in HOLD whose controller already holds by its fail-safe (no status
+        for 500 ms) and would then need an operator.  A reason other than "late" (a pedestrian, a covered
+        lens, a failed frame) is sent at once, grace or not.
         """
+        if not status.stop:
+            return False
         with self._lock:
-            return self._last_frame_t is None and not self._camera_lost and (
+            in_grace = not self._on_time and not self._camera_lost and (
                 now - self._grace_from < self.config.stop.startup_grace_ms / 1000.0
             )
+            if not in_grace:
+                return True
+            if self._last_frame_t is None:
+                return False  # no frame yet
+            return bool(self._frame_reasons & ~encode.REASON_LATE)
 
     def request_stop(self) -> None:
         """Ask ``run`` to finish (SIGTERM): the loop ends after the current frame."""
@@ -269,7 +288,7 @@ class Daemon:
         while not self._stopping.is_set():
             now = time.monotonic()
             status = self.status(now)
-            self.commander.update(status.stop and not self._starting(now), now)
+            self.commander.update(self._stop_commanded(status, now), now)
             if now >= next_heartbeat:
                 self._send_priority("heartbeat", encode.heartbeat(self.mav))
                 next_heartbeat = max(next_heartbeat + heartbeat_period, now)
@@ -328,26 +347,45 @@ class Daemon:
             self._processor_calibration = calibration
         return self._processor
 
-    def process(self, frame: StereoFrame) -> FrameResult | None:
-        """Process one frame and queue its telemetry; ``None`` when the frame failed (counted)."""
+    def _fail_frame(self, index: int, why: str, exc: BaseException | None = None) -> None:
+        """A frame that gives no result: counted, the status says degraded and stop (REASON_ERROR)."""
+        with self._lock:
+            self.errors += 1
+            self._last_frame_t = time.monotonic()
+            self._camera_lost = False
+            self._frame_reasons = encode.REASON_ERROR
+            self._frame_degraded = True
+        # the first failure with its traceback (to diagnose), later ones in one line each
+        log.error("frame %d %s", index, why,
+                  exc_info=exc is not None and (self.errors == 1 or log.isEnabledFor(logging.DEBUG)))
+
+    def _accept(self, frame: StereoFrame) -> bool:
+        """A frame must be newer than the last one; an older or repeated timestamp is a camera fault."""
+        last, self._last_timestamp_ns = self._last_timestamp_ns, frame.timestamp_ns
+        if last is None or frame.timestamp_ns > last:
+            return True
+        self._last_timestamp_ns = last  # the newest time seen stays the bar
+        self.rejected += 1
+        self._fail_frame(frame.index, f"rejected: timestamp {frame.timestamp_ns} ns is not after the previous "
+                                      f"frame's {last} ns (out of order or repeated)")
+        return False
+
+    def process(self, frame: StereoFrame, monotonic_timestamps: bool = False) -> FrameResult | None:
+        """Process one frame and queue its telemetry; ``None`` when the frame failed (counted).
+
+        With ``monotonic_timestamps`` (a live camera) the latency counts from the frame's capture.
+        """
         started = time.monotonic()
         try:
             result = self._processor_for_calibration(frame.calibration)(frame)
         except Exception as exc:  # a bad frame must not take the daemon down
-            with self._lock:
-                self.errors += 1
-                self._last_frame_t = time.monotonic()
-                self._camera_lost = False
-                self._frame_reasons = encode.REASON_ERROR
-                self._frame_degraded = True
-            # the first failure with its traceback (to diagnose), later ones in one line each
-            log.error("frame %d failed to process: %s", frame.index, exc,
-                      exc_info=self.errors == 1 or log.isEnabledFor(logging.DEBUG))
+            self._fail_frame(frame.index, f"failed to process: {exc}", exc)
             return None
-        latency = result.latency_ms if result.latency_ms > 0 else (time.monotonic() - started) * 1000.0
+        now = time.monotonic()
+        latency = result.latency_ms if result.latency_ms > 0 else (now - started) * 1000.0
+        if monotonic_timestamps:
+            latency = max(latency, (time.monotonic_ns() - frame.timestamp_ns) / 1e6)
         result.latency_ms = latency
-        if self.stop_override is not None and self.stop_override(result):
-            result.stop = True
         reasons = 0
         if result.stop:
             reasons |= encode.REASON_PEDESTRIAN
@@ -359,7 +397,6 @@ class Daemon:
         late = latency > self.config.service.max_latency_ms
         if late:
             reasons |= encode.REASON_LATE
-        now = time.monotonic()
         with self._lock:
             self.frames += 1
             self._frame_times.append(now)
@@ -367,9 +404,13 @@ class Daemon:
             self._camera_lost = False
             self._frame_reasons = reasons
             self._frame_degraded = late or not result.confident or near
+            self._on_time = self._on_time or not late
             self._last_latency_ms = latency
             self._last_nearest = result.nearest_m
             self._last_count = len(result.obstacles)
+        if late:  # stale: the controller must not take it for the view now (the status says late)
+            log.debug("frame %d late (%.0f ms): its telemetry is not sent", frame.index, latency)
+            return result
         calib = self._processor_calibration
         self._send(encode.obstacle_distance(self.mav, result, calib, self.config.link))
         self._send(encode.distance_sensor(self.mav, result, calib, self.config.link, int((now - self._t0) * 1000)))
@@ -408,10 +449,14 @@ class Daemon:
                 if self.loop:
                     self.source.close()
                     self.source = None
+                    self._last_timestamp_ns = None  # the source starts over in time
                     continue
                 log.info("end of the recording after %d frames", self.frames)
                 return
-            result = self.process(frame)
+            if not self._accept(frame):
+                self.notifier.watchdog_tick()
+                continue
+            result = self.process(frame, self.source.monotonic_timestamps)
             self.notifier.watchdog_tick()
             self._notify("frame_done", frame, result)
             if result is not None:

@@ -65,18 +65,17 @@ def c_parser(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def daemon_stream(tmp_path_factory: pytest.TempPathFactory) -> bytes:
     """Bytes a real daemon sent: frames with obstacles, statuses, heartbeats and a stop command."""
     root = tmp_path_factory.mktemp("capture")
-    write_small_recording(root / "rec", "demo", frames=4)
+    # a pedestrian walks into view (frame 5 on): obstacles, then the SSD's stop; production defaults
+    write_small_recording(root / "rec", "stop", frames=8)
     cfg = Config()
     cfg.camera.source = f"replay:{root / 'rec'}?pace=1&loop=1&fps=10"
-    cfg.pedestrians.detector = "none"
-    cfg.service.max_latency_ms = 5000.0
     with NullModem(root / "dev") as nm:
         cfg.link.serial = nm.port_b
         peer = Peer(nm.port_a)
         d = peer.codec.dialect
         peer.write(peer.codec.pack(peer.codec.mav.heartbeat_encode(
             d.MAV_TYPE_GROUND_ROVER, d.MAV_AUTOPILOT_ARDUPILOTMEGA, 1, MODE_AUTO, d.MAV_STATE_ACTIVE)))
-        daemon = Daemon(cfg, stop_override=lambda r: r.frame == 2)
+        daemon = Daemon(cfg)
         thread = threading.Thread(target=daemon.run, daemon=True)
         thread.start()
         try:

@@ -5,6 +5,10 @@ and can unplug one side.  The daemon runs either as ``mowerd run`` (a real
 process, for the command-line contract and SIGTERM) or as an in-process
 ``Daemon`` (to look at its counters).  The perception is the real pipeline on a
 small rendered recording.
+
+Everything runs with the production defaults (the SSD person detector, ``service.max_latency_ms`` 300):
+the stops come from real inputs - a pedestrian walking past, a covered lens (uniform dark frames: no
+depth), frames a live camera delivers late - so the path under test is the path that runs on the mower.
 """
 
 from __future__ import annotations
@@ -22,18 +26,16 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hil_recording import write_small_recording
+from cameras import ScriptedCamera
+from hil_recording import write_covered_lens_recording, write_person_passing_recording, write_small_recording
 from pty_peer import Peer, terminate, wait_until
 from pymavlink.dialects.v20 import common as std_common
 
-from camera.frames import SceneTruth, StereoFrame
-from camera.replay import ReplaySource
-from camera.source import FrameSource
+from camera.frames import SceneTruth
 from firmware_bridge.mock_controller import MODE_AUTO, MODE_HOLD, MockController
 from firmware_bridge.null_modem import NullModem
 from mowerd.config import Config
 from mowerd.daemon import Daemon
-from mowerd.errors import CameraLostError
 from protocol import encode
 from protocol.codec import Codec
 
@@ -42,6 +44,20 @@ from protocol.codec import Codec
 def small_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[SceneTruth]]:
     path = tmp_path_factory.mktemp("hil") / "demo"
     return path, write_small_recording(path, "demo", frames=6)
+
+
+@pytest.fixture(scope="module")
+def covered_lens(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("hil") / "covered"
+    write_covered_lens_recording(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def person_passing(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    path = tmp_path_factory.mktemp("hil") / "passing"
+    write_person_passing_recording(path)
+    return path
 
 
 @pytest.fixture()
@@ -54,8 +70,6 @@ def _config(port: str, recording: Path, **stop: Any) -> Config:
     cfg = Config()
     cfg.link.serial = port
     cfg.camera.source = f"replay:{recording}?pace=1&loop=1&fps=10"
-    cfg.pedestrians.detector = "none"  # the stop is driven by the tests' hook
-    cfg.service.max_latency_ms = 5000.0  # two shared cores: a slow frame must not decide the test
     for k, v in stop.items():
         setattr(cfg.stop, k, v)
     return cfg
@@ -102,8 +116,9 @@ class Running:
 
 
 def _env(**extra: str) -> dict[str, str]:
-    env = dict(os.environ)
-    env.update({"MOWERD_PEDESTRIANS_DETECTOR": "none", "MOWERD_SERVICE_MAX_LATENCY_MS": "5000"}, **extra)
+    """The test's environment without any MOWERD_ variable: the daemon runs with its production defaults."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("MOWERD_")}
+    env.update(extra)
     return env
 
 
@@ -168,23 +183,21 @@ def test_mowerd_run_on_a_recording_against_a_plain_pymavlink_parser(
 # ------------------------------------------------------------------ in-process daemon against the mock controller
 
 
-def test_stop_and_auto_resume_against_the_mock_controller(
-    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
-) -> None:
-    recording, _ = small_demo
-    cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.5)
-    pedestrian_frames = range(12, 16)
+def test_stop_and_auto_resume_against_the_mock_controller(person_passing: Path, modem: NullModem) -> None:
+    # resume_after_s shortened from 3 s (it is counted twice: the stop decision, then the command): the
+    # recording's 1.2 s of empty lawn after the pedestrian must hold the whole resume
+    cfg = _config(modem.port_b, person_passing, auto_resume=True, resume_after_s=0.4)
     with MockController(modem.port_a) as ctl:
-        run = Running(Daemon(cfg, stop_override=lambda r: r.frame in pedestrian_frames))
-        # the "pedestrian" frames: HOLD, then AUTO again 0.5 s after they passed
-        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 6.0)
+        run = Running(Daemon(cfg))
+        # the pedestrian's frames (12-18): HOLD, then AUTO again once the lawn is clear
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 8.0)
         hold_at = time.monotonic()
         assert run.daemon.frames >= 12
         assert ctl.wait_for(lambda s: s.mode == MODE_AUTO, 5.0)
-        assert time.monotonic() - hold_at >= 0.5
+        assert time.monotonic() - hold_at >= 0.5  # the pedestrian's 0.7 s and the resume delays
         assert run.stop() == 0
     events = ctl.snapshot()["events"]
-    assert any("perception stop flag 1" in e and "0x01" in e for e in events), events  # PEDESTRIAN reason
+    assert any("perception stop flag 1" in e and "0x01)" in e for e in events), events  # PEDESTRIAN alone
     assert ctl.state.received["COMMAND_LONG"] >= 2  # the stop and the resume (each until acknowledged)
     assert [e[e.index("mode"):] for e in events if " mode " in e][-2:] == [
         "mode AUTO -> HOLD (DO_SET_MODE)", "mode HOLD -> AUTO (DO_SET_MODE)"]
@@ -195,7 +208,6 @@ def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> 
     recording = tmp_path / "stop"
     write_small_recording(recording, "stop", frames=12)  # walks in from the right: in view from frame ~7
     cfg = _config(modem.port_b, recording)
-    cfg.pedestrians.detector = "ssd"
     with MockController(modem.port_a) as ctl:
         run = Running(Daemon(cfg))
         assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 8.0)
@@ -206,13 +218,10 @@ def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> 
     assert run.daemon.commander.stop_acknowledged
 
 
-def test_stop_is_repeated_at_5_hz_until_acknowledged(
-    small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
-) -> None:
-    recording, _ = small_demo
-    cfg = _config(modem.port_b, recording)
+def test_stop_is_repeated_at_5_hz_until_acknowledged(covered_lens: Path, modem: NullModem) -> None:
+    cfg = _config(modem.port_b, covered_lens)
     with MockController(modem.port_a, ignore_first_commands=3) as ctl:
-        run = Running(Daemon(cfg, stop_override=lambda r: True))
+        run = Running(Daemon(cfg))
         assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 4.0)
         time.sleep(1.0)  # acknowledged: no more copies
         assert run.stop() == 0
@@ -224,13 +233,14 @@ def test_stop_is_repeated_at_5_hz_until_acknowledged(
     assert run.daemon.commander.stop_acknowledged
 
 
-def test_pause_variant_pauses_the_controller(small_demo: tuple[Path, list[SceneTruth]], modem: NullModem) -> None:
-    recording, _ = small_demo
-    cfg = _config(modem.port_b, recording, stop_command="pause")
+def test_pause_variant_pauses_the_controller(covered_lens: Path, modem: NullModem) -> None:
+    cfg = _config(modem.port_b, covered_lens, stop_command="pause")
     with MockController(modem.port_a) as ctl:
-        run = Running(Daemon(cfg, stop_override=lambda r: True))
+        run = Running(Daemon(cfg))
         assert ctl.wait_for(lambda s: s.paused, 5.0)
         assert wait_until(lambda: run.daemon.commander.stop_acknowledged, 2.0)
+        st = ctl.state.last["MOWER_PERCEPTION_STATUS"]
+        assert (st.state, st.stop_reason) == (encode.STATE_DEGRADED, encode.REASON_UNSURE)  # the covered lens
         assert run.stop() == 0
     assert {c for _, c in ctl.state.commands} == {ctl.codec.dialect.MAV_CMD_DO_PAUSE_CONTINUE}
     assert ctl.state.mode == MODE_AUTO  # paused, not switched to HOLD
@@ -260,15 +270,14 @@ def test_unplugged_cable_is_reopened_and_a_fresh_status_goes_first(
     assert run.daemon.connection.stats.losses == 1  # type: ignore[union-attr]
 
 
-def test_signed_link_signs_everything_and_ignores_an_unsigned_ack(small_demo: tuple[Path, list[SceneTruth]],
-                                                                  modem: NullModem, tmp_path: Path) -> None:
-    recording, _ = small_demo
+def test_signed_link_signs_everything_and_ignores_an_unsigned_ack(covered_lens: Path, modem: NullModem,
+                                                                  tmp_path: Path) -> None:
     key = os.urandom(32)
     (tmp_path / "mavlink.key").write_bytes(key)
-    cfg = _config(modem.port_b, recording)
+    cfg = _config(modem.port_b, covered_lens)
     cfg.link.signing_key_file = str(tmp_path / "mavlink.key")
     peer = Peer(modem.port_a, signing_key=key)
-    run = Running(Daemon(cfg, stop_override=lambda r: True))
+    run = Running(Daemon(cfg))
     assert wait_until(lambda: peer.of_type("COMMAND_LONG"), 5.0)
     assert all(m._signed for m in list(peer.msgs))
     d = peer.codec.dialect
@@ -311,49 +320,15 @@ def test_random_bytes_from_the_controller_are_counted_and_skipped(
     peer.close()
 
 
-class FlakyCamera(FrameSource):
-    """A live camera that goes away: the real recording's frames, then ``CameraLostError`` for a while.
-
-    The DepthAI device is the hardware we lack; this stands in for its disconnect, injected into the daemon.
-    """
-
-    def __init__(self, recording: Path, lost_after: int, lost_for_s: float, bad_frame: int = -1) -> None:
-        self.replay = ReplaySource(str(recording), loop=True, pace=True, fps=10)
-        self.calibration = self.replay.calibration
-        self.lost_after, self.lost_for_s, self.bad_frame = lost_after, lost_for_s, bad_frame
-        self.lost_since: float | None = None
-        self.n = 0
-
-    @classmethod
-    def from_spec(cls, arg: str, config: Any = None) -> FlakyCamera:
-        raise NotImplementedError
-
-    @property
-    def is_live(self) -> bool:
-        return True
-
-    def read(self, timeout_s: float | None = None) -> StereoFrame | None:
-        if self.n == self.lost_after:
-            self.lost_since = self.lost_since or time.monotonic()
-            if time.monotonic() - self.lost_since < self.lost_for_s:
-                time.sleep(0.05)
-                raise CameraLostError("OAK-D 1844301021: device lost (X_LINK_ERROR)")
-        frame = self.replay.read()
-        self.n += 1
-        if frame is not None and self.n == self.bad_frame:
-            frame.left = frame.left[: frame.left.shape[0] // 2]  # a torn frame: the perception rejects it
-        return frame
-
-
 def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
     small_demo: tuple[Path, list[SceneTruth]], modem: NullModem
 ) -> None:
     recording, _ = small_demo
     cfg = _config(modem.port_b, recording, auto_resume=True, resume_after_s=0.3)
-    camera = FlakyCamera(recording, lost_after=6, lost_for_s=2.0, bad_frame=3)
+    camera = ScriptedCamera(recording, lambda n: {3: "torn", 6: "lost"}.get(n), lost_s=2.0)
     with MockController(modem.port_a) as ctl:
         run = Running(Daemon(cfg, source=camera))
-        assert wait_until(lambda: camera.lost_since is not None, 5.0)
+        assert wait_until(lambda: camera.n > 6, 8.0)
         assert run.daemon.errors == 1 and run.daemon.frames >= 4  # the torn frame was counted, not fatal
         assert ctl.wait_for(lambda s: s.last["MOWER_PERCEPTION_STATUS"].state == encode.STATE_CAMERA_LOST, 2.0)
         lost = ctl.state.last["MOWER_PERCEPTION_STATUS"]
@@ -373,15 +348,20 @@ def test_lost_camera_is_reported_and_stops_the_mower_a_failed_frame_degrades(
 
 
 def test_late_frames_stop_the_mower(small_demo: tuple[Path, list[SceneTruth]], modem: NullModem) -> None:
+    """A live camera that delivers every frame 450 ms after its capture (over the default 300 ms)."""
     recording, _ = small_demo
-    cfg = _config(modem.port_b, recording)
-    cfg.service.max_latency_ms = 1.0  # no frame is that fast
+    camera = ScriptedCamera(recording, lambda n: "late" if n >= 4 else None, late_s=0.45)
     with MockController(modem.port_a) as ctl:
-        run = Running(Daemon(cfg))
-        assert ctl.wait_for(lambda s: "MOWER_PERCEPTION_STATUS" in s.last and s.last["MOWER_PERCEPTION_STATUS"].frames >= 3, 5.0)
+        run = Running(Daemon(_config(modem.port_b, recording), source=camera))
+        assert ctl.wait_for(lambda s: "MOWER_PERCEPTION_STATUS" in s.last
+                            and s.last["MOWER_PERCEPTION_STATUS"].frames >= 7, 8.0)
         st = ctl.state.last["MOWER_PERCEPTION_STATUS"]
         assert (st.state, st.stop, st.stop_reason) == (encode.STATE_DEGRADED, 1, encode.REASON_LATE)
-        assert ctl.state.mode == MODE_HOLD
+        assert st.latency >= 450
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 1.0)
+        sent = ctl.state.received["OBSTACLE_DISTANCE"]
+        time.sleep(0.5)
+        assert ctl.state.received["OBSTACLE_DISTANCE"] == sent  # a late frame's distances are stale: not sent
         assert run.stop() == 0
 
 
