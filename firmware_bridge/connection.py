@@ -18,7 +18,11 @@ A write that times out (the far end stopped reading: the OS buffers are full)
 is counted; a priority item is put back in front of the lane, and the bytes
 stuck in the OS output buffer are discarded (``Link.discard_output``): they are
 old telemetry, and a stop command must not wait behind them once the far end
-reads again.
+reads again.  For ``_STALL_HOLD_S`` after a timeout only priority items are
+written (the status, the heartbeat, a stop command: a few hundred bytes a second
+that a stalled buffer takes for many seconds); telemetry waits in its bounded
+queue, oldest dropped first, then is tried again.  (A pty cannot tell whether
+the far end reads: its output queue always reads as empty.)
 """
 
 from __future__ import annotations
@@ -39,6 +43,8 @@ log = logging.getLogger(__name__)
 
 #: how long the reader waits for bytes before looking at its flags again
 _READ_POLL_S = 0.05
+#: after a write timeout, telemetry waits this long (only priority items are written meanwhile)
+_STALL_HOLD_S = 1.0
 
 
 @dataclass
@@ -72,6 +78,8 @@ class Connection:
         #: telemetry is written only while less than this much (seconds of wire time) is still in flight
         self.paced_backlog_s = paced_backlog_s
         self._wire_free_at = 0.0
+        #: after a write timeout: only priority items are written until then (monotonic seconds)
+        self._stalled_until = 0.0
         self.codec = codec
         self.queue = OutboundQueue(telemetry_queue_messages)
         self.initial_backoff_s = initial_backoff_s
@@ -150,6 +158,7 @@ class Connection:
             self._closing.wait(backoff_s)
             return min(backoff_s * 2.0, self.max_backoff_s)
         self._lost.clear()
+        self._stalled_until = 0.0
         dropped = self.queue.clear_telemetry()
         self.stats.connects += 1
         log.info("link %s open%s", self.link.name, f" ({dropped} stale telemetry dropped)" if dropped else "")
@@ -197,7 +206,7 @@ class Connection:
             # pacing: while more than paced_backlog_s of bytes are still on their way out of the OS
             # buffers, only a priority item may be written (it then waits behind that little only)
             backlog = self._wire_free_at - time.monotonic()
-            telemetry_ok = backlog <= self.paced_backlog_s
+            telemetry_ok = backlog <= self.paced_backlog_s and time.monotonic() >= self._stalled_until
             wait = 0.05 if telemetry_ok else min(0.05, backlog - self.paced_backlog_s)
             item = self.queue.get(wait, telemetry=telemetry_ok)
             if item is None:
@@ -215,6 +224,7 @@ class Connection:
             self.link.discard_output()
             self.stats.output_discards += 1
             self._wire_free_at = 0.0
+            self._stalled_until = time.monotonic() + _STALL_HOLD_S
             self._requeue(item)
             return
         except LinkLostError as exc:

@@ -28,8 +28,11 @@ class SerialLink(Link):
         if self._serial is not None:
             return
         try:
+            # exclusive: an flock on the device, so a second program on the same port (a second mowerd,
+            # a terminal left open) fails to open it with a clear error instead of both stealing bytes
             self._serial = serial.serial_for_url(
-                self.port, baudrate=self.baud, timeout=0, write_timeout=self.write_timeout_s
+                self.port, baudrate=self.baud, timeout=0, write_timeout=self.write_timeout_s,
+                exclusive=True,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"serial port {self.port}: cannot open ({_reason(exc)})") from exc

@@ -360,7 +360,14 @@ class Daemon:
                   exc_info=exc is not None and (self.errors == 1 or log.isEnabledFor(logging.DEBUG)))
 
     def _accept(self, frame: StereoFrame) -> bool:
-        """A frame must be newer than the last one; an older or repeated timestamp is a camera fault."""
+        """A frame must match its calibration's size and be newer than the last one (else a camera fault)."""
+        size = frame.calibration.image_size
+        shapes = [img.shape[1::-1] for img in (frame.left, frame.right, frame.depth_m) if img is not None]
+        if any(tuple(s) != size for s in shapes):
+            self.rejected += 1
+            self._fail_frame(frame.index, "rejected: image size {} differs from the calibration's {}x{}".format(
+                "/".join(f"{w}x{h}" for w, h in shapes), *size))
+            return False
         last, self._last_timestamp_ns = self._last_timestamp_ns, frame.timestamp_ns
         if last is None or frame.timestamp_ns > last:
             return True

@@ -11,6 +11,7 @@ names what happens to that frame (``None`` = nothing):
 * ``"torn"`` - the left image is cut in half (a torn transfer); ``"wrong_size"`` - both views are of a
   different size than the calibration;
 * ``"noise"`` - both views are random noise (a corrupt transfer that decodes);
+* ``"dark"`` - both views uniformly dark (a covered lens);
 * ``"lost"`` - ``CameraLostError`` for ``lost_s`` (the device went away and comes back).
 """
 
@@ -91,6 +92,9 @@ class ScriptedCamera(FrameSource):
         elif fault == "noise":
             frame.left = self.rng.integers(0, 256, frame.left.shape, dtype=np.uint8)
             frame.right = self.rng.integers(0, 256, frame.left.shape, dtype=np.uint8)
+        elif fault == "dark":
+            frame.left = np.full(frame.left.shape[:2], 12, np.uint8)
+            frame.right = frame.left.copy()
         frame.index = self.n
         frame.timestamp_ns = ts
         self._last_ts = max(self._last_ts, ts)

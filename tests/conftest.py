@@ -13,11 +13,12 @@ from __future__ import annotations
 
 import dataclasses
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
 from hil_recording import write_frames
+from running import stop_all
 
 from camera.frames import Calibration, SceneTruth
 from camera.synthetic import DEFAULT_MOUNT, Scene, SyntheticSource, oakd_calibration, render
@@ -41,6 +42,13 @@ def write_scene_recording(
         for i in range(frames)
     )
     return write_frames(out, cal, rendered)
+
+
+@pytest.fixture(autouse=True)
+def stop_daemons() -> Iterator[None]:
+    """A failed assertion must not leave an in-process daemon (tests/running.py) running into the next test."""
+    yield
+    stop_all()
 
 
 @pytest.fixture

@@ -18,7 +18,6 @@ import math
 import os
 import subprocess
 import sys
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -30,6 +29,7 @@ from cameras import ScriptedCamera
 from hil_recording import write_covered_lens_recording, write_person_passing_recording, write_small_recording
 from pty_peer import Peer, terminate, wait_until
 from pymavlink.dialects.v20 import common as std_common
+from running import Running
 
 from camera.frames import SceneTruth
 from firmware_bridge.mock_controller import MODE_AUTO, MODE_HOLD, MockController
@@ -73,46 +73,6 @@ def _config(port: str, recording: Path, **stop: Any) -> Config:
     for k, v in stop.items():
         setattr(cfg.stop, k, v)
     return cfg
-
-
-_RUNNING: list[Running] = []
-
-
-@pytest.fixture(autouse=True)
-def _stop_daemons() -> Iterator[None]:
-    """A failed assertion must not leave a daemon thread running into the next test."""
-    yield
-    while _RUNNING:
-        run = _RUNNING.pop()
-        if run.thread.is_alive():
-            run.stop()
-
-
-class Running:
-    """An in-process daemon on its own thread."""
-
-    def __init__(self, daemon: Daemon) -> None:
-        self.daemon = daemon
-        self.rc: int | None = None
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-        _RUNNING.append(self)
-
-    def _run(self) -> None:
-        self.rc = self.daemon.run()
-
-    def stop(self) -> int | None:
-        self.daemon.request_stop()
-        self.thread.join(timeout=3.0)
-        assert not self.thread.is_alive()
-        return self.rc
-
-    def __enter__(self) -> Running:
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.thread.is_alive():
-            self.stop()
 
 
 def _env(**extra: str) -> dict[str, str]:
