@@ -35,6 +35,8 @@ from mowerd.errors import CalibrationError
 CALIBRATION_FILE = "calibration.json"
 #: a mount pitch or roll beyond this cannot be a mower camera (and breaks the ground model)
 MAX_MOUNT_ANGLE_DEG = 60.0
+#: the largest image side a calibration may give (the OAK's 12 MP colour sensor is 4056 px wide)
+MAX_IMAGE_SIDE_PX = 8192
 
 
 class _Fields:
@@ -117,6 +119,9 @@ def _image_size(f: _Fields) -> tuple[int, int]:
         or any(isinstance(x, bool) or not isinstance(x, int) or x <= 0 for x in v)
     ):
         raise f.err("image_size", "must be [width, height] in positive integer pixels")
+    if max(v) > MAX_IMAGE_SIDE_PX:
+        # a bigger one is a typo (the rectification maps alone would need gigabytes), not a camera
+        raise f.err("image_size", f"must be at most {MAX_IMAGE_SIDE_PX} pixels a side, got {v[0]}x{v[1]}")
     return int(v[0]), int(v[1])
 
 

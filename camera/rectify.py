@@ -95,18 +95,29 @@ class Rectifier:
         raw = calib.raw
         size = calib.image_size
         rect = stereo_rectify(raw, size)
-        self.maps = []
-        for k, d, r, p in ((raw.left_K, raw.left_D, rect.R1, rect.P1), (raw.right_K, raw.right_D, rect.R2, rect.P2)):
-            m1, m2 = cv2.initUndistortRectifyMap(
-                np.asarray(k, np.float64), np.asarray(d, np.float64), r, p, size, cv2.CV_16SC2
-            )
-            self.maps.append((m1, m2))
+        self._raw, self._size = raw, size
+        #: the remap tables, built at the first ``rectify``: a recording is validated (its images against
+        #: the calibration's size) before they cost their memory
+        self._maps: list[tuple[np.ndarray, np.ndarray]] | None = None
         self.rectification = rect
         #: what the rectified frames are: the rectified left camera, raw = None
         self.rectified_calibration = Calibration(
             calib.width, calib.height, rect.fx, rect.fy, rect.cx, rect.cy, rect.baseline_m,
             rectified_mount(calib.mount, rect.R1),
         )
+
+    @property
+    def maps(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        if self._maps is None:
+            raw, rect = self._raw, self.rectification
+            maps = []
+            for k, d, r, p in ((raw.left_K, raw.left_D, rect.R1, rect.P1), (raw.right_K, raw.right_D, rect.R2, rect.P2)):
+                m1, m2 = cv2.initUndistortRectifyMap(
+                    np.asarray(k, np.float64), np.asarray(d, np.float64), r, p, self._size, cv2.CV_16SC2
+                )
+                maps.append((m1, m2))
+            self._maps = maps
+        return self._maps
 
     def rectify(self, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         out = []

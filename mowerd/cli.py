@@ -51,7 +51,13 @@ class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage block): ``mowerd run: error: ... (see mowerd run --help)``."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: characters that end or break a line (newlines, ``\\x1e``, U+2028...) or that a
+    terminal would act on are shown escaped, so a value quoted from a user's file cannot split the message."""
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -177,7 +183,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         func: Callable[[argparse.Namespace], int] = load(COMMANDS[args.command])
         return int(func(args) or 0)
     except MowerdError as exc:
-        print(f"mowerd {args.command}: error: {exc}", file=sys.stderr)
+        print(f"mowerd {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130

@@ -131,8 +131,11 @@ def main(args: argparse.Namespace) -> int:
     from perception.pipeline import Perception  # heavy (onnxruntime): only once the input is known good
 
     perception = Perception(config, source.calibration)
-    with source, annotations or contextlib.nullcontext():
-        results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir,
-                             annotations=annotations)
+    try:
+        with source, annotations or contextlib.nullcontext():
+            results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir,
+                                 annotations=annotations)
+    finally:
+        perception.close()  # its worker threads (the command is also run in-process, by the tests)
     log.info("%s: %s", args.recording, summarize(results))
     return 0
