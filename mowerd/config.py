@@ -397,6 +397,19 @@ class StopConfig:
     #: (from when the perception is built): the first frames carry the warm-up (SGBM buffers, the ONNX
     #: session), up to ~1.5 s on two busy cores, and a needless HOLD at every start needs an operator
     startup_grace_ms: float = 3000.0
+    #: the mower's top speed over the ground, m/s; optional (unset: not checked).  With it `mowerd config
+    #: check` warns when stop_distance_m is shorter than the stopping distance (stopping_distance_m)
+    speed_m_s: float | None = None
+    #: the braking deceleration the drive achieves, m/s^2; 1.0 is a conservative figure for a mower's
+    #: wheels on wet grass (a dry-lawn stop from 1 m/s in about 0.5 m is ~1 m/s^2)
+    deceleration_m_s2: float = 1.0
+
+    def stopping_distance_m(self, reaction_s: float) -> float | None:
+        """How far the mower travels at ``speed_m_s`` before it stands: ``reaction_s`` at full speed (the
+        perception's latency limit and the command's path), then braking, v^2 / (2 a); None without a speed."""
+        if self.speed_m_s is None:
+            return None
+        return self.speed_m_s * reaction_s + self.speed_m_s**2 / (2.0 * self.deceleration_m_s2)
 
     def __post_init__(self) -> None:
         _require(self.stop_distance_m > 0, f"stop_distance_m: must be positive, got {self.stop_distance_m}")
@@ -408,6 +421,8 @@ class StopConfig:
         _require(self.command_retry_hz > 0, f"command_retry_hz: must be positive, got {self.command_retry_hz}")
         _require(self.camera_lost_after_ms > 0 and self.startup_grace_ms >= 0,
                  "camera_lost_after_ms must be positive and startup_grace_ms not negative")
+        _require(self.speed_m_s is None or self.speed_m_s > 0, f"speed_m_s: must be positive, got {self.speed_m_s}")
+        _require(self.deceleration_m_s2 > 0, f"deceleration_m_s2: must be positive, got {self.deceleration_m_s2}")
 
 
 @dataclass

@@ -407,12 +407,40 @@ def _check_names(config: Config, path: str) -> None:
         raise ConfigError(f"{path}: [pedestrians] detector: unknown detector {name!r} (known: {known})")
 
 
+#: `config check` warns above this latency limit: at 1 m/s a second is a metre driven blind
+LATENCY_WARN_MS = 1000.0
+#: the command's way to the wheels beside the frame's latency: one retry period of the stop command (5 Hz)
+#: and the controller's reaction, for the stopping distance `config check` compares with stop_distance_m
+COMMAND_PATH_S = 0.2
+
+
+def unsafe_settings(config: Config) -> list[str]:
+    """Valid but unsafe values: one sentence each, naming the key (what `mowerd config check` warns about)."""
+    warnings = []
+    if config.pedestrians.detector.strip().lower() in ("none", ""):
+        warnings.append('[pedestrians] detector = "none": no person detection, the mower does not stop for people')
+    if config.service.max_latency_ms > LATENCY_WARN_MS:
+        warnings.append(f"[service] max_latency_ms = {config.service.max_latency_ms:g}: above {LATENCY_WARN_MS:g} ms "
+                        "the mower drives on a view that old before it stops")
+    stop = config.stop
+    reaction_s = config.service.max_latency_ms / 1000.0 + COMMAND_PATH_S
+    needed = stop.stopping_distance_m(reaction_s)
+    if needed is not None and stop.stop_distance_m < needed:
+        warnings.append(
+            f"[stop] stop_distance_m = {stop.stop_distance_m:g} is shorter than the stopping distance "
+            f"{needed:.2f} m at speed_m_s = {stop.speed_m_s:g} (reaction {reaction_s:.2f} s, deceleration_m_s2 = "
+            f"{stop.deceleration_m_s2:g})")
+    return warnings
+
+
 def main(args: argparse.Namespace) -> int:
     """``mowerd config show [--config FILE]`` and ``mowerd config check FILE``."""
     action = getattr(args, "config_command", "show")
     if action == "check":
         loaded = load_layered(args.file, environ={})
         _check_names(loaded.config, args.file)
+        for warning in unsafe_settings(loaded.config):
+            sys.stderr.write(f"mowerd config: warning: {args.file}: {warning}\n")
         sys.stdout.write(f"{args.file}: ok\n")
         return 0
     loaded = load_layered(getattr(args, "config", None), overrides=overrides_from_args(args))

@@ -242,3 +242,22 @@ def test_a_new_section_with_lists_and_optionals_works_unchanged(tmp_path: Path) 
     assert env.config.lidar.ring_ids == [7, 8]
     with pytest.raises(ConfigError, match=r'\[lidar\] ring_ids: expected a list of integers, got \[1, "x"\]'):
         load_layered(write(tmp_path, '[lidar]\nring_ids = [1, "x"]\n', "bad.toml"), environ={}, schema=Root)
+
+
+def test_cli_config_check_warns_on_valid_but_unsafe_settings(tmp_path: Path) -> None:
+    risky = write(tmp_path, '[pedestrians]\ndetector = "none"\n[service]\nmax_latency_ms = 1500\n'
+                            "[stop]\nstop_distance_m = 1.5\nspeed_m_s = 1.2\ndeceleration_m_s2 = 0.8\n", "risky.toml")
+    r = run_cli("config", "check", risky)
+    assert r.returncode == 0 and r.stdout.strip() == f"{risky}: ok"
+    lines = r.stderr.strip().splitlines()
+    assert len(lines) == 3 and all(ln.startswith(f"mowerd config: warning: {risky}: ") for ln in lines), lines
+    assert '[pedestrians] detector = "none"' in lines[0]
+    assert "[service] max_latency_ms = 1500" in lines[1]
+    # 1.2 m/s x (1.5 s + 0.2 s) + 1.2^2 / (2 x 0.8) = 2.04 + 0.9 = 2.94 m
+    assert "[stop] stop_distance_m = 1.5 is shorter than the stopping distance 2.94 m at speed_m_s = 1.2" in lines[2]
+    safe = write(tmp_path, "[stop]\nspeed_m_s = 1.2\n", "safe.toml")  # 0.6 + 0.72 = 1.32 m < 8 m
+    r = run_cli("config", "check", safe)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    bad = write(tmp_path, "[stop]\nspeed_m_s = -1\n", "bad.toml")
+    r = run_cli("config", "check", bad)
+    assert r.returncode == 2 and "speed_m_s" in r.stderr and len(r.stderr.strip().splitlines()) == 1
