@@ -1,4 +1,4 @@
-"""``mowerd bench accuracy|field|speed|pedestrians|link [--quick]``: dispatch to the benchmark modules in ``bench/``."""
+"""``mowerd bench accuracy|field|speed|pedestrians|link|soak|latency [--quick] [--seconds N] [--frames N]``: dispatch to the benchmark modules in ``bench/``."""
 
 from __future__ import annotations
 
@@ -17,6 +17,8 @@ BENCHMARKS: dict[str, str] = {
     "real": "bench.real",
     "foreign": "bench.foreign",
     "mount": "bench.mount",
+    "soak": "bench.soak",
+    "latency": "bench.latency",
 }
 
 

@@ -121,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", metavar="DIR", help="where accuracy and speed save their plots (default var/bench)")
     p.add_argument("--depth", choices=["host", "device"], default="host",
                    help="field: the depth the perception runs on: host SGBM, or the OAK's (emulated StereoDepth)")
+    p.add_argument("--seconds", type=float, metavar="N", help="soak: how long to run (default 600)")
+    p.add_argument("--frames", type=int, metavar="N", help="latency: frames per condition (default 1000)")
     p.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")
