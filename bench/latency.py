@@ -1,0 +1,225 @@
+"""The latency tail on the wire: the daemon (production defaults, SSD, 640x400) over a pty null modem.
+
+``mowerd bench latency [--frames N] [--quick]`` (default 1000 per condition; ``--quick``: 60 at 320x200) prints, idle and with a CPU hog on one
+core (a busy-looping process):
+
+1. frame arrival (the source hands the frame to the daemon) -> its OBSTACLE_DISTANCE decoded at the far
+   end of the pty: p50 / p99 / max, and the frames whose telemetry was not sent (later than
+   ``service.max_latency_ms``: the status says late instead);
+2. a person's first frame (the pedestrian enters the view) -> the stop command decoded at the far end;
+3. the per-stage split (median / p99 of ``FrameResult.stage_ms``);
+4. OpenCV SGBM alone (the pipeline's matcher on the same frames, same condition) as the reference, and the
+   ratio frame-to-wire p99 / SGBM median (target <= 2).
+
+Frames come as fast as the daemon takes them (a replay without pacing): the latency is the daemon's, not a
+frame period's.  The far end acknowledges every stop command, and ``stop.resume_after_s`` is 1 s so each
+pass of the pedestrian is one stop (the recording has 4 s of empty lawn between passes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from bench.recordings import write_person_passing
+from camera.frames import StereoFrame
+from camera.replay import ReplaySource
+from camera.source import FrameSource
+from firmware_bridge.null_modem import NullModem
+from firmware_bridge.peer import CablePeer
+from mowerd.config import Config
+from mowerd.daemon import Daemon
+from perception.depth import StereoDepth
+from perception.result import FrameResult
+
+CLEAR_FRAMES, PERSON_FRAMES = 40, 10
+#: the targets of issue 11
+TARGET_WIRE_P99_X_SGBM = 2.0
+TARGET_STOP_P99_MS = 150.0
+
+
+class ArrivalSource(FrameSource):
+    """A recording replayed in a loop, unpaced; notes when each frame was handed over (by its timestamp)."""
+
+    def __init__(self, recording: Path, frames: int) -> None:
+        self.replay = ReplaySource(str(recording), loop=True)
+        self.calibration = self.replay.calibration
+        self.limit = frames
+        self.arrivals: dict[int, float] = {}
+        #: arrival times of the frames where the pedestrian enters the view
+        self.person_first: list[float] = []
+        self._loop_frames = len(self.replay)
+
+    @classmethod
+    def from_spec(cls, arg: str, config: Any = None) -> ArrivalSource:
+        raise NotImplementedError("built by the benchmark")
+
+    def read(self, timeout_s: float | None = None) -> StereoFrame | None:
+        if len(self.arrivals) >= self.limit:
+            return None
+        frame = self.replay.read()
+        assert frame is not None
+        now = time.monotonic()
+        self.arrivals[frame.timestamp_ns // 1000] = now
+        if frame.index % self._loop_frames == CLEAR_FRAMES:
+            self.person_first.append(now)
+        return frame
+
+    def close(self) -> None:
+        self.replay.close()
+
+
+@dataclass
+class Condition:
+    name: str
+    wire_ms: list[float] = field(default_factory=list)
+    unsent: int = 0
+    stop_ms: list[float] = field(default_factory=list)
+    passes: int = 0
+    stages: dict[str, list[float]] = field(default_factory=dict)
+    sgbm_ms: list[float] = field(default_factory=list)
+    frames: int = 0
+
+
+def _pct(values: list[float], q: float) -> float:
+    if not values:
+        return float("nan")
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, int(round(q * (len(ordered) - 1))))]
+
+
+def _acknowledge(peer: CablePeer, stop: threading.Event) -> None:
+    """The far end as a controller: acknowledge every COMMAND_LONG."""
+    done = 0
+    d = peer.codec.dialect
+    while not stop.is_set():
+        cmds = peer.of_type("COMMAND_LONG")
+        for cmd in cmds[done:]:
+            peer.write(peer.codec.pack(peer.codec.mav.command_ack_encode(
+                int(cmd.command), d.MAV_RESULT_ACCEPTED, 0, 0, cmd.get_srcSystem(), cmd.get_srcComponent())))
+        done = len(cmds)
+        time.sleep(0.005)
+
+
+def measure(name: str, recording: Path, frames: int, root: Path) -> Condition:
+    cond = Condition(name)
+    cfg = Config()
+    cfg.stop.resume_after_s = 1.0
+    source = ArrivalSource(recording, frames)
+    with NullModem(root / f"dev-{name}") as modem:
+        cfg.link.serial = modem.port_b
+        peer = CablePeer(modem.port_a)
+        stop = threading.Event()
+        acker = threading.Thread(target=_acknowledge, args=(peer, stop), daemon=True)
+        acker.start()
+
+        def on_frame(result: FrameResult) -> None:
+            for stage, ms in result.stage_ms.items():
+                cond.stages.setdefault(stage, []).append(ms)
+
+        daemon = Daemon(cfg, source=source, on_frame=on_frame)
+        daemon.run()
+        time.sleep(0.3)
+        stop.set()
+        acker.join()
+        peer.close()
+    cond.frames = daemon.frames
+    warm = sorted(source.arrivals.values())[5] if len(source.arrivals) > 5 else 0.0  # skip the warm-up
+    sent = {m.time_usec: t for t, m in peer.arrivals("OBSTACLE_DISTANCE")}
+    for usec, arrived in source.arrivals.items():
+        if arrived < warm:
+            continue
+        if usec in sent:
+            cond.wire_ms.append((sent[usec] - arrived) * 1e3)
+        else:
+            cond.unsent += 1
+    commands = [t for t, _ in peer.arrivals("COMMAND_LONG")]
+    for first in source.person_first:
+        after = [t for t in commands if t >= first]
+        cond.passes += 1
+        if after and after[0] - first < 2.0:
+            cond.stop_ms.append((after[0] - first) * 1e3)
+    # the reference: the pipeline's own SGBM matcher alone on the same frames, same condition
+    stereo = StereoDepth(cfg.depth, source.calibration)
+    replay = ReplaySource(str(recording))
+    for frame in list(replay)[: min(100, frames)]:
+        right = frame.right_gray
+        assert right is not None
+        t0 = time.perf_counter()
+        stereo.matcher().compute(frame.left_gray, right)
+        cond.sgbm_ms.append((time.perf_counter() - t0) * 1e3)
+    return cond
+
+
+def _hog() -> subprocess.Popen[bytes]:
+    """A busy loop pinned to one core (the last one)."""
+    code = "import os\ntry:\n os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})\nexcept OSError:\n pass\nwhile True:\n pass\n"
+    return subprocess.Popen([sys.executable, "-c", code])
+
+
+def run(frames: int, root: Path, size: tuple[int, int] = (640, 400)) -> list[Condition]:
+    recording = root / "passing"
+    write_person_passing(recording, *size, clear=CLEAR_FRAMES, person=PERSON_FRAMES)
+    results = [measure("idle", recording, frames, root)]
+    hog = _hog()
+    try:
+        results.append(measure("CPU hog on 1 core", recording, frames, root))
+    finally:
+        hog.kill()
+        hog.wait()
+    return results
+
+
+def print_tables(results: list[Condition], size: tuple[int, int] = (640, 400)) -> None:
+    print(f"Latency on the wire: mowerd daemon (SSD, {size[0]}x{size[1]}, defaults) -> pty null modem -> pymavlink parser; "
+          f"{os.cpu_count()} cores")
+    print(f"\n1. frame arrival -> its OBSTACLE_DISTANCE decoded, ms (target p99 <= {TARGET_WIRE_P99_X_SGBM:g}x SGBM "
+          "alone's median)")
+    print(f"   {'condition':<18} {'frames':>6} {'p50':>7} {'p99':>7} {'max':>7} {'not sent (late)':>16} "
+          f"{'SGBM alone p50':>15} {'p99 / SGBM':>11}")
+    for c in results:
+        sgbm = statistics.median(c.sgbm_ms) if c.sgbm_ms else float("nan")
+        print(f"   {c.name:<18} {len(c.wire_ms):>6} {_pct(c.wire_ms, .5):>7.1f} {_pct(c.wire_ms, .99):>7.1f} "
+              f"{max(c.wire_ms, default=float('nan')):>7.1f} {c.unsent:>16} {sgbm:>15.1f} "
+              f"{_pct(c.wire_ms, .99) / sgbm:>11.2f}")
+    print(f"\n2. the pedestrian's first frame -> the stop command decoded, ms (target p99 <= {TARGET_STOP_P99_MS:g} "
+          "under the hog)")
+    print(f"   {'condition':<18} {'passes':>6} {'stops':>6} {'p50':>7} {'p99':>7} {'max':>7}")
+    for c in results:
+        print(f"   {c.name:<18} {c.passes:>6} {len(c.stop_ms):>6} {_pct(c.stop_ms, .5):>7.1f} "
+              f"{_pct(c.stop_ms, .99):>7.1f} {max(c.stop_ms, default=float('nan')):>7.1f}")
+    print("\n3. per stage, ms (median / p99)")
+    stages = sorted({s for c in results for s in c.stages}, key=lambda s: -statistics.median(results[0].stages.get(s, [0])))
+    print(f"   {'stage':<14} " + " ".join(f"{c.name:>22}" for c in results))
+    for s in stages:
+        cells = []
+        for c in results:
+            v = c.stages.get(s, [])
+            cells.append(f"{_pct(v, .5):>10.1f} / {_pct(v, .99):>9.1f}" if v else f"{'':>22}")
+        print(f"   {s:<14} " + " ".join(cells))
+
+
+def main(args: argparse.Namespace | None = None) -> int:
+    quick = bool(getattr(args, "quick", False))
+    frames = int(getattr(args, "frames", None) or (60 if quick else 1000))
+    size = (320, 200) if quick else (640, 400)  # --quick: a smoke run
+    with tempfile.TemporaryDirectory(prefix="mowerd-latency-") as tmp:
+        results = run(frames, Path(tmp), size)
+    print_tables(results, size)
+    return 0
+
+
+if __name__ == "__main__":
+    p = argparse.ArgumentParser(description="the latency tail on the wire")
+    p.add_argument("--frames", type=int)
+    p.add_argument("--quick", action="store_true")
+    sys.exit(main(p.parse_args()))
