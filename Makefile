@@ -39,6 +39,8 @@ bench: venv
 	$(BIN)/mowerd bench speed
 	$(BIN)/mowerd bench pedestrians
 	$(BIN)/mowerd bench link
+	$(BIN)/mowerd bench latency
+	$(BIN)/mowerd bench soak
 
 # Install as a systemd service (as root, on the mower): a venv in $(PREFIX), the mowerd system user
 # (groups dialout + plugdev), the unit, the OAK udev rule and $(CONFIG_DIR)/mowerd.toml (an existing one
