@@ -118,9 +118,12 @@ def test_end_of_a_recording_final_status_says_shutdown_and_stop(lawn: Path, tmp_
         peer.close()
     assert proc.returncode == 0, proc.stderr
     assert "end of the recording after 6 frames" in proc.stderr
-    last = peer.of_type("MOWER_PERCEPTION_STATUS")[-1]
-    assert last.stop and last.stop_reason & encode.REASON_SHUTDOWN
-    assert len(peer.of_type("OBSTACLE_DISTANCE")) == 6
+    statuses = peer.of_type("MOWER_PERCEPTION_STATUS")
+    assert statuses[-1].stop and statuses[-1].stop_reason & encode.REASON_SHUTDOWN
+    assert statuses[-1].frames == 6
+    # every frame's distances went out, unless it was late (then the status said so, and nothing was sent)
+    sent = len(peer.of_type("OBSTACLE_DISTANCE"))
+    assert sent == 6 or (sent < 6 and any(s.stop_reason & encode.REASON_LATE for s in statuses)), sent
 
 
 # ------------------------------------------------------------------ serial

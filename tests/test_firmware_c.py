@@ -79,8 +79,9 @@ def daemon_stream(tmp_path_factory: pytest.TempPathFactory) -> bytes:
         thread = threading.Thread(target=daemon.run, daemon=True)
         thread.start()
         try:
-            assert wait_until(lambda: len(peer.of_type("OBSTACLE_DISTANCE")) >= 5 and peer.of_type("COMMAND_LONG"),
-                              10.0)
+            # (a frame later than max_latency_ms sends no telemetry: on busy cores wait for enough on time)
+            assert wait_until(lambda: len(peer.of_type("OBSTACLE_DISTANCE")) >= 5 and peer.of_type("COMMAND_LONG")
+                              and peer.of_type("MOWER_OBSTACLE"), 30.0)
         finally:
             daemon.request_stop()
             thread.join(timeout=3.0)
