@@ -84,7 +84,8 @@ def test_mavsdk_as_the_controller_decodes_everything_and_its_ack_ends_the_stop(t
         assert {(s, c) for s, c, _ in seen[kind]} == {(1, 196)}, kind
     assert commands and commands[0]["command"] == MAV_CMD_DO_SET_MODE and commands[0]["param2"] == 4.0
     od = seen["OBSTACLE_DISTANCE"][-1][2]
-    assert len(od["distances"]) == 72 and od["frame"] == 12 and od["max_distance"] == cfg.link.max_distance_cm
+    assert len(od["distances"]) == 72 and od["frame"] == 12
+    assert cfg.link.min_distance_cm < od["max_distance"] <= cfg.link.max_distance_cm  # the frame's resolvable range
     status = [f for _, _, f in seen["MOWER_PERCEPTION_STATUS"]]
     assert any(f["stop"] == 1 and f["stop_reason"] & encode.REASON_PEDESTRIAN for f in status)
     peds = [f for _, _, f in seen["MOWER_OBSTACLE"] if f["obstacle_class"] == encode.CLASS_PEDESTRIAN]
