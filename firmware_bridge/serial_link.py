@@ -28,8 +28,11 @@ class SerialLink(Link):
         if self._serial is not None:
             return
         try:
+            # exclusive: an flock on the device, so a second program on the same port (a second mowerd,
+            # a terminal left open) fails to open it with a clear error instead of both stealing bytes
             self._serial = serial.serial_for_url(
-                self.port, baudrate=self.baud, timeout=0, write_timeout=self.write_timeout_s
+                self.port, baudrate=self.baud, timeout=0, write_timeout=self.write_timeout_s,
+                exclusive=True,
             )
         except (serial.SerialException, OSError, ValueError) as exc:
             raise LinkError(f"serial port {self.port}: cannot open ({_reason(exc)})") from exc
@@ -80,6 +83,16 @@ class SerialLink(Link):
             raise TimeoutError(f"serial port {self.port}: write timed out") from exc
         except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
             raise LinkLostError(f"serial port {self.port}: lost ({_reason(exc)})") from exc
+
+
+    def discard_output(self) -> None:
+        ser = self._serial
+        if ser is None:
+            return
+        try:
+            ser.reset_output_buffer()  # tcflush(TCOFLUSH): the bytes the far end has not taken yet
+        except (serial.SerialException, OSError, TypeError, AttributeError) as exc:
+            log.debug("discarding the output of %s: %s", self.port, exc)
 
 
 def _reason(exc: BaseException) -> str:

@@ -51,7 +51,13 @@ class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage block): ``mowerd run: error: ... (see mowerd run --help)``."""
 
     def error(self, message: str) -> NoReturn:
-        self.exit(2, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+        self.exit(2, f"{self.prog}: error: {one_line(message)} (see {self.prog} --help)\n")
+
+
+def one_line(text: str) -> str:
+    """``text`` on one line: characters that end or break a line (newlines, ``\\x1e``, U+2028...) or that a
+    terminal would act on are shown escaped, so a value quoted from a user's file cannot split the message."""
+    return "".join(ch if ch.isprintable() else ch.encode("unicode_escape").decode("ascii") for ch in text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -115,6 +121,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--plots", metavar="DIR", help="where accuracy and speed save their plots (default var/bench)")
     p.add_argument("--depth", choices=["host", "device"], default="host",
                    help="field: the depth the perception runs on: host SGBM, or the OAK's (emulated StereoDepth)")
+    p.add_argument("--seconds", type=float, metavar="N", help="soak: how long to run (default 600)")
+    p.add_argument("--frames", type=int, metavar="N", help="latency: frames per condition (default 1000)")
     p.add_argument("--log-level", metavar="LEVEL")
 
     p = sub.add_parser("demo", help="the embedded demo: mock controller + mowerd run on a synthetic recording")
@@ -177,7 +185,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         func: Callable[[argparse.Namespace], int] = load(COMMANDS[args.command])
         return int(func(args) or 0)
     except MowerdError as exc:
-        print(f"mowerd {args.command}: error: {exc}", file=sys.stderr)
+        print(f"mowerd {args.command}: error: {one_line(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         return 130
