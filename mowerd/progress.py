@@ -48,7 +48,10 @@ def bar(total: int | None = None, desc: str = "", unit: str = "frame") -> Any:
         return _NoBar()
     from tqdm import tqdm
 
-    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False)
+    # every item is drawn (an item is a frame or a scene: tens of milliseconds at least), so the bar never
+    # skips the last count however fast or slow the run goes
+    return tqdm(total=total, desc=desc, unit=unit, file=sys.stderr, dynamic_ncols=True, leave=False,
+                mininterval=0.0, miniters=1)
 
 
 #: a bar that shows nothing (a placeholder before a real one is made)
