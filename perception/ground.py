@@ -44,18 +44,25 @@ class GroundFit:
     height_sd_by_range: tuple[np.ndarray, np.ndarray] | None = None
 
 
+def rays_and_disparities(points: np.ndarray, fb: float) -> tuple[np.ndarray, np.ndarray]:
+    """The rays ``(x / z, y / z, 1)`` (N, 3) through camera-frame ``points`` and their disparities ``fB / z``."""
+    z = points[:, 2]
+    return points / z[:, None], fb / z
+
+
 def disparity_scatter(points: np.ndarray, plane: GroundPlane, fb: float) -> float:
-    """Robust sd (1.4826 MAD, pixels) of the disparities of camera-frame ``points`` about ``plane``'s."""
+    """Robust sd (1.4826 MAD, pixels) of the disparities of camera-frame ``points`` about ``plane``'s
+    (``d = -(fB / h) n . r``, see ``plane_in_disparity``)."""
     if len(points) < 3:
         return 0.0
-    z = points[:, 2]
-    predicted = -(fb / plane.offset_m) * ((points / z[:, None]) @ plane.normal)
-    return float(1.4826 * np.median(np.abs(fb / z - predicted)))
+    rays, d = rays_and_disparities(points, fb)
+    predicted = -(fb / plane.offset_m) * (rays @ plane.normal)
+    return float(1.4826 * np.median(np.abs(d - predicted)))
 
 
-#: range bins (m) of the height scatter, and the points a bin needs
+#: range bins (m) of the height scatter, and the ground points below the plane a bin needs
 _BIN_M = 1.0
-_BIN_MIN_POINTS = 30
+_BIN_MIN_BELOW = 15
 #: ground candidates this far below the plane take no part in its scatter (gross mismatches)
 _SCATTER_BAND_M = 0.3
 
@@ -72,7 +79,7 @@ def height_scatter(points: np.ndarray, plane: GroundPlane, up_to_m: float) -> tu
     sd = np.full(edges.shape, np.nan)
     for i, far in enumerate(edges):
         m = below & (dist >= far - _BIN_M) & (dist < far)
-        if m.sum() >= _BIN_MIN_POINTS // 2:
+        if m.sum() >= _BIN_MIN_BELOW:
             sd[i] = 1.4826 * float(np.median(-h[m]))
     return edges, sd
 
@@ -86,12 +93,11 @@ def plane_in_disparity(points: np.ndarray, fb: float) -> GroundPlane | None:
     precision; a fit of the 3-D points instead lets the far ground, whose depth error grows as Z^2,
     pull the plane (the v-disparity argument of Labayrade et al., 2002, in closed form).
     """
-    z = points[:, 2]
-    if len(points) < 3 or np.any(z <= 0):
+    if len(points) < 3 or np.any(points[:, 2] <= 0):
         return None
-    basis = np.stack([points[:, 0] / z, points[:, 1] / z, np.ones_like(z)], axis=1)
+    basis, d = rays_and_disparities(points, fb)
     try:
-        coef = np.linalg.lstsq(basis, fb / z, rcond=None)[0]
+        coef = np.linalg.lstsq(basis, d, rcond=None)[0]
     except np.linalg.LinAlgError:
         return None
     norm = float(np.linalg.norm(coef))

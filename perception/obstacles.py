@@ -151,6 +151,12 @@ def obstacle_mask(
     return m.view(np.uint8)
 
 
+def jump_px(near_px: float, ratio: float, min_jump_px: float) -> float:
+    """How much smaller a disparity than ``near_px`` is a depth jump (the cuts' definition, for one
+    pair of values): ``ratio`` of the nearer's, at least ``min_jump_px``."""
+    return max(ratio * near_px, min_jump_px)
+
+
 def _far_side(p: np.ndarray, q: np.ndarray, ratio: np.float32, min_jump_px: np.float32) -> np.ndarray:
     """True where disparity ``p`` is the far side of a depth jump to its neighbour's ``q``.
 
@@ -448,7 +454,7 @@ def join_fragments(
         for b in range(a + 1, count):
             box_a, box_b = tuple(int(v) for v in stats[a, :4]), tuple(int(v) for v in stats[b, :4])
             near, far = max(med[a], med[b]), min(med[a], med[b])
-            if far > 0 and near - far <= max(depth_ratio * near, min_jump_px) and _boxes_touch(box_a, box_b, gap_px):  # type: ignore[arg-type]
+            if far > 0 and near - far <= jump_px(near, depth_ratio, min_jump_px) and _boxes_touch(box_a, box_b, gap_px):  # type: ignore[arg-type]
                 parent[root(b)] = root(a)
     roots = np.array([root(i) for i in range(count)])
     if (roots == np.arange(count)).all():
@@ -588,17 +594,19 @@ class ObstacleExtractor:
             if consistent.mean() < _MIN_AGREEING_SHARE:
                 # no face model explains most of the blob: its depth is incoherent (a smear, a
                 # mixture); the SGBM disparities stand as they are, and the distance is their median
-                z = self.calib.fx * self.calib.baseline_m / d
-                fwd, right, hh = plane.ground_coordinates(back_project_pixels(u, v, z, self.calib))
                 everywhere = np.ones(d.shape, dtype=bool)
-                return Measured(fwd, right, hh, False, everywhere, everywhere, None, coherent=False)
+                return Measured(*self._ground_points(plane, u, v, d), False, everywhere, everywhere, None, coherent=False)
             on_face = inner[vy, vx] & consistent
             d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
+        return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette)
+
+    def _ground_points(
+        self, plane: GroundPlane, u: np.ndarray, v: np.ndarray, d: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(forward, right, height) on the ground of the pixels (u, v) seen at disparities ``d``."""
         z = self.calib.fx * self.calib.baseline_m / d
-        pts = back_project_pixels(u, v, z, self.calib)
-        fwd, right, hh = plane.ground_coordinates(pts)
-        return Measured(fwd, right, hh, refined, on_face, consistent, silhouette)
+        return plane.ground_coordinates(back_project_pixels(u, v, z, self.calib))
 
     def _fit_sgbm_face(self, plane: GroundPlane, u: np.ndarray, v: np.ndarray, d: np.ndarray) -> np.ndarray | None:
         """The face's model disparity at (u, v) fitted to SGBM's disparities alone (no photometric
@@ -700,7 +708,7 @@ class ObstacleExtractor:
         if own.size == 0:
             return False
         d_o = median(own)
-        tol = max(c.split_min_jump_px, c.split_disparity_ratio * d_o)  # a depth jump, as the cuts define it
+        tol = jump_px(d_o, c.split_disparity_ratio, c.split_min_jump_px)
         gap, known, behind = ground_visible_below(disp, sub, box, views.plane, self.calib, d_o, tol)
         floats = (
             gap >= c.min_pixels
