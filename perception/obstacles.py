@@ -425,14 +425,80 @@ def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) 
     return out
 
 
+#: a flat span joins two edges only where the disparities seen in it contradict the pair's in at most
+#: this share of its pixels (a face's own faint texture may match; something else seen between may not)
+_SPAN_MAX_CONTRARY = 0.1
+#: ... where its grey levels spread no more than this many times the frame's noise (a flat surface's
+#: spread is the noise's; at least one grey level, the 8-bit quantum) ...
+_SPAN_MAX_SPREAD_SIGMAS = 2.0
+#: ... and where at most this share of the background beside the pair (on each side, the same rows) lies
+#: within this many of those spreads of the span's level
+_SPAN_MAX_LOOKALIKE = 0.5
+_SPAN_MIN_CONTRAST_SIGMAS = 3.0
+
+
+def spans_one_face(
+    gray: np.ndarray,
+    disparity: np.ndarray,
+    a: tuple[int, int, int, int],
+    b: tuple[int, int, int, int],
+    d_pair: float,
+    tol_px: float,
+    noise_sigma: float,
+) -> bool:
+    """Are two fragments at one disparity the two vertical edges of one weakly textured face?
+
+    On a flat face (a painted box, a board) SGBM matches only the silhouette's vertical edges: the
+    interior is vetoed as flat, so the mask holds two strips a face's width apart and the face would
+    be measured as two thin obstacles.  They are one face when they share most of their rows, nothing
+    seen between them stands at another depth, and the span between them is a surface of its own: flat
+    (its grey levels spread like the frame's noise, ``DepthMap.noise_sigma``) and unlike the background
+    beside the pair: on each side in view, at most half of the background's pixels in those rows lie
+    within ``_SPAN_MIN_CONTRAST_SIGMAS`` of that spread of the span's level.  Two posts with the sky or
+    a flat wall between them fail the last test (the span looks like their outside), a hedge or a trunk
+    seen between two blobs the flatness test, a lawn the depth test.
+    """
+    (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
+    x0, x1 = ax + aw, bx  # the span's columns
+    r0, r1 = max(ay, by), min(ay + ah, by + bh)
+    if x1 - x0 < 3 or r1 - r0 < 0.5 * max(ah, bh):
+        return False
+    span_d = disparity[r0:r1, x0:x1]
+    contrary = (span_d > 0) & (np.abs(span_d - d_pair) > tol_px)
+    if contrary.mean() > _SPAN_MAX_CONTRARY:
+        return False
+    inside = gray[r0:r1, x0:x1].astype(np.float32)
+    level = median(inside.ravel())
+    spread = max(1.4826 * median(np.abs(inside.ravel() - level)), noise_sigma)
+    if spread > _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0):
+        return False
+    width = x1 - x0
+    sides = [gray[r0:r1, max(0, ax - width) : ax], gray[r0:r1, bx + bw : bx + bw + width]]
+    sides = [sd for sd in sides if sd.shape[1] >= 3]
+    band = _SPAN_MIN_CONTRAST_SIGMAS * spread
+    # the background seen through a gap would show the span's level beside the pair too
+    return bool(sides) and all(
+        float(np.mean(np.abs(sd.astype(np.float32) - level) <= band)) <= _SPAN_MAX_LOOKALIKE for sd in sides
+    )
+
+
 def join_fragments(
-    labels: np.ndarray, stats: np.ndarray, disparity: np.ndarray, gap_px: int, depth_ratio: float, min_jump_px: float
+    labels: np.ndarray,
+    stats: np.ndarray,
+    disparity: np.ndarray,
+    gap_px: int,
+    depth_ratio: float,
+    min_jump_px: float,
+    gray: np.ndarray | None = None,
+    noise_sigma: float = 0.0,
 ) -> tuple[int, np.ndarray, np.ndarray]:
     """Relabel the components of one face as one: components whose boxes overlap or lie within
     ``gap_px`` of each other and whose median disparities differ by less than a depth jump (as the
     cuts define it: ``depth_ratio`` of the larger, at least ``min_jump_px``).  A weakly or periodically
     textured face (planks, bricks) leaves holes in SGBM's depth that split its mask; measured as one,
-    the face refinement sees all of it.  Returns (count, labels, stats) as connectedComponentsWithStats."""
+    the face refinement sees all of it.  With the left image (``gray``), components further apart are
+    joined too where they are the two edges of one flat face (``spans_one_face``).  Returns (count,
+    labels, stats) as connectedComponentsWithStats."""
     count = len(stats)
     if count <= 2:
         return count, labels, stats
@@ -454,7 +520,13 @@ def join_fragments(
         for b in range(a + 1, count):
             box_a, box_b = tuple(int(v) for v in stats[a, :4]), tuple(int(v) for v in stats[b, :4])
             near, far = max(med[a], med[b]), min(med[a], med[b])
-            if far > 0 and near - far <= jump_px(near, depth_ratio, min_jump_px) and _boxes_touch(box_a, box_b, gap_px):  # type: ignore[arg-type]
+            tol = jump_px(near, depth_ratio, min_jump_px)
+            if far <= 0 or near - far > tol:
+                continue
+            if _boxes_touch(box_a, box_b, gap_px) or (  # type: ignore[arg-type]
+                gray is not None
+                and spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far), tol, noise_sigma)  # type: ignore[arg-type]
+            ):
                 parent[root(b)] = root(a)
     roots = np.array([root(i) for i in range(count)])
     if (roots == np.arange(count)).all():
@@ -516,7 +588,7 @@ class ObstacleExtractor:
         count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
         count, labels, stats = join_fragments(
             labels, stats, depth.disparity_px, self.config.close_px, self.config.split_disparity_ratio,
-            self.config.split_min_jump_px,
+            self.config.split_min_jump_px, left_gray, depth.noise_sigma,
         )
         found: list[Obstacle] = []
         for label in range(1, count):

@@ -11,7 +11,7 @@ from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, r
 from mowerd.config import Config
 from perception.depth import StereoDepth
 from perception.geometry import GroundPlane, back_project
-from perception.obstacles import discontinuities, far_side_of_jumps, obstacle_mask
+from perception.obstacles import discontinuities, far_side_of_jumps, obstacle_mask, spans_one_face
 from perception.pipeline import Perception
 from perception.result import FrameResult
 
@@ -63,6 +63,58 @@ def test_overlapping_objects_at_different_ranges_are_split() -> None:
     assert found["near"] is not found["far"]
     assert found["near"].distance_m == pytest.approx(2.5, rel=0.03)
     assert found["far"].distance_m == pytest.approx(5.0, rel=0.05)
+
+
+def _flat(grey: int) -> np.ndarray:
+    """A painted surface: one grey level (the renderer's noise is all its texture)."""
+    return np.full((32, 32), grey, np.uint8)
+
+
+@pytest.mark.parametrize("grey,distance", [(90, 2.5), (90, 5.0), (160, 2.5), (160, 5.0)])
+def test_a_flat_painted_box_is_one_obstacle(grey: int, distance: float) -> None:
+    # SGBM matches only the flat face's two vertical edges; measured apart they were two thin obstacles
+    # (4-6 cm wide) 7-17 % too near; joined (spans_one_face), the face refinement sees the whole face
+    box = Box.at_distance(distance, 0.3, 0.589, 0.4, 0.558, texture=_flat(grey))
+    truths, res = _run((box,), seed=2)
+    assert len(res.obstacles) == 1
+    ob = match(res.obstacles, truths[0])
+    assert ob is not None
+    assert abs(ob.width_m - 0.589) < 0.06
+    assert abs(ob.distance_m - truths[0].distance_m) / truths[0].distance_m < 0.05
+
+
+@pytest.mark.parametrize("grey", [90, 160])
+def test_two_flat_posts_with_the_lawn_between_stay_two_obstacles(grey: int) -> None:
+    posts = (Box.at_distance(3.0, -0.4, 0.1, 0.1, 0.558, texture=_flat(grey), name="left"),
+             Box.at_distance(3.0, 0.4, 0.1, 0.1, 0.558, texture=_flat(grey), name="right"))
+    truths, res = _run(posts, seed=4)
+    found = [match(res.obstacles, t) for t in truths]
+    assert found[0] is not None and found[1] is not None and found[0] is not found[1]
+    assert all(o.width_m < 0.2 for o in res.obstacles)
+
+
+def test_spans_one_face_needs_a_flat_span_unlike_the_background_and_at_no_other_depth() -> None:
+    rng = np.random.default_rng(0)
+    gray = np.clip(rng.normal(200.0, 2.0, (60, 100)), 0, 255).astype(np.uint8)  # a flat sky
+    disparity = np.zeros((60, 100), np.float32)
+    a, b = (30, 10, 5, 40), (65, 10, 5, 40)  # two edges, 30 px apart, the same rows
+    disparity[10:50, 30:35] = disparity[10:50, 65:70] = 8.0
+    # the sky seen between two posts looks like their outside: two objects
+    assert not spans_one_face(gray, disparity, a, b, 8.0, 0.5, 2.0)
+    # a face of its own between them (another grey level, as flat as the noise): one face
+    face = gray.copy()
+    face[10:50, 35:65] = np.clip(rng.normal(120.0, 2.0, (40, 30)), 0, 255).astype(np.uint8)
+    assert spans_one_face(face, disparity, a, b, 8.0, 0.5, 2.0)
+    # ... unless something is seen between them at another depth
+    behind = disparity.copy()
+    behind[10:50, 40:60] = 3.0
+    assert not spans_one_face(face, behind, a, b, 8.0, 0.5, 2.0)
+    # ... or the span is textured (a hedge or a trunk, not a flat face)
+    textured = face.copy()
+    textured[10:50, 35:65] = rng.integers(60, 180, (40, 30)).astype(np.uint8)
+    assert not spans_one_face(textured, disparity, a, b, 8.0, 0.5, 2.0)
+    # ... or the two share too few rows to be the edges of one face
+    assert not spans_one_face(face, disparity, a, (65, 35, 5, 15), 8.0, 0.5, 2.0)
 
 
 @pytest.mark.parametrize(
