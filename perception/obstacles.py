@@ -61,6 +61,12 @@ _FACE_TOL_FRACTION = 0.05
 _SPLIT_MIN_SHARE = 0.1
 #: the yawed face model must lower the photometric RMS by this fraction to be preferred
 _YAW_GAIN = 0.03
+#: a hovering blob is checked against the disparities at least this much smaller than its own (beyond
+#: SGBM's locking and the 3x3 error's reach), in these steps (px)
+_FARTHER_MIN_PX = 2.0
+_FARTHER_STEP_PX = 0.25
+#: the background beside a blob is looked at in strips at least this wide (px) on each side
+_BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
 _SILHOUETTE_MIN_SHARE = 0.5
 #: SGBM's mask extends this many pixels beyond half its window on every side of a face (measured
@@ -300,6 +306,43 @@ def face_silhouette(
     ok = right_ref & (cols >= 0) & (cols < x1 - x0)
     shifted[rows[ok], cols[ok]] = True
     return np.asarray(left_ref), shifted, d_l
+
+
+def _beside(image: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int) -> np.ndarray:
+    """The strips beside a blob in ``rows`` (y0, y1): as wide as its box (at least ``_BESIDE_MIN_PX``) on
+    each side, ``gap_px`` clear of it, side by side."""
+    x, _, w, _ = box
+    y0, y1 = rows
+    side = max(w, _BESIDE_MIN_PX)
+    width = image.shape[1]
+    return np.hstack([image[y0:y1, max(0, x - gap_px - side) : max(0, x - gap_px)],
+                      image[y0:y1, min(width, x + w + gap_px) : min(width, x + w + gap_px + side)]])
+
+
+def decisive_rows(
+    gray: np.ndarray, disparity: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int,
+    noise_sigma: float,
+) -> np.ndarray:
+    """The rows of ``rows`` in which the photometric silhouette can tell a face from its background: where
+    the stereo matched the background beside the blob (a quarter of the strips' pixels have a disparity)
+    or where that background is flat (its grey levels spread under ``_SPAN_MAX_SPREAD_SIGMAS`` times the
+    frame's noise: the sky, a wall).  Elsewhere the background's texture is finer than the matcher
+    resolves (a lawn near the horizon, aliased to noise): any shift explains it as badly as the true one,
+    and about half of its pixels beside the face pass as face, widening a far face by tens of cm."""
+    d = _beside(disparity, box, rows, gap_px)
+    g = _beside(gray, box, rows, gap_px).astype(np.float32)
+    if d.shape[1] == 0:
+        return np.ones(rows[1] - rows[0], dtype=bool)
+    matched = (d > 0).mean(axis=1) >= 0.25
+    level = np.median(g, axis=1, keepdims=True)
+    spread = 1.4826 * np.median(np.abs(g - level), axis=1)
+    flat = spread <= _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
+    ok = matched | flat
+    # the test's 3x3 error window reaches one row up and down: a row next to an indecisive one is spoiled
+    eroded = ok.copy()
+    eroded[1:] &= ok[:-1]
+    eroded[:-1] &= ok[1:]
+    return np.asarray(eroded)
 
 
 def filled_hull(sub: np.ndarray) -> np.ndarray:
@@ -750,12 +793,14 @@ class ObstacleExtractor:
         # a side face seen at an angle passes the photometric test near its corner but SGBM puts it
         # clearly behind the front face: it is not part of the width across the heading
         other_face = (sgbm > 0) & (np.abs(sgbm - model) > _FACE_TOL_PX + _FACE_TOL_FRACTION * model)
+        assert views.left_gray is not None
+        rows = decisive_rows(views.left_gray, sgbm_px, box, (y0, y0 + hh), _SILHOUETTE_MARGIN_PX, views.depth.noise_sigma)
         out = []
         for sil in (sil_l & ~other_face, sil_r & ~other_face):
-            sy, sx = nonzero_pixels(sil)
             # too weak a texture (or too small a disparity step) to tell the face from its background
-            if sx.size < max(self.config.min_pixels, _SILHOUETTE_MIN_SHARE * float(sub.sum())):
+            if int(sil.sum()) < max(self.config.min_pixels, _SILHOUETTE_MIN_SHARE * float(sub.sum())):
                 return None
+            sy, sx = nonzero_pixels(sil)
             su, sv = (sx + x0).astype(np.float64), (sy + y0).astype(np.float64)
             sd = fit.disparity(su, sv)
             if np.any(sd <= 0):
@@ -765,7 +810,12 @@ class ObstacleExtractor:
             keep = height > self.ground_config.min_height_m
             if keep.sum() < self.config.min_pixels:
                 return None
-            out.append((right[keep], height[keep]))
+            # the extents across from the rows where the test is decisive, when enough of the face is in
+            # them; the heights from all of it
+            across = keep & rows[sy]
+            if across.sum() < self.config.min_pixels:
+                across = keep
+            out.append((right[across], height[keep]))
         (right_l, height_l), (right_r, height_r) = out
         return right_l, right_r, np.concatenate([height_l, height_r])
 
@@ -791,6 +841,61 @@ class ObstacleExtractor:
             log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
         return floats
 
+    def _matched_farther(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], bottom_m: float
+    ) -> bool:
+        """Does a farther reading match the blob's pixels at least as well as SGBM's?
+
+        SGBM picks one disparity per pixel; on a periodic texture (pickets, bricks, planks) the costs
+        repeat every period, and a fence or a wall at the horizon is matched a period too near, where
+        it hovers above the lawn.  Over the whole blob the evidence is strong: the mean 3x3 photometric
+        error of its pixels (the core, without SGBM's fattening into the background) at its median
+        disparity against every disparity at least ``_FARTHER_MIN_PX`` smaller.  When one of those is
+        as good, nothing in the images puts the blob where SGBM did, and its own geometry (it hovers)
+        says it is farther: it is not reported.  Only a blob whose lowest points are above twice the
+        height band is judged: a face standing on the lawn is placed by where it meets the ground,
+        whatever its texture."""
+        left, right = views.left_gray, views.right_gray
+        if left is None or right is None or bottom_m <= 2.0 * self.ground_config.min_height_m:
+            return False
+        x, y, w, h = box
+        dsub = views.depth.disparity_px[y : y + h, x : x + w]
+        fat = self.depth_config.block_size_px // 2 + 1
+        core = cv2.erode(sub.astype(np.uint8), cv2.getStructuringElement(cv2.MORPH_RECT, (2 * fat + 1, 1))) > 0
+        ok = sub & (dsub > 0)
+        if (core & ok).sum() >= self.config.min_pixels:
+            ok &= core
+        vy, vx = nonzero_pixels(ok)
+        d_o = median(dsub[ok]) if vy.size else 0.0
+        if vy.size < self.config.min_pixels or d_o < _FARTHER_MIN_PX:
+            return False
+        # the right view is sampled d pixels left of the left view's pixel: the 3x3-blurred views over the
+        # blob's rows, the right one reaching d pixels further left
+        reach = int(np.ceil(d_o + 0.5)) + 1
+        x0 = max(0, x - reach)
+        y0, y1 = max(0, y - 1), min(left.shape[0], y + h + 1)
+        x1 = min(left.shape[1], x + w + 1)
+        lb = cv2.blur(left[y0:y1, x0:x1].astype(np.float32), (3, 3))
+        rb = cv2.blur(right[y0:y1, x0:x1].astype(np.float32), (3, 3))
+        ys, xs = vy + (y - y0), vx + (x - x0)
+        if ys.size > _FIT_MAX_PIXELS:
+            pick = np.linspace(0, ys.size - 1, _FIT_MAX_PIXELS).astype(np.intp)
+            ys, xs = ys[pick], xs[pick]
+        ref = lb[ys, xs]
+        # the right view at every whole shift (clamped at the strip's edge), then linear in between
+        whole = rb[ys[:, None], np.clip(xs[:, None] - np.arange(reach + 1)[None, :], 0, None)]
+        ds = np.arange(0.0, d_o + 0.5 + 1e-9, _FARTHER_STEP_PX)
+        lo = np.minimum(ds.astype(np.intp), reach - 1)
+        f = (ds - lo).astype(np.float32)
+        cost = np.abs(ref[:, None] - (whole[:, lo] * (1.0 - f) + whole[:, lo + 1] * f)).mean(axis=0)
+        here = float(cost[ds >= d_o - 0.5].min())
+        farther = float(cost[ds <= d_o - _FARTHER_MIN_PX].min())
+        if farther <= here:
+            log.debug("blob at %s: a farther disparity matches it as well (%.2f vs %.2f grey at %.2f px)",
+                      box, farther, here, d_o)
+            return True
+        return False
+
     def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
         c = self.config
         pts = self._face_points(views, sub, box)
@@ -811,11 +916,14 @@ class ObstacleExtractor:
             return None
         if self._floats(views, sub, box):
             return None
+
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
         # over the mower, and one that high above a lawn is most often a mismatch in the sky or a backdrop
         (bottom,) = percentiles(pts.height_m[face], [c.extent_percentile])
         if bottom > views.plane.offset_m + c.overhead_margin_m:
             log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, bottom)
+            return None
+        if self._matched_farther(views, sub, box, float(bottom)):
             return None
         p = c.extent_percentile
         if pts.silhouette is not None:

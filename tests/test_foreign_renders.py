@@ -41,6 +41,17 @@ def test_every_obstacle_is_found_and_near_ones_within_the_papers_error(evaluatio
         assert abs(m.found.height_m - m.truth["height_m"]) <= PAPER_SIZE_ERROR_M
 
 
+def test_the_box_at_8_to_9_m_is_not_widened_by_the_lawn_beside_it(evaluations: dict[str, Evaluation]) -> None:
+    # near the horizon the lawn's texture is finer than the matcher resolves, and half of it passed the
+    # silhouette test as the face: the box at 8.0 and 9.3 m came out 12 and 20 cm too wide; its width is
+    # now taken from the rows where the test is decisive (obstacles.decisive_rows)
+    far = [m for m in evaluations["ladder"].matches if 7.5 <= m.truth["distance_m"] <= 9.5]
+    assert len(far) == 2
+    for m in far:
+        assert m.found is not None
+        assert abs(m.found.width_m - m.truth["width_m"]) <= 0.08, m.truth["distance_m"]
+
+
 def test_reported_obstacles_keep_their_invariants(evaluations: dict[str, Evaluation]) -> None:
     band = GroundConfig().min_height_m
     for ev in evaluations.values():

@@ -7,7 +7,7 @@ import pytest
 
 from bench.accuracy import match
 from camera.frames import Mount
-from camera.synthetic import Box, Scene, SceneObject, Stone, oakd_calibration, render
+from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
 from perception.depth import StereoDepth
 from perception.geometry import GroundPlane, back_project
@@ -91,6 +91,18 @@ def test_two_flat_posts_with_the_lawn_between_stay_two_obstacles(grey: int) -> N
     found = [match(res.obstacles, t) for t in truths]
     assert found[0] is not None and found[1] is not None and found[0] is not found[1]
     assert all(o.width_m < 0.2 for o in res.obstacles)
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_empty", 8, 4), ("field_empty", 6, 4), ("field_garden", 4, 0)])
+def test_a_backdrop_matched_too_near_is_no_obstacle(family: str, seed: int, frame: int) -> None:
+    # field scenes of tuning seeds (bench/splits.py) with nothing on the lawn, where a hedge or a wall behind
+    # it, matched at a wrong disparity, hovered 3-8 m in front of the mower as 1-3 obstacles; a farther
+    # disparity matches those pixels as well (ObstacleExtractor._matched_farther)
+    scenario = get_scenario(family)
+    calib = oakd_calibration(mount=scenario.mount_at(seed))
+    f = render(scenario.scene_at(frame, 10.0, seed), calib)
+    assert f.truth is not None and f.truth.obstacles == []
+    assert Perception(Config(), calib).process(f).obstacles == []
 
 
 def test_spans_one_face_needs_a_flat_span_unlike_the_background_and_at_no_other_depth() -> None:
