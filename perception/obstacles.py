@@ -18,6 +18,7 @@ component's range -> per obstacle:
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -121,6 +122,8 @@ class FrameViews:
     #: how far the depth's obstacle mask reaches beyond a face's edges (px): a property of the
     #: depth's source (host SGBM: half its window + 1; the OAK's StereoDepth: camera.device_depth)
     mask_fat_px: float = 0.0
+    #: the sd of a height measured at a range in this frame (``GroundEstimator.height_error_m``; None: unknown)
+    height_error_m: Callable[[float], float] | None = None
 
 
 def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -621,12 +624,14 @@ class ObstacleExtractor:
         left_gray: np.ndarray | None = None,
         right_gray: np.ndarray | None = None,
         mask_fat_px: float | None = None,
+        height_error_m: Callable[[float], float] | None = None,
     ) -> list[Obstacle]:
         """The obstacles of one frame; without both images the faces are not refined.  ``mask_fat_px``
-        is the depth source's fattening of a face's mask (None: host SGBM's)."""
+        is the depth source's fattening of a face's mask (None: host SGBM's); ``height_error_m`` the sd
+        of a height at a range in this frame (``FrameViews.height_error_m``)."""
         if mask_fat_px is None:
             mask_fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
-        views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px)
+        views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px, height_error_m)
         m = self.mask(depth, plane)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
         count, labels, stats = join_fragments(
@@ -841,9 +846,17 @@ class ObstacleExtractor:
             log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
         return floats
 
-    def _matched_farther(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], bottom_m: float
-    ) -> bool:
+    def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float) -> bool:
+        """Are the blob's lowest points above the height band by more than this frame's height error at
+        its range (``ground.resolve_sigmas`` sd, plus half of SGBM's window, which blurs a foot)?  A face
+        standing on the lawn reaches down to the band; without a height error (unknown) nothing hovers."""
+        if views.height_error_m is None:
+            return False
+        g = self.ground_config
+        foot_m = 0.5 * self.depth_config.block_size_px * distance_m / self.calib.fy
+        return bottom_m - g.min_height_m > g.resolve_sigmas * views.height_error_m(distance_m) + foot_m
+
+    def _matched_farther(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
         """Does a farther reading match the blob's pixels at least as well as SGBM's?
 
         SGBM picks one disparity per pixel; on a periodic texture (pickets, bricks, planks) the costs
@@ -852,11 +865,12 @@ class ObstacleExtractor:
         error of its pixels (the core, without SGBM's fattening into the background) at its median
         disparity against every disparity at least ``_FARTHER_MIN_PX`` smaller.  When one of those is
         as good, nothing in the images puts the blob where SGBM did, and its own geometry (it hovers)
-        says it is farther: it is not reported.  Only a blob whose lowest points are above twice the
-        height band is judged: a face standing on the lawn is placed by where it meets the ground,
+        says it may be farther: its depth is suspect and needs more evidence (its confidence is halved,
+        so it is reported from its second sighting, ``obstacles.min_evidence``).  Only a blob that hovers
+        (``_hovers``) is judged: a face standing on the lawn is placed by where it meets the ground,
         whatever its texture."""
         left, right = views.left_gray, views.right_gray
-        if left is None or right is None or bottom_m <= 2.0 * self.ground_config.min_height_m:
+        if left is None or right is None:
             return False
         x, y, w, h = box
         dsub = views.depth.disparity_px[y : y + h, x : x + w]
@@ -923,8 +937,8 @@ class ObstacleExtractor:
         if bottom > views.plane.offset_m + c.overhead_margin_m:
             log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, bottom)
             return None
-        if self._matched_farther(views, sub, box, float(bottom)):
-            return None
+        # ground contact: a blob that hovers where a farther reading fits as well is suspect
+        suspect = self._hovers(views, distance, float(bottom)) and self._matched_farther(views, sub, box)
         p = c.extent_percentile
         if pts.silhouette is not None:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette
@@ -959,6 +973,8 @@ class ObstacleExtractor:
         if not pts.refined:
             confidence *= 0.8
         if not pts.coherent:
+            confidence *= 0.5
+        if suspect:
             confidence *= 0.5
         return Obstacle(
             id=0,

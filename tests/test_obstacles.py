@@ -93,14 +93,16 @@ def test_two_flat_posts_with_the_lawn_between_stay_two_obstacles(grey: int) -> N
     assert all(o.width_m < 0.2 for o in res.obstacles)
 
 
-@pytest.mark.parametrize("family,seed,frame", [("field_empty", 8, 4), ("field_empty", 6, 4), ("field_garden", 4, 0)])
-def test_a_backdrop_matched_too_near_is_no_obstacle(family: str, seed: int, frame: int) -> None:
+@pytest.mark.parametrize("family,seed,frame", [("field_empty", 6, 4), ("field_empty", 6, 1), ("field_terrain", 2, 2)])
+def test_a_backdrop_matched_too_near_needs_more_evidence(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py) with nothing on the lawn, where a hedge or a wall behind
-    # it, matched at a wrong disparity, hovered 3-8 m in front of the mower as 1-3 obstacles; a farther
-    # disparity matches those pixels as well (ObstacleExtractor._matched_farther)
+    # it, matched at a wrong disparity, hovered 5-10 m in front of the mower as an obstacle of confidence
+    # 0.95-0.99, reported in its first frame; a farther disparity matches those pixels as well
+    # (ObstacleExtractor._matched_farther), so its depth is suspect: half the confidence, and one frame is
+    # no longer enough evidence (obstacles.min_evidence)
     scenario = get_scenario(family)
     calib = oakd_calibration(mount=scenario.mount_at(seed))
-    f = render(scenario.scene_at(frame, 10.0, seed), calib)
+    f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
     assert f.truth is not None and f.truth.obstacles == []
     assert Perception(Config(), calib).process(f).obstacles == []
 
