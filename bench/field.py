@@ -10,7 +10,9 @@ it prints) and prints, the two splits side by side:
    (the paper's Table I distance nearest to the truth) the distance error, median and max, the worst
    as a multiple of the paper's error at its true distance (Table I interpolated, as ``bench.foreign``),
    width and height errors and the boxes missed;
-2. per family: frames, obstacles in the truth, found, missed, false obstacles and per frame, on
+2. per family: frames, obstacles in the truth, found, missed (and of them those beyond the range R
+   their frame declared it resolves obstacles to, ``FrameResult.range_m``, which OBSTACLE_DISTANCE's
+   ``max_distance`` carries: the frame said it could not see there), false obstacles and per frame, on
    empty lawns, terrain and gardens;
 3. false obstacles per frame and misses by the noise sigma of the recording's camera;
 4. the verdict on the held-out seeds: every band within the paper's error, sizes within 6 cm,
@@ -31,6 +33,7 @@ import hashlib
 import io
 import json
 import logging
+import math
 import shutil
 import statistics
 import tempfile
@@ -90,6 +93,10 @@ class Band:
     missed: int = 0
 
 
+#: the key ``perceive`` adds to each frame's JSON: the range the frame declared (``FrameResult.range_m``)
+RANGE_KEY = "range_m"
+
+
 @dataclass
 class Tally:
     """What one split's recordings of one family gave."""
@@ -98,9 +105,11 @@ class Tally:
     truths: int = 0
     found: int = 0
     false: int = 0
+    #: of the missed, those beyond the range their frame declared it resolves obstacles to
+    missed_beyond_range: int = 0
     bands: dict[int, Band] = field(default_factory=dict)
 
-    def add(self, truth: Sequence[Json], detections: Sequence[Json]) -> None:
+    def add(self, truth: Sequence[Json], detections: Sequence[Json], range_m: float = math.inf) -> None:
         self.frames += 1
         pairs, false = match_frame(truth, detections)
         self.false += len(false)
@@ -109,6 +118,7 @@ class Tally:
             band = self.bands.setdefault(band_of(float(t["distance_m"])), Band())
             if d is None:
                 band.missed += 1
+                self.missed_beyond_range += int(float(t["distance_m"]) > range_m)
                 continue
             self.found += 1
             rel = abs(float(d["distance_m"]) - float(t["distance_m"])) / float(t["distance_m"])
@@ -164,10 +174,15 @@ def perceive(rec: Path, config: Config, depth: str = "host") -> list[Json]:
     out = io.StringIO()
     try:
         with source:
-            run_replay(source, perception.process, out, as_json=True)
+            results = run_replay(source, perception.process, out, as_json=True)
     finally:
         perception.close()
-    return [json.loads(line) for line in out.getvalue().splitlines()]
+    frames = [json.loads(line) for line in out.getvalue().splitlines()]
+    # beside the JSON, the range each frame declared it resolves obstacles to (OBSTACLE_DISTANCE's
+    # max_distance): an obstacle beyond it was not missed silently, the frame said it could not see it
+    for obj, result in zip(frames, results, strict=True):
+        obj[RANGE_KEY] = result.range_m
+    return frames
 
 
 def noise_band(sigma_dn: float) -> str:
@@ -201,8 +216,8 @@ def evaluate(root: Path, splits: dict[str, tuple[int, ...]], frames: dict[str, i
                 results = perceive(rec, config, depth)
                 noise = per_noise.setdefault(noise_band(recording_noise_dn(family, seed)), Tally())
                 for t, r in zip(truth, results, strict=True):
-                    tally.add(t, r["obstacles"])
-                    noise.add(t, r["obstacles"])
+                    tally.add(t, r["obstacles"], r[RANGE_KEY])
+                    noise.add(t, r["obstacles"], r[RANGE_KEY])
             log.info("%s %s: %d frames", split, family, tally.frames)
     return out, by_noise
 
@@ -270,7 +285,7 @@ def evaluate_folder(folder: Path, config: Config) -> tuple[dict[str, Tally], lis
         truth = json.loads((rec / TRUTH_FILE).read_text(encoding="utf-8"))
         tally = tallies.setdefault(rec.name, Tally())
         for t, r in zip(truth, perceive(rec, config), strict=True):
-            tally.add(t, r["obstacles"])
+            tally.add(t, r["obstacles"], r[RANGE_KEY])
         if is_paper_box(truth):
             boxes.append(rec.name)
     return tallies, boxes
@@ -278,7 +293,7 @@ def evaluate_folder(folder: Path, config: Config) -> tuple[dict[str, Tally], lis
 
 def print_family_table(results: dict[str, dict[str, Tally]]) -> None:
     print("\nPer family: obstacles in the truth found (bearing within 6 deg) and false obstacles")
-    print(f"{'family':>14} {'split':>9} | {'frames':>6} {'truth':>5} {'found':>5} {'missed':>6} | "
+    print(f"{'family':>14} {'split':>9} | {'frames':>6} {'truth':>5} {'found':>5} {'missed':>6} {'beyond R':>8} | "
           f"{'false':>5} {'per frame':>9} | {'worst dist x paper':>18} {'worst size cm':>13}")
     families = list(dict.fromkeys(f for s in results.values() for f in s))
     for family in families:
@@ -288,8 +303,8 @@ def print_family_table(results: dict[str, dict[str, Tally]]) -> None:
                 continue
             ratio = "-" if t.worst_ratio is None else f"{t.worst_ratio:.2f}"
             size = "-" if t.worst_size_m is None else f"{t.worst_size_m * 100:.1f}"
-            print(f"{family:>14} {split:>9} | {t.frames:>6} {t.truths:>5} {t.found:>5} {t.truths - t.found:>6} | "
-                  f"{t.false:>5} {t.false / max(1, t.frames):>9.2f} | {ratio:>18} {size:>13}")
+            print(f"{family:>14} {split:>9} | {t.frames:>6} {t.truths:>5} {t.found:>5} {t.truths - t.found:>6} "
+                  f"{t.missed_beyond_range:>8} | {t.false:>5} {t.false / max(1, t.frames):>9.2f} | {ratio:>18} {size:>13}")
 
 
 def verdict(per_family: dict[str, Tally]) -> list[tuple[str, bool, str]]:
@@ -307,7 +322,9 @@ def verdict(per_family: dict[str, Tally]) -> list[tuple[str, bool, str]]:
     checks.append((f"sizes within {PAPER_SIZE_ERROR_M * 100:.0f} cm", worst is not None and worst <= PAPER_SIZE_ERROR_M,
                    "-" if worst is None else f"{worst * 100:.1f} cm"))
     missed = sum(t.truths - t.found for t in per_family.values())
-    checks.append(("no obstacle missed", missed == 0, f"{missed} missed"))
+    beyond = sum(t.missed_beyond_range for t in per_family.values())
+    checks.append(("no obstacle missed", missed == 0,
+                   f"{missed} missed ({beyond} beyond the range R their frame declared, {missed - beyond} within it)"))
     false = sum(t.false for t in per_family.values())
     frames = sum(t.frames for t in per_family.values())
     checks.append(("no false obstacle", false == 0, f"{false} in {frames} frames"))

@@ -47,6 +47,16 @@ def test_tally_bands_errors_and_the_verdict():
                       "sizes within 6 cm": True, "no obstacle missed": False, "no false obstacle": False}
 
 
+def test_a_miss_beyond_the_range_its_frame_declared_is_told_apart():
+    t = Tally()
+    t.add([_ob(0.0, distance=9.0)], [], range_m=6.5)  # the frame said it resolves obstacles to 6.5 m only
+    t.add([_ob(0.0, distance=5.0)], [], range_m=6.5)  # within it: a miss the frame did not own up to
+    t.add([_ob(0.0, distance=9.0)], [_ob(0.0, distance=9.1)], range_m=6.5)  # a tall one beyond R still found
+    assert t.truths - t.found == 2 and t.missed_beyond_range == 1
+    measured = {name: value for name, _, value in verdict({"field_ladder": t})}
+    assert measured["no obstacle missed"] == "2 missed (1 beyond the range R their frame declared, 1 within it)"
+
+
 def test_the_splits_do_not_overlap():
     assert not set(TUNING_SEEDS) & set(HELD_OUT_SEEDS)
     assert list(SPLITS) == ["tuning", "held-out"]
