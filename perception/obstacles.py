@@ -324,14 +324,17 @@ def _beside(image: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, 
 
 def decisive_rows(
     gray: np.ndarray, disparity: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int,
-    noise_sigma: float,
+    noise_sigma: float, beyond_range: np.ndarray,
 ) -> np.ndarray:
-    """The rows of ``rows`` in which the photometric silhouette can tell a face from its background: where
-    the stereo matched the background beside the blob (a quarter of the strips' pixels have a disparity)
-    or where that background is flat (its grey levels spread under ``_SPAN_MAX_SPREAD_SIGMAS`` times the
-    frame's noise: the sky, a wall).  Elsewhere the background's texture is finer than the matcher
-    resolves (a lawn near the horizon, aliased to noise): any shift explains it as badly as the true one,
-    and about half of its pixels beside the face pass as face, widening a far face by tens of cm."""
+    """The rows of ``rows`` in which the photometric silhouette can tell a face from its background.
+
+    A row is indecisive where the lawn beside the blob lies beyond the depth's range (``beyond_range``,
+    one per row: the ground plane's disparity there is under ``depth.max_range_m``'s), the stereo did
+    not match it (under a quarter of the strips' pixels have a disparity) and it is not flat (its grey
+    levels spread over ``_SPAN_MAX_SPREAD_SIGMAS`` times the frame's noise).  There, near the horizon,
+    the lawn's texture is finer than the pixels (aliased to noise): any shift explains it as badly as
+    the true one, and about half of its pixels beside a far face pass as face, widening it by tens of
+    cm.  A flat background (the sky, a wall) loses every tie, and a matched or nearer one is resolved."""
     d = _beside(disparity, box, rows, gap_px)
     g = _beside(gray, box, rows, gap_px).astype(np.float32)
     if d.shape[1] == 0:
@@ -340,7 +343,7 @@ def decisive_rows(
     level = np.median(g, axis=1, keepdims=True)
     spread = 1.4826 * np.median(np.abs(g - level), axis=1)
     flat = spread <= _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
-    ok = matched | flat
+    ok = matched | flat | ~beyond_range
     # the test's 3x3 error window reaches one row up and down: a row next to an indecisive one is spoiled
     eroded = ok.copy()
     eroded[1:] &= ok[:-1]
@@ -799,7 +802,14 @@ class ObstacleExtractor:
         # clearly behind the front face: it is not part of the width across the heading
         other_face = (sgbm > 0) & (np.abs(sgbm - model) > _FACE_TOL_PX + _FACE_TOL_FRACTION * model)
         assert views.left_gray is not None
-        rows = decisive_rows(views.left_gray, sgbm_px, box, (y0, y0 + hh), _SILHOUETTE_MARGIN_PX, views.depth.noise_sigma)
+        # the lawn beside the blob, row by row: beyond the depth's range where the plane's disparity is
+        # under its least (above the horizon the plane's 0: the sky, which the flatness test judges)
+        u_mid = np.full((hh, 1), box[0] + 0.5 * box[2])
+        v_rows = np.arange(y0, y0 + hh, dtype=np.float64)[:, None]
+        least = self.calib.fx * self.calib.baseline_m / self.depth_config.max_range_m
+        beyond = ground_disparity(u_mid, v_rows, plane, self.calib, 0.0)[:, 0] < least
+        rows = decisive_rows(views.left_gray, sgbm_px, box, (y0, y0 + hh), _SILHOUETTE_MARGIN_PX,
+                             views.depth.noise_sigma, beyond)
         out = []
         for sil in (sil_l & ~other_face, sil_r & ~other_face):
             # too weak a texture (or too small a disparity step) to tell the face from its background
