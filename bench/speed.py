@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import io
 import logging
 import statistics
 import tempfile
@@ -31,10 +32,14 @@ import cv2
 import numpy as np
 
 from bench import quick_flag, script
+from bench.plain_paper import PlainPaper
+from bench.recordings import write_person_passing
 from camera.device_depth import DeviceDepthEmulator, StereoDepthSettings
 from camera.frames import Calibration, StereoFrame
+from camera.replay import ReplaySource
 from camera.synthetic import SyntheticSource
 from mowerd.config import Config
+from mowerd.replay_cmd import run_replay
 from perception.depth import StereoDepth
 from perception.pipeline import FrameContext, Perception
 
@@ -78,7 +83,76 @@ def run(quick: bool = False, config: Config | None = None, plots: Path | None = 
         print(f"plot: {path}")
     if not quick:
         _modes_table(config, src.calibration, frames, repeats)
+    replay_vs_plain_paper(config, quick)
     return 0
+
+
+#: the recording of the whole-replay comparison: the latency bench's pedestrian passing, 22 + 10 + 22 frames
+REPLAY_CLEAR, REPLAY_PERSON = 22, 10
+
+
+def _plain_run(plain: PlainPaper, pairs: list[tuple[Path, Path]]) -> float:
+    """Seconds for the plain-paper pipeline over the recording's PNG pairs (decoding included)."""
+    t0 = time.perf_counter()
+    for lp, rp in pairs:
+        plain.process(cv2.imread(str(lp), cv2.IMREAD_GRAYSCALE), cv2.imread(str(rp), cv2.IMREAD_GRAYSCALE))
+    return time.perf_counter() - t0
+
+
+def _replay_run(perception: Perception, recording: Path) -> float:
+    """Seconds for ``mowerd replay RECORDING --json``'s loop (its read-ahead decoding, the perception, the
+    JSON lines) over the recording; the perception is built before (as the plain pipeline's detector)."""
+    perception.pedestrians.reset()
+    source = ReplaySource(str(recording))
+    t0 = time.perf_counter()
+    with source:
+        run_replay(source, perception.process, io.StringIO(), as_json=True)
+    return time.perf_counter() - t0
+
+
+def replay_vs_plain_paper(config: Config, quick: bool = False) -> dict[str, float]:
+    """The whole replay of a recording against the plain-paper pipeline (``bench/plain_paper.py``) on the
+    same frames, run alternately (the machine's load hits both alike); prints ms per frame and the
+    ratios; returns the ms per frame by row."""
+    size = (320, 200) if quick else (640, 400)
+    repeats = 1 if quick else 3
+    with tempfile.TemporaryDirectory(prefix="mowerd-speed-replay-") as tmp:
+        recording = Path(tmp) / "passing"
+        write_person_passing(recording, *size, clear=2 if quick else REPLAY_CLEAR, person=2 if quick else REPLAY_PERSON)
+        pairs = list(zip(sorted((recording / "left").glob("*.png")), sorted((recording / "right").glob("*.png")),
+                         strict=True))
+        calibration = ReplaySource(str(recording)).calibration
+        plains = {"plain paper, no detector": PlainPaper(config, calibration),
+                  "plain paper + SSD after the stereo": PlainPaper(config, calibration, "ssd")}
+        replays = {}
+        for detector in (config.pedestrians.detector, "none"):
+            cfg = copy.deepcopy(config)
+            cfg.pedestrians.detector = detector
+            replays[f"mowerd replay, detector {detector}"] = Perception(cfg, calibration)
+        for plain in plains.values():  # warm-up (buffers, the first inference)
+            plain.process(*(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in pairs[0]))
+        first = ReplaySource(str(recording)).read()
+        assert first is not None
+        for perception in replays.values():
+            perception.process(first)
+        seconds: dict[str, list[float]] = {k: [] for k in [*plains, *replays]}
+        for _ in range(repeats):
+            for name, plain in plains.items():
+                seconds[name].append(_plain_run(plain, pairs))
+            for name, perception in replays.items():
+                seconds[name].append(_replay_run(perception, recording))
+        for perception in replays.values():
+            perception.close()
+    ms = {k: statistics.median(v) * 1e3 / len(pairs) for k, v in seconds.items()}
+    w, h = size
+    print(f"\nWhole replay vs the plain-paper pipeline (OpenCV SGBM and the paper's steps on one thread, "
+          f"bench/plain_paper.py): {w}x{h}, {len(pairs)} frames (a pedestrian passing), median of {repeats} runs "
+          f"each, alternating; decoding included")
+    print(f"{'run':>40} | {'ms per frame':>12} | {'x plain paper':>13} | {'x plain paper + SSD':>19}")
+    plain_ms, plain_ssd_ms = ms["plain paper, no detector"], ms["plain paper + SSD after the stereo"]
+    for name, v in ms.items():
+        print(f"{name:>40} | {v:12.1f} | {v / plain_ms:13.2f} | {v / plain_ssd_ms:19.2f}")
+    return ms
 
 
 def _cpu_timed(name: str, stage: Callable[[FrameContext], None], cpu: dict[str, list[float]]) -> Callable[[FrameContext], None]:

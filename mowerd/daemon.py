@@ -347,14 +347,22 @@ class Daemon:
             self._processor_calibration = calibration
         return self._processor
 
+    def _command_now(self, now: float) -> None:
+        """A frame asks for a stop: the command leaves from the perception thread at once, ahead of the
+        frame's telemetry, not at the ticker's next tick (up to ``_TICK_S`` later; the ticker then repeats
+        it until the controller acknowledges)."""
+        self.commander.update(self._stop_commanded(self.status(now), now), now)
+
     def _fail_frame(self, index: int, why: str, exc: BaseException | None = None) -> None:
         """A frame that gives no result: counted, the status says degraded and stop (REASON_ERROR)."""
+        now = time.monotonic()
         with self._lock:
             self.errors += 1
-            self._last_frame_t = time.monotonic()
+            self._last_frame_t = now
             self._camera_lost = False
             self._frame_reasons = encode.REASON_ERROR
             self._frame_degraded = True
+        self._command_now(now)
         # the first failure with its traceback (to diagnose), later ones in one line each
         log.error("frame %d %s", index, why,
                   exc_info=exc is not None and (self.errors == 1 or log.isEnabledFor(logging.DEBUG)))
@@ -415,6 +423,8 @@ class Daemon:
             self._last_latency_ms = latency
             self._last_nearest = result.nearest_m
             self._last_count = len(result.obstacles)
+        if reasons:
+            self._command_now(now)
         if late:  # stale: the controller must not take it for the view now (the status says late)
             log.debug("frame %d late (%.0f ms): its telemetry is not sent", frame.index, latency)
             return result

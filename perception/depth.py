@@ -35,6 +35,7 @@ from mowerd.errors import ConfigError
 from perception.geometry import depth_from_disparity, disparity_from_depth
 from perception.noise import noise_sigma, noise_texture_quantile, texture_strength
 from perception.order_stats import median
+from perception.work_sharing import join_taking_back
 
 log = logging.getLogger(__name__)
 
@@ -76,6 +77,8 @@ class PendingDepth:
     left: np.ndarray
     right: np.ndarray
     first: Band
+    #: the other bands and their futures on the pool (``finish`` matches those not yet begun itself)
+    rest: list[Band]
     others: list[Future[np.ndarray]]
     #: the noise of the left image (grey levels), estimated from it (perception.noise)
     noise_sigma: float
@@ -219,12 +222,17 @@ class StereoDepth:
         rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px, first_share)
         sigma = noise_sigma(left_gray)
         others = [pool.submit(self._band, left_gray, right_gray, band, sigma) for band in rows[1:]] if pool else []
-        return PendingDepth((w, h), left_gray, right_gray, rows[0], others, sigma)
+        return PendingDepth((w, h), left_gray, right_gray, rows[0], rows[1:], others, sigma)
 
     def finish(self, pending: PendingDepth) -> DepthMap:
+        """Match the first band here, then every other band no worker has begun yet, and join the
+        workers' bands (``perception.work_sharing``: the thread that gets more CPU matches more rows)."""
         disp = self._band(pending.left, pending.right, pending.first, pending.noise_sigma)
         if pending.others:
-            disp = np.vstack([disp] + [f.result() for f in pending.others])
+            rest = join_taking_back(
+                pending.others, lambda i: self._band(pending.left, pending.right, pending.rest[i], pending.noise_sigma)
+            )
+            disp = np.vstack([disp, *rest])
         if self.downscale > 1:
             disp = cv2.resize(disp, pending.size, interpolation=cv2.INTER_NEAREST) * np.float32(self.downscale)
         return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m), pending.noise_sigma)

@@ -36,6 +36,11 @@ def test_bench_speed_quick_saves_the_latency_histogram(tmp_path: Path) -> None:
     assert out.returncode == 0, out.stderr[-2000:]
     plot = tmp_path / "speed-latency.png"
     assert f"plot: {plot}" in out.stdout and "median ms" in out.stdout
+    # the whole replay against the plain-paper pipeline, a row each with its ratios
+    for row in ("plain paper, no detector", "plain paper + SSD after the stereo", "mowerd replay, detector ssd",
+                "mowerd replay, detector none"):
+        line = next(ln for ln in out.stdout.splitlines() if ln.strip().startswith(row))
+        assert len([float(v) for v in line.split("|")[1:]]) == 3, line
     img = cv2.imread(str(plot))
     assert img is not None and img.shape[0] > 300
     # two histograms (with and without the SSD) in matplotlib's first two colours, 55 % over white (BGR)

@@ -163,6 +163,25 @@ def test_stop_and_auto_resume_against_the_mock_controller(person_passing: Path, 
         "mode AUTO -> HOLD (DO_SET_MODE)", "mode HOLD -> AUTO (DO_SET_MODE)"]
 
 
+def test_the_stop_command_goes_out_ahead_of_the_telemetry_of_the_frame_that_decided_it(
+    person_passing: Path, modem: NullModem
+) -> None:
+    """The frame that sees the pedestrian sends the stop command itself, before its own OBSTACLE_DISTANCE
+    (not at the status ticker's next tick, when its telemetry would already be on the wire)."""
+    cfg = _config(modem.port_b, person_passing)
+    first_stop: list[int] = []
+    with Peer(modem.port_a) as peer:
+        run = Running(Daemon(cfg, on_frame=lambda r: first_stop.append(r.timestamp_ns) if r.stop and not first_stop
+                             else None))
+        assert wait_until(lambda: first_stop and peer.of_type("COMMAND_LONG") and any(
+            m.time_usec == first_stop[0] // 1000 for m in peer.of_type("OBSTACLE_DISTANCE")), 10.0)
+        assert run.stop() == 0
+        order = [(m.get_type(), getattr(m, "time_usec", None)) for m in list(peer.msgs)]
+    command_at = next(i for i, (kind, _) in enumerate(order) if kind == "COMMAND_LONG")
+    telemetry_at = order.index(("OBSTACLE_DISTANCE", first_stop[0] // 1000))
+    assert command_at < telemetry_at, order[command_at - 3 : telemetry_at + 3]
+
+
 def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> None:
     """No hook: the rendered pedestrian, the bundled SSD model and the stop logic decide."""
     recording = tmp_path / "stop"

@@ -71,6 +71,15 @@ class PersonDetector(ABC):
     def detect(self, image: np.ndarray, rois: Sequence[Box] | None = None) -> list[PersonBox]:
         """Person boxes in ``image`` pixels; ``rois`` restricts the search where supported."""
 
+    def detect_parts(self, image: np.ndarray) -> list[Callable[[], Any]]:
+        """The whole-image ``detect`` as independent parts (each may run on any thread); ``combine`` joins
+        their results, in order, into the boxes ``detect`` gives.  Default: one part, ``detect`` itself."""
+        return [lambda: self.detect(image)]
+
+    def combine(self, image: np.ndarray, results: Sequence[Any]) -> list[PersonBox]:
+        """The boxes of ``image`` from the results of its ``detect_parts``."""
+        return list(results[0])
+
     def detect_legs(self, image: np.ndarray, candidates: Sequence[Box]) -> list[PersonBox]:
         """A second look at obstacle candidates whose top the image cuts (legs only), in ``image`` pixels.
 

@@ -17,7 +17,8 @@ from __future__ import annotations
 
 import logging
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -33,6 +34,7 @@ from perception.pedestrians.base import (
     is_gray,
     merge_overlapping,
     to_bgr,
+    to_gray,
 )
 
 if TYPE_CHECKING:
@@ -42,6 +44,8 @@ log = logging.getLogger(__name__)
 
 #: the model shipped with the package (see perception/models/PROVENANCE.md)
 BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "models" / "person_ssdlite.onnx"
+#: the same model quantized to int8 (tools/quantize_person_model.py)
+BUNDLED_MODEL_INT8 = BUNDLED_MODEL.with_name("person_ssdlite_int8.onnx")
 
 TF_OUTPUTS = ("num_detections", "detection_boxes", "detection_scores", "detection_classes")
 TORCHVISION_OUTPUTS = ("boxes", "labels", "scores")
@@ -213,25 +217,33 @@ class SSDDetector(PersonDetector):
         """Whole-image detection through ``tile_windows`` (``rois`` are not needed: the SSD sees everything);
         the detections of overlapping windows are merged by non-maximum suppression, and a box cut by
         a window's inner edge gives way to a box of another window that holds it (the whole person)."""
-        bgr = to_bgr(image)
-        img_h, img_w = bgr.shape[:2]
-        windows = self.tile_windows(img_w, img_h)
+        return self.combine(image, [part() for part in self.detect_parts(image)])
+
+    def detect_parts(self, image: np.ndarray) -> list[Callable[[], Any]]:
+        """One part per window of ``tile_windows``: its boxes in image pixels, each with whether the
+        window's inner edge cuts it."""
+        pixels = _pixels(image)
+        img_h, img_w = pixels.shape[:2]
         stretch = self.gray_stretch and is_gray(image)
-        boxes: list[PersonBox] = []
-        cut: list[bool] = []
-        for x0, y0, w, h in windows:
-            for b in self._detect_window(bgr[y0 : y0 + h, x0 : x0 + w], stretch=stretch):
-                boxes.append(PersonBox(b.x + x0, b.y + y0, b.w, b.h, b.score))
-                cut.append(
-                    (b.x <= CUT_EDGE_PX and x0 > 0) or (b.x + b.w >= w - CUT_EDGE_PX and x0 + w < img_w)
-                    or (b.y <= CUT_EDGE_PX and y0 > 0) or (b.y + b.h >= h - CUT_EDGE_PX and y0 + h < img_h)
-                )
-        if len(windows) == 1:
-            return boxes
-        whole = [b for b, c in zip(boxes, cut, strict=True) if not c]
+        return [partial(self._window_boxes, pixels, window, stretch) for window in self.tile_windows(img_w, img_h)]
+
+    def _window_boxes(self, pixels: np.ndarray, window: Box, stretch: bool) -> list[tuple[PersonBox, bool]]:
+        x0, y0, w, h = window
+        img_h, img_w = pixels.shape[:2]
+        return [
+            (PersonBox(b.x + x0, b.y + y0, b.w, b.h, b.score),
+             (b.x <= CUT_EDGE_PX and x0 > 0) or (b.x + b.w >= w - CUT_EDGE_PX and x0 + w < img_w)
+             or (b.y <= CUT_EDGE_PX and y0 > 0) or (b.y + b.h >= h - CUT_EDGE_PX and y0 + h < img_h))
+            for b in self._detect_window(pixels[y0 : y0 + h, x0 : x0 + w], stretch=stretch)
+        ]
+
+    def combine(self, image: np.ndarray, results: Sequence[Any]) -> list[PersonBox]:
+        if len(results) == 1:
+            return [b for b, _ in results[0]]
+        found: list[tuple[PersonBox, bool]] = [item for window in results for item in window]
+        whole = [b for b, cut in found if not cut]
         boxes = whole + [
-            b for b, c in zip(boxes, cut, strict=True)
-            if c and not any(box_intersection(b.bbox, k.bbox) >= CUT_HELD * b.area for k in whole)
+            b for b, cut in found if cut and not any(box_intersection(b.bbox, k.bbox) >= CUT_HELD * b.area for k in whole)
         ]
         return merge_overlapping(boxes, self.nms_iou)
 
@@ -257,13 +269,13 @@ class SSDDetector(PersonDetector):
         window blurred by ``legs_blur_sigma_px`` (model-input pixels): legs at 2 m, downscaled about 2x,
         keep a fabric texture the SSD scores lower than the same legs smoothed (bench/pedestrians.py);
         boxes clipped to the image."""
-        bgr = to_bgr(image)
-        img_h, img_w = bgr.shape[:2]
+        pixels = _pixels(image)
+        img_h, img_w = pixels.shape[:2]
         stretch = self.gray_stretch and is_gray(image)
         found: list[PersonBox] = []
         for box in candidates:
             wx, wy, side, _ = self.legs_window(box)
-            window = pad_window(bgr, wx, wy, side)
+            window = pad_window(pixels, wx, wy, side)
             hits = self._detect_window(window, stretch=stretch)
             if not hits and self.legs_blur_sigma_px > 0:
                 hits = self._detect_window(window, self.legs_blur_sigma_px, stretch)
@@ -274,20 +286,21 @@ class SSDDetector(PersonDetector):
                     found.append(PersonBox(x0, y0, x1 - x0, y1 - y0, b.score))
         return merge_overlapping(found, self.nms_iou)
 
-    def _detect_window(self, bgr: np.ndarray, blur_sigma_px: float = 0.0, stretch: bool = False) -> list[PersonBox]:
-        img_h, img_w = bgr.shape[:2]
-        return self.decode(self.run(self.input_tensor(bgr, blur_sigma_px, stretch)), img_w, img_h)
+    def _detect_window(self, window: np.ndarray, blur_sigma_px: float = 0.0, stretch: bool = False) -> list[PersonBox]:
+        img_h, img_w = window.shape[:2]
+        return self.decode(self.run(self.input_tensor(window, blur_sigma_px, stretch)), img_w, img_h)
 
-    def input_tensor(self, bgr: np.ndarray, blur_sigma_px: float = 0.0, stretch: bool = False) -> np.ndarray:
-        """The preprocessing: a BGR window resized to the model's input (its levels stretched to 0-255
-        with ``stretch``: ``gray_stretch``; then blurred by ``blur_sigma_px`` when given), as its input
-        tensor (batch of 1)."""
-        small = cv2.resize(bgr, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
+    def input_tensor(self, window: np.ndarray, blur_sigma_px: float = 0.0, stretch: bool = False) -> np.ndarray:
+        """The preprocessing: a BGR or gray window resized to the model's input (its levels stretched to
+        0-255 with ``stretch``: ``gray_stretch``; then blurred by ``blur_sigma_px`` when given), as its
+        RGB input tensor (batch of 1).  A gray window becomes RGB only at the model's size: the same
+        values as replicating it first (every step treats the channels alike), for a third of the work."""
+        small = cv2.resize(window, (self.input_w, self.input_h), interpolation=cv2.INTER_AREA)
         if stretch:
             small = cv2.normalize(small, np.empty_like(small), 0, 255, cv2.NORM_MINMAX)
         if blur_sigma_px > 0:
             small = cv2.GaussianBlur(small, (0, 0), blur_sigma_px)
-        return self._tensor(cv2.cvtColor(small, cv2.COLOR_BGR2RGB))
+        return self._tensor(cv2.cvtColor(small, cv2.COLOR_GRAY2RGB if small.ndim == 2 else cv2.COLOR_BGR2RGB))
 
     def run(self, tensor: np.ndarray, session: Any = None) -> list[Any]:
         """The inference (``session`` defaults to the detector's own; the bench compares others)."""
@@ -320,6 +333,12 @@ class SSDDetector(PersonDetector):
             if bx1 > bx0 and by1 > by0:
                 result.append(PersonBox(bx0, by0, bx1 - bx0, by1 - by0, float(scores[i])))
         return result
+
+
+def _pixels(image: np.ndarray) -> np.ndarray:
+    """The detector's view of a frame: 8-bit gray ``(H, W)`` as it is (``input_tensor`` makes it RGB at
+    the model's size), anything else as 8-bit BGR."""
+    return to_gray(image) if is_gray(image) else to_bgr(image)
 
 
 def _tile_starts(length: int, side: int) -> list[int]:

@@ -23,7 +23,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -35,6 +35,7 @@ from perception.pedestrians.base import Box, PersonBox, PersonDetector
 from perception.result import Obstacle
 from perception.stop_decision import StopDecision
 from perception.tracking import ObstacleTracker
+from perception.work_sharing import join_taking_back
 
 if TYPE_CHECKING:
     from perception.pipeline import FrameContext, Perception
@@ -86,7 +87,9 @@ class PedestrianStages:
         self.concurrent = self.detector is not None and not self.detector.uses_rois and pc.concurrent
         #: the perception's worker threads (``install``), where the whole-frame detection runs
         self._pool: Executor | None = None
-        self._pending: tuple[int, Future[list[PersonBox]]] | None = None
+        #: the whole-frame detection begun on the workers: the frame's index, its image, the parts and
+        #: their futures
+        self._pending: tuple[int, np.ndarray, list[Callable[[], Any]], list[Future[Any]]] | None = None
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
         if self.concurrent:
@@ -168,13 +171,23 @@ class PedestrianStages:
         return frame.color if frame.color is not None else frame.left
 
     def stage_start(self, ctx: FrameContext) -> None:
-        assert self._pool is not None
-        self._pending = (ctx.frame.index, self._pool.submit(self.detect, self._image(ctx), []))
+        assert self._pool is not None and self.detector is not None
+        image = self._image(ctx)
+        parts = self.detector.detect_parts(image)
+        self._pending = (ctx.frame.index, image, parts, [self._pool.submit(part) for part in parts])
+
+    def _finish_detection(self, image: np.ndarray, parts: list[Callable[[], Any]], futures: list[Future[Any]]) -> list[PersonBox]:
+        """The boxes of the detection ``stage_start`` began: the parts (the SSD's windows) no worker has
+        begun yet run here (``perception.work_sharing``)."""
+        det = self.detector
+        assert det is not None
+        results = join_taking_back(futures, lambda i: parts[i]())
+        return self._in_image(image, [], lambda img, _rois: det.combine(img, results))
 
     def stage_pedestrians(self, ctx: FrameContext) -> None:
         pending, self._pending = self._pending, None
         if pending is not None and pending[0] == ctx.frame.index:
-            boxes = pending[1].result()
+            boxes = self._finish_detection(*pending[1:])
         else:
             boxes = self.detect(self._image(ctx), [o.bbox for o in ctx.obstacles])
         boxes = boxes + self.detect_legs(self._image(ctx), ctx.obstacles, boxes)
