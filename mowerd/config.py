@@ -118,9 +118,9 @@ class DepthConfig:
     #: < 0.01 % of pixels differing by > 0.25 px from one whole-image match (tests/test_depth.py)
     band_overlap_px: int = 32
     #: the share of the rows the perception thread matches itself (the top band; the other bands split the
-    #: rest on the workers); 0 = auto: 0.7 with 2 bands when the SSD is queued on the one worker behind the
-    #: other band (it costs about what a band does: 640x400 with the SSD went from 15.5 fps at an even split
-    #: to 18.1 at 0.7, 17.3 at 0.65 and 0.75, bench/speed.py), else an even split
+    #: rest on the workers); 0 = an even split. The whole-frame SSD has a worker of its own (it used to
+    #: queue behind the other band on the one worker, and 0.7 was then the best split); the perception
+    #: thread also takes back the bands and SSD windows no worker has begun (perception/work_sharing.py)
     first_band_share: float = 0.0
     #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)

@@ -80,8 +80,9 @@ class PendingDepth:
     #: the other bands and their futures on the pool (``finish`` matches those not yet begun itself)
     rest: list[Band]
     others: list[Future[np.ndarray]]
-    #: the noise of the left image (grey levels), estimated from it (perception.noise)
-    noise_sigma: float
+    #: the noise of the left image (grey levels), estimated from it (perception.noise) once the workers
+    #: have their bands (they need it only after SGBM, for the texture mask); always set by ``start``
+    noise_sigma: Future[float]
 
 
 @dataclass
@@ -220,8 +221,13 @@ class StereoDepth:
             right_gray = cv2.resize(right_gray, size, interpolation=cv2.INTER_AREA)
         bands = self.config.bands if pool is not None else 1
         rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px, first_share)
-        sigma = noise_sigma(left_gray)
+        sigma: Future[float] = Future()
         others = [pool.submit(self._band, left_gray, right_gray, band, sigma) for band in rows[1:]] if pool else []
+        try:  # after the bands are handed out: the workers begin SGBM meanwhile
+            sigma.set_result(noise_sigma(left_gray))
+        except Exception as exc:
+            sigma.set_exception(exc)  # the workers' bands fail with it rather than wait
+            raise
         return PendingDepth((w, h), left_gray, right_gray, rows[0], rows[1:], others, sigma)
 
     def finish(self, pending: PendingDepth) -> DepthMap:
@@ -235,20 +241,21 @@ class StereoDepth:
             disp = np.vstack([disp, *rest])
         if self.downscale > 1:
             disp = cv2.resize(disp, pending.size, interpolation=cv2.INTER_NEAREST) * np.float32(self.downscale)
-        return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m), pending.noise_sigma)
+        return DepthMap(disp, depth_from_disparity(disp, self.calib.fx, self.calib.baseline_m),
+                        pending.noise_sigma.result())
 
     def compute(
         self, left_gray: np.ndarray, right_gray: np.ndarray, pool: Executor | None = None, first_share: float | None = None
     ) -> DepthMap:
         return self.finish(self.start(left_gray, right_gray, pool, first_share))
 
-    def _band(self, left: np.ndarray, right: np.ndarray, band: Band, sigma: float) -> np.ndarray:
+    def _band(self, left: np.ndarray, right: np.ndarray, band: Band, sigma: Future[float]) -> np.ndarray:
         """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and
-        texture masks; ``sigma`` is the image noise the texture must stand out from)."""
+        texture masks; ``sigma`` is the image noise the texture must stand out from, awaited after SGBM)."""
         (a, b), (k0, k1) = band.match, band.keep
         disp = self.raw_disparity(left[a:b], right[a:b])
         keep = disp >= self.min_disparity_px / self.downscale
-        textured = texture_mask(left[a:b], self.texture_threshold(disp, sigma), self.config.block_size_px)
+        textured = texture_mask(left[a:b], self.texture_threshold(disp, sigma.result()), self.config.block_size_px)
         wide = self.config.texture_vote_window_px
         if wide > 1:
             # a weak window is still trusted where most windows around it are textured: faint real

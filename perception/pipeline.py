@@ -32,11 +32,6 @@ from perception.result import FrameResult, Obstacle
 
 log = logging.getLogger(__name__)
 
-#: depth.first_band_share = 0 (auto) with two bands and a whole-frame person detector on the one worker
-#: thread (bench/speed.py); with more bands (more cores) the split stays even
-AUTO_SHARE_WITH_DETECTOR = 0.7
-
-
 @dataclass
 class FrameContext:
     """Everything the stages know about one frame; each stage fills its fields."""
@@ -88,9 +83,15 @@ class Perception:
         self.stereo = StereoDepth(config.depth, self.calibration)
         self.ground_estimator = GroundEstimator(config.ground, self.calibration)
         self.extractor = ObstacleExtractor(config.obstacles, config.ground, config.depth, self.calibration)
-        #: the worker threads beside the perception thread: SGBM's other bands (depth.bands), then the
-        #: person detector's whole-frame look, queued in that order ("depth_start" runs first)
-        self.worker = ThreadPoolExecutor(max(1, config.depth.bands - 1), thread_name_prefix="perception-worker")
+        # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
+        self.pedestrians = PedestrianStages(config, self.calibration)
+        #: the worker threads beside the perception thread: one per SGBM band but the first (depth.bands)
+        #: and one more for a whole-frame person detector's windows, queued in that order ("depth_start"
+        #: runs first); whatever no worker has begun when the perception thread needs it, it does itself
+        #: (perception/work_sharing.py). Three threads on two cores: when another process takes a core,
+        #: the scheduler's fair share gives the perception 3/4 of the cores instead of 2/3 (bench/latency.py)
+        workers = max(1, config.depth.bands - 1 + (1 if self.pedestrians.concurrent else 0))
+        self.worker = ThreadPoolExecutor(workers, thread_name_prefix="perception-worker")
         self.stages: list[tuple[str, Stage]] = [
             ("depth_start", self.stage_depth_start),
             ("depth", self.stage_depth),
@@ -98,14 +99,10 @@ class Perception:
             ("near_zone", self.stage_near_zone),
             ("obstacles", self.stage_obstacles),
         ]
-        # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
-        self.pedestrians = PedestrianStages(config, self.calibration)
         self.pedestrians.install(self)
-        #: the share of SGBM's rows matched on this thread (depth.first_band_share; auto: the whole-frame
-        #: detector queued on the worker behind the other bands costs about a band, so this one takes more)
+        #: the share of SGBM's rows matched on this thread (depth.first_band_share; None: an even split)
         share = config.depth.first_band_share
-        detector_on_worker = self.pedestrians.concurrent and config.depth.bands == 2
-        self.first_band_share: float | None = share if share > 0 else (AUTO_SHARE_WITH_DETECTOR if detector_on_worker else None)
+        self.first_band_share: float | None = share if share > 0 else None
 
     # -- composition -------------------------------------------------------------------------
     def insert_stage(self, name: str, stage: Stage, after: str | None = None) -> None:

@@ -83,22 +83,23 @@ def test_config_mount_override_is_applied(frame: StereoFrame) -> None:
     assert p.calibration.mount == Mount(MOUNT.height_m, 2.0, 0.0)
 
 
-def test_the_person_detector_queues_behind_the_stereo_band_and_both_branches_agree(frame: StereoFrame) -> None:
+def test_the_person_detector_runs_beside_the_stereo_bands_and_both_branches_agree(frame: StereoFrame) -> None:
     banded = Perception(Config(), frame.calibration)
-    # the worker matches the lower band first, then the whole-frame SSD: the perception thread
+    # the workers match the lower band and run the whole-frame SSD's windows: the perception thread
     # waits for the band after its own and for the SSD only after the obstacles
     assert [n for n, _ in banded.stages][:3] == ["depth_start", "pedestrians_start", "depth"]
-    assert banded.first_band_share == 0.7  # auto: the detector behind the worker's band costs about a band
+    assert banded.first_band_share is None  # auto: an even split
+    assert banded.worker._max_workers == 2  # the other band, and the detector's windows
     whole_cfg = Config()
     whole_cfg.depth.bands = 1
     whole_cfg.pedestrians.concurrent = False
     whole = Perception(whole_cfg, frame.calibration)
     assert "pedestrians_start" not in [n for n, _ in whole.stages]
-    assert whole.first_band_share is None  # auto without a detector on the worker: an even split
     more_cfg = Config()
     more_cfg.depth.bands = 4
+    more_cfg.depth.first_band_share = 0.4
     more = Perception(more_cfg, frame.calibration)
-    assert more.first_band_share is None  # 3 workers: the detector does not wait behind a band
+    assert more.first_band_share == 0.4 and more.worker._max_workers == 4
     more.close()
     a, b = banded.process(frame), whole.process(frame)
     banded.close()

@@ -44,8 +44,6 @@ log = logging.getLogger(__name__)
 
 #: the model shipped with the package (see perception/models/PROVENANCE.md)
 BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "models" / "person_ssdlite.onnx"
-#: the same model quantized to int8 (tools/quantize_person_model.py)
-BUNDLED_MODEL_INT8 = BUNDLED_MODEL.with_name("person_ssdlite_int8.onnx")
 
 TF_OUTPUTS = ("num_detections", "detection_boxes", "detection_scores", "detection_classes")
 TORCHVISION_OUTPUTS = ("boxes", "labels", "scores")
