@@ -707,7 +707,7 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
         rows.append(["PD-DL (SSD), not beside the stereo", "", f"{total:.1f}", f"{1e3 / total:.1f}",
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     table(
-        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs on the worker thread behind "
+        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs on a worker thread beside "
         f"the stereo's second band; OpenCV SGBM alone {sgbm:.1f} ms = {1e3 / sgbm:.1f} fps)",
         ["pipeline", "detector alone ms", "pipeline ms", "pipeline fps", "fps / SGBM-alone fps",
          f">= {TARGET_FPS:.0f} fps"],

@@ -10,10 +10,14 @@ It prints median and p99 per stage (wall clock), each stage's median relative to
 the main thread's CPU milliseconds (what a stage costs itself, nearly independent of other load on
 a shared machine; OpenCV's worker threads, used by the "3way" and "hh4" modes, are not counted),
 then frames per second; once with the SSD person detector (``pedestrians.detector = "ssd"``,
-which runs on the perception's worker thread behind the stereo's second band, ``depth.bands``) and once without
+which runs on a worker thread of its own beside the stereo's second band, ``depth.bands``) and once without
 (``"none"``); then on the OAK's own depth (the StereoDepth emulator), with and without the host's face
 refinement (``depth.refine_device_depth``).  The full run adds SGBM alone and the depth stage per matching mode, with the
-process's CPU milliseconds (all threads).
+process's CPU milliseconds (all threads).  Last, the whole replay (``mowerd replay --json``'s loop: its
+read-ahead decoding, the perception, the JSON lines) of a recording of a pedestrian passing (54 frames;
+``--quick``: 6 at 320x200) against the plain-paper pipeline (``bench/plain_paper.py``: OpenCV SGBM and the
+paper's steps on one thread, without and with the SSD), the runs alternating: ms per frame and the ratios
+(issue 11's target: the replay no slower than the plain pipeline).
 """
 
 from __future__ import annotations
@@ -228,7 +232,7 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
     main_cpu = statistics.median(cpu["total"])
     caveat = " (SGBM's OpenCV worker threads not counted)" if config.depth.sgbm_mode in _PARALLEL_MODES else ""
     print(f"main thread busy {main_cpu:.1f} ms per frame: {1e3 / main_cpu:.1f} fps when it never waits for a core "
-          f"(the worker thread, SGBM band and detector, on the other one){caveat}")
+          f"(the workers, SGBM's other band and the detector, on the other one){caveat}")
     return times["total"]
 
 

@@ -110,8 +110,8 @@ class DepthConfig:
     sgbm_downscale: int = 1
     #: SGBM matches the image in this many horizontal bands at once, one on the perception thread and
     #: the others on the perception's worker threads (OpenCV's "sgbm" mode runs on one core); 2 on a
-    #: 2-core board takes the depth stage from ~52 to ~32 ms at 640x400 with the SSD queued on the
-    #: worker behind the band (bench/speed.py); 1 = the whole image on the perception thread
+    #: 2-core board took the depth stage from ~52 to ~32 ms at 640x400 (bench/speed.py); the SSD has a
+    #: worker of its own beside them (perception/pipeline.py); 1 = the whole image on the perception thread
     bands: int = 2
     #: each band is matched from this many rows above its top (and a few below its bottom), which are
     #: then dropped: SGBM's single pass aggregates its costs down from the rows above, and 32 rows leave
@@ -312,8 +312,9 @@ class PedestrianConfig:
     #: pipeline (tracking, second looks) the crossings' labelled frames went 722 -> 720 of 744 (tuning)
     #: and 222 -> 243 of 248 (held out; at 6 m 92 -> 112 of 114)
     ssd_gray_stretch: bool = True
-    #: run the SSD on the perception's worker thread, queued behind the stereo's other band, while the
-    #: perception thread matches its band and extracts the obstacles (bench/speed.py, bench/pedestrians.py)
+    #: run the SSD's windows on a worker thread of their own beside the stereo's other band, while the
+    #: perception thread matches its band and extracts the obstacles; it takes back the windows no worker
+    #: has begun (bench/speed.py, bench/latency.py, bench/pedestrians.py)
     concurrent: bool = True
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300

@@ -11,11 +11,12 @@ and that no person box explains get a second look (``detect_legs``: the SSD
 on a window with room above the legs) before the fusion.
 
 A detector that needs no obstacle candidates (the SSD looks at the whole
-frame) starts at the beginning of the frame on the perception's worker
-thread, queued behind the stereo's other bands, so it runs while the
-perception thread matches its band and extracts the obstacles (onnxruntime
-and OpenCV release the GIL); the "pedestrians" stage then only waits for it
-and fuses.
+frame) starts at the beginning of the frame on the perception's workers,
+in parts (the SSD's windows) queued after the stereo's other bands (the
+pool has a thread for them), so it runs while the perception thread matches
+its band and extracts the obstacles (onnxruntime and OpenCV release the
+GIL); the "pedestrians" stage then runs the parts no worker has begun yet
+itself (perception/work_sharing.py), waits for the others and fuses.
 """
 
 from __future__ import annotations
@@ -93,7 +94,7 @@ class PedestrianStages:
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
         if self.concurrent:
-            # queued behind the stereo's bands on the perception's workers: the bands hold up the
+            # queued after the stereo's bands on the perception's workers: the bands hold up the
             # perception thread, the detection only the "pedestrians" stage after the obstacles
             self._pool = perception.worker
             perception.insert_stage("pedestrians_start", self.stage_start, after="depth_start")
