@@ -10,16 +10,21 @@ It prints median and p99 per stage (wall clock), each stage's median relative to
 the main thread's CPU milliseconds (what a stage costs itself, nearly independent of other load on
 a shared machine; OpenCV's worker threads, used by the "3way" and "hh4" modes, are not counted),
 then frames per second; once with the SSD person detector (``pedestrians.detector = "ssd"``,
-which runs on the perception's worker thread behind the stereo's second band, ``depth.bands``) and once without
+which runs on a worker thread of its own beside the stereo's second band, ``depth.bands``) and once without
 (``"none"``); then on the OAK's own depth (the StereoDepth emulator), with and without the host's face
 refinement (``depth.refine_device_depth``).  The full run adds SGBM alone and the depth stage per matching mode, with the
-process's CPU milliseconds (all threads).
+process's CPU milliseconds (all threads).  Last, the whole replay (``mowerd replay --json``'s loop: its
+read-ahead decoding, the perception, the JSON lines) of a recording of a pedestrian passing (54 frames;
+``--quick``: 6 at 320x200) against the plain-paper pipeline (``bench/plain_paper.py``: OpenCV SGBM and the
+paper's steps on one thread, without and with the SSD), the runs alternating: ms per frame and the ratios
+(issue 11's target: the replay no slower than the plain pipeline).
 """
 
 from __future__ import annotations
 
 import argparse
 import copy
+import io
 import logging
 import statistics
 import tempfile
@@ -31,10 +36,14 @@ import cv2
 import numpy as np
 
 from bench import quick_flag, script
+from bench.plain_paper import PlainPaper
+from bench.recordings import write_person_passing
 from camera.device_depth import DeviceDepthEmulator, StereoDepthSettings
 from camera.frames import Calibration, StereoFrame
+from camera.replay import ReplaySource
 from camera.synthetic import SyntheticSource
 from mowerd.config import Config
+from mowerd.replay_cmd import run_replay
 from perception.depth import StereoDepth
 from perception.pipeline import FrameContext, Perception
 
@@ -78,7 +87,76 @@ def run(quick: bool = False, config: Config | None = None, plots: Path | None = 
         print(f"plot: {path}")
     if not quick:
         _modes_table(config, src.calibration, frames, repeats)
+    replay_vs_plain_paper(config, quick)
     return 0
+
+
+#: the recording of the whole-replay comparison: the latency bench's pedestrian passing, 22 + 10 + 22 frames
+REPLAY_CLEAR, REPLAY_PERSON = 22, 10
+
+
+def _plain_run(plain: PlainPaper, pairs: list[tuple[Path, Path]]) -> float:
+    """Seconds for the plain-paper pipeline over the recording's PNG pairs (decoding included)."""
+    t0 = time.perf_counter()
+    for lp, rp in pairs:
+        plain.process(cv2.imread(str(lp), cv2.IMREAD_GRAYSCALE), cv2.imread(str(rp), cv2.IMREAD_GRAYSCALE))
+    return time.perf_counter() - t0
+
+
+def _replay_run(perception: Perception, recording: Path) -> float:
+    """Seconds for ``mowerd replay RECORDING --json``'s loop (its read-ahead decoding, the perception, the
+    JSON lines) over the recording; the perception is built before (as the plain pipeline's detector)."""
+    perception.pedestrians.reset()
+    source = ReplaySource(str(recording))
+    t0 = time.perf_counter()
+    with source:
+        run_replay(source, perception.process, io.StringIO(), as_json=True)
+    return time.perf_counter() - t0
+
+
+def replay_vs_plain_paper(config: Config, quick: bool = False) -> dict[str, float]:
+    """The whole replay of a recording against the plain-paper pipeline (``bench/plain_paper.py``) on the
+    same frames, run alternately (the machine's load hits both alike); prints ms per frame and the
+    ratios; returns the ms per frame by row."""
+    size = (320, 200) if quick else (640, 400)
+    repeats = 1 if quick else 3
+    with tempfile.TemporaryDirectory(prefix="mowerd-speed-replay-") as tmp:
+        recording = Path(tmp) / "passing"
+        write_person_passing(recording, *size, clear=2 if quick else REPLAY_CLEAR, person=2 if quick else REPLAY_PERSON)
+        pairs = list(zip(sorted((recording / "left").glob("*.png")), sorted((recording / "right").glob("*.png")),
+                         strict=True))
+        calibration = ReplaySource(str(recording)).calibration
+        plains = {"plain paper, no detector": PlainPaper(config, calibration),
+                  "plain paper + SSD after the stereo": PlainPaper(config, calibration, "ssd")}
+        replays = {}
+        for detector in (config.pedestrians.detector, "none"):
+            cfg = copy.deepcopy(config)
+            cfg.pedestrians.detector = detector
+            replays[f"mowerd replay, detector {detector}"] = Perception(cfg, calibration)
+        for plain in plains.values():  # warm-up (buffers, the first inference)
+            plain.process(*(cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in pairs[0]))
+        first = ReplaySource(str(recording)).read()
+        assert first is not None
+        for perception in replays.values():
+            perception.process(first)
+        seconds: dict[str, list[float]] = {k: [] for k in [*plains, *replays]}
+        for _ in range(repeats):
+            for name, plain in plains.items():
+                seconds[name].append(_plain_run(plain, pairs))
+            for name, perception in replays.items():
+                seconds[name].append(_replay_run(perception, recording))
+        for perception in replays.values():
+            perception.close()
+    ms = {k: statistics.median(v) * 1e3 / len(pairs) for k, v in seconds.items()}
+    w, h = size
+    print(f"\nWhole replay vs the plain-paper pipeline (OpenCV SGBM and the paper's steps on one thread, "
+          f"bench/plain_paper.py): {w}x{h}, {len(pairs)} frames (a pedestrian passing), median of {repeats} runs "
+          f"each, alternating; decoding included")
+    print(f"{'run':>40} | {'ms per frame':>12} | {'x plain paper':>13} | {'x plain paper + SSD':>19}")
+    plain_ms, plain_ssd_ms = ms["plain paper, no detector"], ms["plain paper + SSD after the stereo"]
+    for name, v in ms.items():
+        print(f"{name:>40} | {v:12.1f} | {v / plain_ms:13.2f} | {v / plain_ssd_ms:19.2f}")
+    return ms
 
 
 def _cpu_timed(name: str, stage: Callable[[FrameContext], None], cpu: dict[str, list[float]]) -> Callable[[FrameContext], None]:
@@ -154,7 +232,7 @@ def _table(title: str, config: Config, calibration: Calibration, frames: list[St
     main_cpu = statistics.median(cpu["total"])
     caveat = " (SGBM's OpenCV worker threads not counted)" if config.depth.sgbm_mode in _PARALLEL_MODES else ""
     print(f"main thread busy {main_cpu:.1f} ms per frame: {1e3 / main_cpu:.1f} fps when it never waits for a core "
-          f"(the worker thread, SGBM band and detector, on the other one){caveat}")
+          f"(the workers, SGBM's other band and the detector, on the other one){caveat}")
     return times["total"]
 
 
