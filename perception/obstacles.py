@@ -311,15 +311,16 @@ def face_silhouette(
     return np.asarray(left_ref), shifted, d_l
 
 
-def _beside(image: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int) -> np.ndarray:
-    """The strips beside a blob in ``rows`` (y0, y1): as wide as its box (at least ``_BESIDE_MIN_PX``) on
-    each side, ``gap_px`` clear of it, side by side."""
+def beside(
+    image: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int, side_px: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The strips of ``image`` left and right of a box (x, y, w, h) in ``rows`` (y0, y1): ``side_px`` wide,
+    ``gap_px`` clear of the box, clipped to the image (a strip may be narrower, or empty)."""
     x, _, w, _ = box
     y0, y1 = rows
-    side = max(w, _BESIDE_MIN_PX)
     width = image.shape[1]
-    return np.hstack([image[y0:y1, max(0, x - gap_px - side) : max(0, x - gap_px)],
-                      image[y0:y1, min(width, x + w + gap_px) : min(width, x + w + gap_px + side)]])
+    return (image[y0:y1, max(0, x - gap_px - side_px) : max(0, x - gap_px)],
+            image[y0:y1, min(width, x + w + gap_px) : min(width, x + w + gap_px + side_px)])
 
 
 def decisive_rows(
@@ -328,15 +329,17 @@ def decisive_rows(
 ) -> np.ndarray:
     """The rows of ``rows`` in which the photometric silhouette can tell a face from its background.
 
-    A row is indecisive where the lawn beside the blob lies beyond the depth's range (``beyond_range``,
+    A row is indecisive where the lawn beside the blob (``beside``: strips as wide as the blob, at least
+    ``_BESIDE_MIN_PX``) lies beyond the depth's range (``beyond_range``,
     one per row: the ground plane's disparity there is under ``depth.max_range_m``'s), the stereo did
     not match it (under a quarter of the strips' pixels have a disparity) and it is not flat (its grey
     levels spread over ``_SPAN_MAX_SPREAD_SIGMAS`` times the frame's noise).  There, near the horizon,
     the lawn's texture is finer than the pixels (aliased to noise): any shift explains it as badly as
     the true one, and about half of its pixels beside a far face pass as face, widening it by tens of
     cm.  A flat background (the sky, a wall) loses every tie, and a matched or nearer one is resolved."""
-    d = _beside(disparity, box, rows, gap_px)
-    g = _beside(gray, box, rows, gap_px).astype(np.float32)
+    side = max(box[2], _BESIDE_MIN_PX)
+    d = np.hstack(beside(disparity, box, rows, gap_px, side))
+    g = np.hstack(beside(gray, box, rows, gap_px, side)).astype(np.float32)
     if d.shape[1] == 0:
         return np.ones(rows[1] - rows[0], dtype=bool)
     matched = (d > 0).mean(axis=1) >= 0.25
@@ -521,9 +524,8 @@ def spans_one_face(
     spread = max(1.4826 * median(np.abs(inside.ravel() - level)), noise_sigma)
     if spread > _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0):
         return False
-    width = x1 - x0
-    sides = [gray[r0:r1, max(0, ax - width) : ax], gray[r0:r1, bx + bw : bx + bw + width]]
-    sides = [sd for sd in sides if sd.shape[1] >= 3]
+    pair = (ax, r0, bx + bw - ax, r1 - r0)
+    sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
     band = _SPAN_MIN_CONTRAST_SIGMAS * spread
     # the background seen through a gap would show the span's level beside the pair too
     return bool(sides) and all(
