@@ -26,6 +26,7 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
+from perception.cost_curve import CostCurve, blob_cost_curve
 from perception.depth import (
     DepthMap,
     FaceFit,
@@ -62,10 +63,14 @@ _FACE_TOL_FRACTION = 0.05
 _SPLIT_MIN_SHARE = 0.1
 #: the yawed face model must lower the photometric RMS by this fraction to be preferred
 _YAW_GAIN = 0.03
-#: a hovering blob is checked against the disparities at least this much smaller than its own (beyond
-#: SGBM's locking and the 3x3 error's reach), in these steps (px)
-_FARTHER_MIN_PX = 2.0
-_FARTHER_STEP_PX = 0.25
+#: the whole cost curve is taken over at most this many of a blob's pixels (evenly spread): the mean
+#: error of a few hundred 3x3 windows is steady to a few hundredths of a grey level
+_CURVE_MAX_PIXELS = 600
+#: a hovering blob whose best other reading is nearer its own than this share of its own reading's
+#: margin over a typical disparity repeats its texture (``CostCurve.distinctness``; a ratio of the
+#: blob's own costs: on the field tuning seeds 10-29 no box fell below 0.55, 2 % of them below 0.61,
+#: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4)
+_DISTINCT_MIN = 0.4
 #: the background beside a blob is looked at in strips at least this wide (px) on each side
 _BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
@@ -639,10 +644,7 @@ class ObstacleExtractor:
         views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px, height_error_m)
         m = self.mask(depth, plane)
         count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
-        count, labels, stats = join_fragments(
-            labels, stats, depth.disparity_px, self.config.close_px, self.config.split_disparity_ratio,
-            self.config.split_min_jump_px, left_gray, depth.noise_sigma,
-        )
+        count, labels, stats = self._join(labels, stats, views)
         found: list[Obstacle] = []
         for label in range(1, count):
             x, y, w, h, area_px = (int(v) for v in stats[label])
@@ -652,7 +654,7 @@ class ObstacleExtractor:
             disp = depth.disparity_px[y : y + h, x : x + w]
             parts = split_by_depth(sub, disp, self.config.min_pixels, 2.0 * self.config.split_disparity_ratio)
             for part in parts:
-                for psub, box in self._pieces(part, x, y, whole=part is sub):
+                for psub, box in self._pieces(views, part, x, y, whole=part is sub):
                     ob = self._measure(views, psub, box)
                     if ob is not None:
                         found.append(ob)
@@ -662,15 +664,37 @@ class ObstacleExtractor:
             ob.id = i
         return found
 
+    def _join(self, labels: np.ndarray, stats: np.ndarray, views: FrameViews) -> tuple[int, np.ndarray, np.ndarray]:
+        """``join_fragments`` with this frame's views and the extractor's settings."""
+        c = self.config
+        return join_fragments(
+            labels, stats, views.depth.disparity_px, c.close_px, c.split_disparity_ratio, c.split_min_jump_px,
+            views.left_gray, views.depth.noise_sigma,
+        )
+
     def _pieces(
-        self, part: np.ndarray, x: int, y: int, whole: bool
+        self, views: FrameViews, part: np.ndarray, x: int, y: int, whole: bool
     ) -> list[tuple[np.ndarray, tuple[int, int, int, int]]]:
-        """The 8-connected pieces (of at least ``min_pixels``) of a part of the component whose box
-        starts at (x, y), with their boxes.  An unsplit (``whole``) component is 4-connected, so
-        it is one 8-connected piece filling its own box: no labelling needed."""
+        """The pieces (of at least ``min_pixels``) of a part of the component whose box starts at (x, y),
+        with their boxes.  An unsplit (``whole``) component is 4-connected, so it is one piece filling
+        its own box: no labelling needed.  A part split off by depth is labelled 8-connected and its
+        pieces joined as the whole frame's components are (``join_fragments``): the two edges of a flat
+        face stay one face when something nearer seen between them is split away."""
         if whole:
             return [(part, (x, y, part.shape[1], part.shape[0]))]
         n, plabels, pstats, _ = cv2.connectedComponentsWithStats(part.astype(np.uint8), connectivity=8)
+        if n > 2:
+            # the pieces in frame coordinates, as the joining sees components
+            frame_labels = np.zeros(views.depth.disparity_px.shape, dtype=np.int32)
+            frame_labels[y : y + part.shape[0], x : x + part.shape[1]] = plabels
+            shifted = pstats.copy()
+            shifted[:, 0] += x
+            shifted[:, 1] += y
+            n, joined, pstats = self._join(frame_labels, shifted, views)
+            plabels = joined[y : y + part.shape[0], x : x + part.shape[1]]
+            pstats = pstats.copy()
+            pstats[:, 0] -= x
+            pstats[:, 1] -= y
         pieces = []
         for pl in range(1, n):
             px, py, pw, ph, parea = (int(v) for v in pstats[pl])
@@ -868,22 +892,16 @@ class ObstacleExtractor:
         foot_m = 0.5 * self.depth_config.block_size_px * distance_m / self.calib.fy
         return bottom_m - g.min_height_m > g.resolve_sigmas * views.height_error_m(distance_m) + foot_m
 
-    def _matched_farther(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
-        """Does a farther reading match the blob's pixels at least as well as SGBM's?
-
-        SGBM picks one disparity per pixel; on a periodic texture (pickets, bricks, planks) the costs
-        repeat every period, and a fence or a wall at the horizon is matched a period too near, where
-        it hovers above the lawn.  Over the whole blob the evidence is strong: the mean 3x3 photometric
-        error of its pixels (the core, without SGBM's fattening into the background) at its median
-        disparity against every disparity at least ``_FARTHER_MIN_PX`` smaller.  When one of those is
-        as good, nothing in the images puts the blob where SGBM did, and its own geometry (it hovers)
-        says it may be farther: its depth is suspect and needs more evidence (its confidence is halved,
-        so it is reported from its second sighting, ``obstacles.min_evidence``).  Only a blob that hovers
-        (``_hovers``) is judged: a face standing on the lawn is placed by where it meets the ground,
-        whatever its texture."""
+    def _cost_curves(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]
+    ) -> tuple[CostCurve, CostCurve] | None:
+        """The blob's matching cost at every disparity (``perception.cost_curve``), over its core
+        (without SGBM's fattening into the background): contrast-normalised from 0 to twice its own
+        disparity, and on the grey levels from 0 to its own; None without the right view or enough
+        pixels."""
         left, right = views.left_gray, views.right_gray
         if left is None or right is None:
-            return False
+            return None
         x, y, w, h = box
         dsub = views.depth.disparity_px[y : y + h, x : x + w]
         fat = self.depth_config.block_size_px // 2 + 1
@@ -892,35 +910,17 @@ class ObstacleExtractor:
         if (core & ok).sum() >= self.config.min_pixels:
             ok &= core
         vy, vx = nonzero_pixels(ok)
-        d_o = median(dsub[ok]) if vy.size else 0.0
-        if vy.size < self.config.min_pixels or d_o < _FARTHER_MIN_PX:
-            return False
-        # the right view is sampled d pixels left of the left view's pixel: the 3x3-blurred views over the
-        # blob's rows, the right one reaching d pixels further left
-        reach = int(np.ceil(d_o + 0.5)) + 1
-        x0 = max(0, x - reach)
-        y0, y1 = max(0, y - 1), min(left.shape[0], y + h + 1)
-        x1 = min(left.shape[1], x + w + 1)
-        lb = cv2.blur(left[y0:y1, x0:x1].astype(np.float32), (3, 3))
-        rb = cv2.blur(right[y0:y1, x0:x1].astype(np.float32), (3, 3))
-        ys, xs = vy + (y - y0), vx + (x - x0)
-        if ys.size > _FIT_MAX_PIXELS:
-            pick = np.linspace(0, ys.size - 1, _FIT_MAX_PIXELS).astype(np.intp)
-            ys, xs = ys[pick], xs[pick]
-        ref = lb[ys, xs]
-        # the right view at every whole shift (clamped at the strip's edge), then linear in between
-        whole = rb[ys[:, None], np.clip(xs[:, None] - np.arange(reach + 1)[None, :], 0, None)]
-        ds = np.arange(0.0, d_o + 0.5 + 1e-9, _FARTHER_STEP_PX)
-        lo = np.minimum(ds.astype(np.intp), reach - 1)
-        f = (ds - lo).astype(np.float32)
-        cost = np.abs(ref[:, None] - (whole[:, lo] * (1.0 - f) + whole[:, lo + 1] * f)).mean(axis=0)
-        here = float(cost[ds >= d_o - 0.5].min())
-        farther = float(cost[ds <= d_o - _FARTHER_MIN_PX].min())
-        if farther <= here:
-            log.debug("blob at %s: a farther disparity matches it as well (%.2f vs %.2f grey at %.2f px)",
-                      box, farther, here, d_o)
-            return True
-        return False
+        if vy.size < self.config.min_pixels:
+            return None
+        d_o = median(dsub[ok])
+        if vy.size > _FIT_MAX_PIXELS:
+            pick = np.linspace(0, vy.size - 1, _FIT_MAX_PIXELS).astype(np.intp)
+            vy, vx = vy[pick], vx[pick]
+        ys, xs = vy + y, vx + x
+        few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
+        # nearer readings up to twice the disparity (half the distance), a few pixels at the least
+        whole = blob_cost_curve(left, right, ys[few], xs[few], d_o, max(2.0 * d_o + 4.0, d_o + 8.0))
+        return whole, blob_cost_curve(left, right, ys, xs, d_o, d_o + 0.5, normalised=False)
 
     def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
         c = self.config
@@ -949,8 +949,22 @@ class ObstacleExtractor:
         if bottom > views.plane.offset_m + c.overhead_margin_m:
             log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, bottom)
             return None
-        # ground contact: a blob that hovers where a farther reading fits as well is suspect
-        suspect = self._hovers(views, distance, float(bottom)) and self._matched_farther(views, sub, box)
+        # matching evidence and ground contact.  The cost curve says whether the images support SGBM's
+        # reading (perception/cost_curve.py); a blob whose reading nothing supports, or another
+        # reading matches better, is a mismatch.  A blob that hovers above the ground where it
+        # should stand is one when its texture repeats (another reading matches as well: a fence or
+        # a wall at the horizon matched a period too near), and suspect, needing a second sighting,
+        # when a farther reading fits as well as its own
+        curves = self._cost_curves(views, sub, box)
+        distinct = 1.0 if curves is None else curves[0].distinctness()
+        if distinct < 0.0:
+            log.debug("blob at %s: another disparity matches it better than SGBM's", box)
+            return None
+        hovers = self._hovers(views, distance, float(bottom))
+        if hovers and distinct < _DISTINCT_MIN:
+            log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
+            return None
+        suspect = hovers and curves is not None and curves[1].farther_as_good()
         p = c.extent_percentile
         if pts.silhouette is not None:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette

@@ -107,6 +107,23 @@ def test_a_backdrop_matched_too_near_needs_more_evidence(family: str, seed: int,
     assert Perception(Config(), calib).process(f).obstacles == []
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_faults", 17, 1), ("field_empty", 13, 1), ("field_empty", 25, 2)])
+def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: str, seed: int, frame: int) -> None:
+    # field scenes of tuning seeds (bench/splits.py): a picket fence or a lattice panel 14-19 m behind the lawn
+    # was matched a period too near and reported 1.8-6.9 m away, hovering level with the camera (confidence
+    # 0.9-1.0, in every frame of the recording); its cost curve has another minimum as deep as SGBM's
+    # (perception/cost_curve.py distinctness 0.0-0.25), so nothing in the images places it there, and its
+    # geometry says it cannot stand there.  (Farther readings of the same backdrop, 5.6-9.8 m away, whose
+    # minimum is more distinct, are still reported: the false obstacles bench/field.py counts)
+    scenario = get_scenario(family)
+    calib = oakd_calibration(mount=scenario.mount_at(seed))
+    f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
+    assert f.truth is not None
+    found = Perception(Config(), calib).process(f).obstacles
+    false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
+    assert [o for o in false if o.distance_m < 5.0] == []
+
+
 def test_spans_one_face_needs_a_flat_span_unlike_the_background_and_at_no_other_depth() -> None:
     rng = np.random.default_rng(0)
     gray = np.clip(rng.normal(200.0, 2.0, (60, 100)), 0, 255).astype(np.uint8)  # a flat sky

@@ -1,0 +1,113 @@
+"""A blob's matching cost at every disparity: the evidence behind the one SGBM picked.
+
+SGBM gives each pixel one disparity; it does not say whether another disparity would have matched
+as well.  Over a whole blob that question has a clear answer: the mean photometric error of the
+blob's pixels, left view against the right view shifted by each candidate disparity, is a curve
+whose minimum is the blob's disparity.  Its shape is the confidence measure the stereo literature
+calls the peak ratio or distinctiveness (Hu and Mordohai, "A quantitative evaluation of confidence
+measures for stereo vision", TPAMI 2012):
+
+- a surface with its own texture gives one deep minimum, every other disparity matches worse;
+- a periodic texture (pickets, bricks, lattice panels, planks) gives a minimum every period, each as
+  deep as the next: the images cannot tell those readings apart;
+- a blob SGBM made of nothing (noise, compression blocks in a flat sky) matches at its disparity no
+  better than at any other.
+
+The error is taken on the views with their local mean removed (a 9x9 box) and the right view scaled
+to the left's contrast over the blob's strip, so a gain, exposure or vignetting difference between
+the two cameras leaves it unchanged, and on 3x3 means, so the noise of single pixels averages out.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from perception.order_stats import median
+
+#: the local mean removed from both views before matching (px): a camera's gain and offset vary slowly
+_MEAN_WINDOW_PX = 9
+#: the candidate disparities' step (px): finer than the 3x3 error's reach
+STEP_PX = 0.25
+#: a second reading is another minimum at least this far from the blob's own (px): SGBM's locking and
+#: the 3x3 error's reach are within it, a texture period is longer
+OTHER_MIN_PX = 2.0
+#: the blob's own reading is the best within this of SGBM's median disparity (px)
+_OWN_REACH_PX = 0.5
+
+
+@dataclass(frozen=True)
+class CostCurve:
+    """The mean matching error of a blob's pixels at each candidate disparity."""
+
+    #: the candidate disparities (px), from 0 up
+    disparity_px: np.ndarray
+    #: the mean error (contrast-normalised grey levels) at each
+    cost: np.ndarray
+    #: SGBM's median disparity of the blob's pixels (px)
+    sgbm_px: float
+
+    def _own(self) -> int:
+        near = np.abs(self.disparity_px - self.sgbm_px) <= _OWN_REACH_PX
+        return int(np.flatnonzero(near)[np.argmin(self.cost[near])])
+
+    def distinctness(self) -> float:
+        """How far the best other reading stays from the blob's own, as a share of how much better the
+        own reading matches than a typical disparity (the curve's median): 1 = no other minimum better
+        than typical, 0 = another as good (a periodic texture), < 0 = another better; -inf when the own
+        reading is no better than typical (nothing in the images supports it)."""
+        i = self._own()
+        margin = float(median(self.cost)) - float(self.cost[i])
+        if margin <= 0.0:
+            return -np.inf
+        c = self.cost
+        local = np.zeros(c.shape, dtype=bool)
+        local[1:-1] = (c[1:-1] <= c[:-2]) & (c[1:-1] <= c[2:])
+        local &= np.abs(self.disparity_px - self.disparity_px[i]) >= OTHER_MIN_PX
+        if not local.any():
+            return 1.0
+        return (float(c[local].min()) - float(c[i])) / margin
+
+    def farther_as_good(self) -> bool:
+        """Does a disparity at least ``OTHER_MIN_PX`` smaller (farther) match at least as well as the
+        blob's own reading?"""
+        farther = self.disparity_px <= self.sgbm_px - OTHER_MIN_PX
+        return bool(farther.any()) and float(self.cost[farther].min()) <= float(self.cost[self._own()])
+
+
+def blob_cost_curve(
+    left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, sgbm_px: float, max_px: float,
+    normalised: bool = True,
+) -> CostCurve:
+    """The cost curve of the pixels (``ys``, ``xs``) of the rectified pair at the disparities 0 ..
+    ``max_px`` (the right view is sampled that far left of the left view's pixel, linearly between
+    whole pixels); ``sgbm_px`` is SGBM's reading of them.  ``normalised``: on the views with their
+    local mean removed and the right one at the left's contrast (see the module); otherwise on the
+    grey levels themselves, 3x3 means."""
+    reach = int(np.ceil(max_px)) + 1
+    pad = _MEAN_WINDOW_PX if normalised else 1
+    x0 = max(0, int(xs.min()) - reach - pad)
+    x1 = min(left.shape[1], int(xs.max()) + 1 + pad)
+    y0 = max(0, int(ys.min()) - pad)
+    y1 = min(left.shape[0], int(ys.max()) + 1 + pad)
+    lv = left[y0:y1, x0:x1].astype(np.float32)
+    rv = right[y0:y1, x0:x1].astype(np.float32)
+    if normalised:
+        box = (_MEAN_WINDOW_PX, _MEAN_WINDOW_PX)
+        lv -= cv2.blur(lv, box)
+        rv -= cv2.blur(rv, box)
+        spread = float(rv.std())
+        if spread > 0:
+            rv *= float(lv.std()) / spread
+    lb = cv2.blur(lv, (3, 3))
+    rb = cv2.blur(rv, (3, 3))
+    py, px = ys - y0, xs - x0
+    ref = lb[py, px]
+    whole = rb[py[:, None], np.clip(px[:, None] - np.arange(reach + 1)[None, :], 0, None)]
+    ds = np.arange(0.0, max_px + 1e-9, STEP_PX)
+    lo = np.minimum(ds.astype(np.intp), reach - 1)
+    f = (ds - lo).astype(np.float32)
+    cost = np.abs(ref[:, None] - (whole[:, lo] * (1.0 - f) + whole[:, lo + 1] * f)).mean(axis=0)
+    return CostCurve(ds, cost, sgbm_px)

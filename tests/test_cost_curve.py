@@ -1,0 +1,76 @@
+"""The cost curve of a blob (perception/cost_curve.py) on real-valued image pairs built here: a
+surface with texture of its own, a periodic one, independent noise, and cameras that differ in gain."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from perception.cost_curve import blob_cost_curve
+
+_H, _W = 80, 160
+_DISP = 12.0
+
+
+def _pair(left: np.ndarray, disparity: float) -> tuple[np.ndarray, np.ndarray]:
+    """The right view of a fronto-parallel surface: the left view shifted left by ``disparity`` px."""
+    xs = np.arange(_W, dtype=np.float64)
+    right = np.stack([np.interp(xs + disparity, xs, row) for row in left.astype(np.float64)])
+    return left.astype(np.float64), right
+
+
+def _blob() -> tuple[np.ndarray, np.ndarray]:
+    ys, xs = np.mgrid[20:60, 60:120]
+    return ys.ravel(), xs.ravel()
+
+
+def _u8(img: np.ndarray, rng: np.random.Generator, sigma: float) -> np.ndarray:
+    return np.clip(np.rint(img + rng.normal(0.0, sigma, img.shape)), 0, 255).astype(np.uint8)
+
+
+def _smooth_texture(rng: np.random.Generator) -> np.ndarray:
+    import cv2
+
+    return 120.0 + 6.0 * cv2.GaussianBlur(rng.normal(0.0, 10.0, (_H, _W)), (0, 0), 1.2)
+
+
+def test_a_surface_with_its_own_texture_has_one_distinct_minimum_at_its_disparity() -> None:
+    rng = np.random.default_rng(1)
+    left, right = _pair(_smooth_texture(rng), _DISP)
+    ys, xs = _blob()
+    curve = blob_cost_curve(_u8(left, rng, 2.0), _u8(right, rng, 2.0), ys, xs, _DISP, 2 * _DISP + 4)
+    assert abs(curve.disparity_px[np.argmin(curve.cost)] - _DISP) <= 0.25
+    assert curve.distinctness() > 0.6
+    assert not curve.farther_as_good()
+
+
+def test_a_periodic_texture_is_ambiguous_a_period_away() -> None:
+    rng = np.random.default_rng(2)
+    period = 5.0
+    pickets = 120.0 + 50.0 * np.sin(2 * np.pi * np.arange(_W) / period)[None, :].repeat(_H, axis=0)
+    left, right = _pair(pickets, _DISP)
+    ys, xs = _blob()
+    curve = blob_cost_curve(_u8(left, rng, 2.0), _u8(right, rng, 2.0), ys, xs, _DISP, 2 * _DISP + 4)
+    assert curve.distinctness() < 0.3
+    assert curve.farther_as_good()
+
+
+def test_a_blob_of_independent_noise_has_no_support_at_any_disparity() -> None:
+    # a flat sky: what the two cameras see there is their own noise (or their own compression blocks)
+    rng = np.random.default_rng(3)
+    flat = np.full((_H, _W), 200.0)
+    ys, xs = _blob()
+    curve = blob_cost_curve(_u8(flat, rng, 3.0), _u8(flat, rng, 3.0), ys, xs, _DISP, 2 * _DISP + 4)
+    assert curve.distinctness() < 0.3
+
+
+def test_a_gain_and_offset_difference_between_the_cameras_changes_nothing() -> None:
+    rng = np.random.default_rng(4)
+    left, right = _pair(_smooth_texture(rng), _DISP)
+    ys, xs = _blob()
+    noise = rng.normal(0.0, 2.0, left.shape)
+    same = blob_cost_curve(_u8(left, rng, 0.0), _u8(right + noise, rng, 0.0), ys, xs, _DISP, 2 * _DISP + 4)
+    # the right camera 12 % brighter and 9 grey levels lifted (a gain and a black level of its own)
+    brighter = blob_cost_curve(_u8(left, rng, 0.0), _u8(1.12 * (right + noise) + 9.0, rng, 0.0), ys, xs, _DISP,
+                               2 * _DISP + 4)
+    assert abs(brighter.distinctness() - same.distinctness()) < 0.1
+    assert abs(brighter.disparity_px[np.argmin(brighter.cost)] - _DISP) <= 0.25
