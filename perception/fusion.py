@@ -4,8 +4,8 @@ An obstacle is a pedestrian when most of its image box lies inside a person
 box, or most of the person box lies inside it (a person merged with what they
 stand next to); ``overlap = intersection / min(area_obstacle, area_person)``.
 The box must also be person-sized at the obstacle's distance (its height in
-metres, ``h_px * distance / fy``, within ``person_height_m``) unless it is
-cut by the top of the image (legs only).  A person box that no obstacle
+metres, ``h_px * distance / fy``, within ``person_height_m``); a box cut by the
+top of the image (legs only) is at least that tall, so only the upper bound holds.  A person box that no obstacle
 explains (depth missing, or beyond the obstacle range) is still reported with a distance read from the depth map, so the stop
 logic can act on it.
 """
@@ -45,10 +45,12 @@ TOP_EDGE_PX = 3
 
 
 def person_sized(box: tuple[int, int, int, int], distance_m: float, fy: float, height_m: tuple[float, float]) -> bool:
-    """Whether a box is as tall as a person would be at ``distance_m`` (always True when cut by the top)."""
-    if box[1] <= TOP_EDGE_PX:
-        return True
+    """Whether a box is as tall as a person would be at ``distance_m``.  A box cut by the image's top
+    (legs only) is at least as tall as what is in view: it is person-sized unless that alone is taller
+    than a person (a detection over trees and sky down to an obstacle far below them)."""
     h = box[3] * distance_m / fy
+    if box[1] <= TOP_EDGE_PX:
+        return h <= height_m[1]
     return height_m[0] <= h <= height_m[1]
 
 

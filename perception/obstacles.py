@@ -924,6 +924,14 @@ class ObstacleExtractor:
 
     def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
         c = self.config
+        # matching evidence first (before the costlier face fit): the cost curve says whether the images
+        # support SGBM's reading (perception/cost_curve.py); a blob whose reading nothing supports, or
+        # another reading matches better, is a mismatch (a flat sky's noise or compression blocks)
+        curves = self._cost_curves(views, sub, box)
+        distinct = 1.0 if curves is None else curves[0].distinctness()
+        if distinct < 0.0:
+            log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
+            return None
         pts = self._face_points(views, sub, box)
         if pts is None:
             return None
@@ -949,17 +957,10 @@ class ObstacleExtractor:
         if bottom > views.plane.offset_m + c.overhead_margin_m:
             log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, bottom)
             return None
-        # matching evidence and ground contact.  The cost curve says whether the images support SGBM's
-        # reading (perception/cost_curve.py); a blob whose reading nothing supports, or another
-        # reading matches better, is a mismatch.  A blob that hovers above the ground where it
-        # should stand is one when its texture repeats (another reading matches as well: a fence or
-        # a wall at the horizon matched a period too near), and suspect, needing a second sighting,
-        # when a farther reading fits as well as its own
-        curves = self._cost_curves(views, sub, box)
-        distinct = 1.0 if curves is None else curves[0].distinctness()
-        if distinct < 0.0:
-            log.debug("blob at %s: another disparity matches it better than SGBM's", box)
-            return None
+        # ground contact with the matching evidence: a blob that hovers above the ground where it should
+        # stand is a mismatch when its texture repeats (another reading matches as well: a fence or a wall
+        # at the horizon matched a period too near), and suspect, needing a second sighting, when a
+        # farther reading fits its grey levels as well as its own
         hovers = self._hovers(views, distance, float(bottom))
         if hovers and distinct < _DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)

@@ -40,10 +40,15 @@ def test_a_box_of_the_wrong_size_for_its_distance_is_not_a_person() -> None:
     carton = obstacle((300, 150, 100, 100), 3.0)
     fuse([PersonBox(300, 140, 50, 100, 0.9)], [carton], 0.5, None, CALIB, person_height_m=(0.8, 2.3))
     assert not carton.pedestrian
-    # the same box cut by the image top (legs only) is accepted whatever its height
+    # the same box cut by the image top (legs only) is at least 0.68 m tall: it may be a person's legs
     legs = obstacle((300, 0, 60, 100), 3.0)
     fuse([PersonBox(300, 0, 60, 100, 0.9)], [legs], 0.5, None, CALIB, person_height_m=(0.8, 2.3))
     assert legs.pedestrian
+    # but one cut by the top whose part in view is already taller than a person is none: a weak detection
+    # over trees and sky down to a box 8.4 m away (128 px there are 2.44 m; field_ladder seed 3)
+    box = obstacle((261, 98, 50, 36), 8.4)
+    fuse([PersonBox(253, 0, 374, 128, 0.9)], [box], 0.5, None, CALIB, person_height_m=(0.8, 2.3))
+    assert not box.pedestrian
 
 
 def test_a_weak_box_counts_only_where_the_stereo_confirms_it() -> None:
