@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -37,8 +37,10 @@ from perception.depth import (
     robust_lstsq,
 )
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
+from perception.noise import noise_texture_quantile, texture_strength
 from perception.order_stats import median, percentiles
 from perception.result import Obstacle
+from perception.silhouette_edges import EdgeFace, flat_face_edges
 
 log = logging.getLogger(__name__)
 
@@ -113,6 +115,9 @@ class Measured:
     silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
     #: False: no face model agrees with most of the blob's disparities (its distance is their median)
     coherent: bool = True
+    #: a flat face measured from its silhouette edges (``perception.silhouette_edges``): its columns
+    #: give the width
+    edges: EdgeFace | None = None
 
 
 @dataclass
@@ -726,6 +731,24 @@ class ObstacleExtractor:
         # weakly textured pixels have no SGBM disparity but still take part in the photometric fit
         # (they carry little gradient, so little weight); they start from the component's median
         d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], median(d))
+
+        # a flat face: SGBM matched its silhouette, not its interior; its edges give its width (the fit
+        # still its distance: the silhouette's edges may be the box's back corners, seen past its sides)
+        flat_edges = None
+        if left_gray is not None and right_gray is not None and self._flat(views, box):
+            flat_edges = flat_face_edges(left_gray, right_gray, box, median(d), depth.noise_sigma)
+
+        def from_edges() -> Measured | None:
+            # no face model: the silhouette's edges place the face (better than SGBM's smear)
+            edges = flat_edges
+            if edges is None and left_gray is not None and right_gray is not None:
+                edges = flat_face_edges(left_gray, right_gray, box, median(d), depth.noise_sigma)
+            if edges is None:
+                return None
+            every = np.ones(d.shape, dtype=bool)
+            at = np.full(d.shape, edges.disparity_px)
+            return Measured(*self._ground_points(plane, u, v, at), True, every, every, None, edges=edges)
+
         plane_d: np.ndarray | None = None
         silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
@@ -742,13 +765,39 @@ class ObstacleExtractor:
             consistent = _consistent(d, plane_d)
             if consistent.mean() < _MIN_AGREEING_SHARE:
                 # no face model explains most of the blob: its depth is incoherent (a smear, a
-                # mixture); the SGBM disparities stand as they are, and the distance is their median
+                # mixture); its silhouette edges may still place it, else the SGBM disparities stand as
+                # they are, and the distance is their median
+                measured = from_edges()
+                if measured is not None:
+                    return measured
                 everywhere = np.ones(d.shape, dtype=bool)
                 return Measured(*self._ground_points(plane, u, v, d), False, everywhere, everywhere, None, coherent=False)
             on_face = inner[vy, vx] & consistent
             d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
-        return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette)
+        if not refined:
+            measured = from_edges()
+            if measured is not None:
+                return measured
+        if flat_edges is not None and refined:
+            # the edges' columns, at the fitted face's disparity
+            flat_edges = replace(flat_edges, disparity_px=median(d[on_face]) if on_face.any() else median(d))
+        return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
+                        edges=flat_edges)
+
+    def _flat(self, views: FrameViews, box: tuple[int, int, int, int]) -> bool:
+        """Is the middle of the blob's box (its central half each way: the face, whatever the mask's
+        fattening) as flat as the depth's texture veto calls flat in this frame's noise?"""
+        if views.left_gray is None:
+            return False
+        x, y, w, h = box
+        core = views.left_gray[y + h // 4 : y + max(h // 4 + 1, 3 * h // 4), x + w // 4 : x + max(w // 4 + 1, 3 * w // 4)]
+        window = self.depth_config.block_size_px
+        if min(core.shape) < window:
+            return False
+        strength = texture_strength(core, window)[window // 2 : -(window // 2) or None, window // 2 : -(window // 2) or None]
+        limit = views.depth.noise_sigma * noise_texture_quantile(window, self.depth_config.texture_noise_quantile)
+        return strength.size > 0 and median(strength.ravel()) < limit
 
     def _ground_points(
         self, plane: GroundPlane, u: np.ndarray, v: np.ndarray, d: np.ndarray
@@ -967,11 +1016,20 @@ class ObstacleExtractor:
             return None
         suspect = hovers and curves is not None and curves[1].farther_as_good()
         p = c.extent_percentile
-        if pts.silhouette is not None:
+        if pts.edges is not None:
+            # the edges' columns at the face's disparity, on the ground
+            e = pts.edges
+            mid_row = np.full(2, 0.5 * (e.rows[0] + e.rows[1]))
+            _, edge_right, _ = self._ground_points(views.plane, np.array([e.left_px, e.right_px]), mid_row,
+                                                   np.full(2, e.disparity_px))
+            lo, hi = float(edge_right[0]), float(edge_right[1])
+            ext_height = pts.height_m
+            fat_px: float = views.mask_fat_px
+        elif pts.silhouette is not None:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette
             (lo,) = percentiles(left_edge_pts, [p])
             (hi,) = percentiles(right_edge_pts, [100.0 - p])
-            fat_px: float = _SILHOUETTE_FAT_PX
+            fat_px = _SILHOUETTE_FAT_PX
         else:
             sel = pts.consistent if pts.consistent.sum() >= c.min_pixels else np.ones(dist.shape, dtype=bool)
             ext_height = pts.height_m[sel]
@@ -980,7 +1038,10 @@ class ObstacleExtractor:
         # percentiles of a uniform spread cut p % off each side; the outermost pixel centres lie half
         # a pixel inside the edges, and the mask is fattened by fat_px on each side
         pixel_m = z_med / self.calib.fx
-        width = float(hi - lo) / (1.0 - 2.0 * p / 100.0) + (1.0 - 2.0 * fat_px) * pixel_m
+        if pts.edges is not None:  # the edges are the face's own borders
+            width = float(hi - lo)
+        else:
+            width = float(hi - lo) / (1.0 - 2.0 * p / 100.0) + (1.0 - 2.0 * fat_px) * pixel_m
         h_lo, h_hi = percentiles(ext_height, [p, 100.0 - p])
         top = float(h_hi + p / 100.0 * (h_hi - h_lo) / (1.0 - 2.0 * p / 100.0))
         height = top + (0.5 - fat_px) * z_med / self.calib.fy

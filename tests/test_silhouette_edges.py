@@ -1,0 +1,62 @@
+"""A flat face measured from its silhouette edges (perception/silhouette_edges.py), on pairs built here:
+a dark flat face before a bright sky at a known sub-pixel disparity, with noise, and with cameras that
+differ in gain and sharpness."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+import pytest
+
+from perception.silhouette_edges import flat_face_edges
+
+_H, _W = 120, 200
+_LEFT, _RIGHT = 80.3, 106.7  # the face's edges in the left view (px)
+_TOP, _BOTTOM = 40, 80
+
+
+def _view(left_edge: float, right_edge: float, supersample: int = 16) -> np.ndarray:
+    """A face of grey 60 between the columns (sub-pixel, area-sampled) on a sky of 200."""
+    xs = (np.arange(_W * supersample) + 0.5) / supersample
+    row = np.where((xs >= left_edge) & (xs < right_edge), 60.0, 200.0).reshape(_W, supersample).mean(axis=1)
+    img = np.tile(row, (_H, 1))
+    img[:_TOP] = 200.0
+    img[_BOTTOM:] = 120.0  # a lawn below
+    return img
+
+
+def _u8(img: np.ndarray, rng: np.random.Generator, sigma: float) -> np.ndarray:
+    return np.clip(np.rint(img + rng.normal(0.0, sigma, img.shape)), 0, 255).astype(np.uint8)
+
+
+@pytest.mark.parametrize("disparity", [3.2, 7.65])
+def test_the_edges_give_the_face_its_disparity_and_its_columns(disparity: float) -> None:
+    rng = np.random.default_rng(0)
+    left = _u8(_view(_LEFT, _RIGHT), rng, 2.0)
+    right = _u8(_view(_LEFT - disparity, _RIGHT - disparity), rng, 2.0)
+    box = (int(_LEFT) - 6, _TOP, int(_RIGHT - _LEFT) + 13, _BOTTOM - _TOP)  # SGBM's mask, fattened
+    face = flat_face_edges(left, right, box, round(disparity), 2.0)
+    assert face is not None
+    assert abs(face.disparity_px - disparity) < 0.1
+    # columns in pixel-index coordinates (pixel i's centre at i, as the calibration's cx): the edge at
+    # 80.3 px of the continuous image lies at 79.8
+    assert abs(face.left_px - (_LEFT - 0.5)) < 0.2 and abs(face.right_px - (_RIGHT - 0.5)) < 0.2
+
+
+def test_a_brighter_and_softer_right_camera_leaves_the_disparity() -> None:
+    rng = np.random.default_rng(1)
+    disparity = 3.2
+    left = _u8(_view(_LEFT, _RIGHT), rng, 2.0)
+    soft = cv2.GaussianBlur(_view(_LEFT - disparity, _RIGHT - disparity), (0, 0), 1.0)
+    right = _u8(1.12 * soft + 5.0, rng, 2.0)
+    box = (int(_LEFT) - 6, _TOP, int(_RIGHT - _LEFT) + 13, _BOTTOM - _TOP)
+    face = flat_face_edges(left, right, box, 3.0, 2.0)
+    assert face is not None
+    assert abs(face.disparity_px - disparity) < 0.15
+
+
+def test_no_edge_no_face() -> None:
+    # a blob on the flat sky alone: no step stands out of the noise
+    rng = np.random.default_rng(2)
+    sky = np.full((_H, _W), 200.0)
+    assert flat_face_edges(_u8(sky, rng, 2.0), _u8(sky, rng, 2.0), (70, 40, 50, 40), 3.0, 2.0) is None
