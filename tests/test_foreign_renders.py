@@ -58,3 +58,13 @@ def test_reported_obstacles_keep_their_invariants(evaluations: dict[str, Evaluat
         for m in ev.matches:
             if m.found is not None:
                 assert m.found.distance_m > 0 and m.found.width_m > 0 and m.found.height_m >= band
+
+
+def test_the_box_at_10_m_is_placed_and_sized_by_its_silhouette_edges(evaluations: dict[str, Evaluation]) -> None:
+    # at 10.2 m no face model fitted the box and its width came from SGBM's mask, fattened into the sky
+    # (+28 cm), its distance from the smear (-5.2 %, 1.2x the paper's error); its silhouette edges,
+    # located in both views, now give both (perception/silhouette_edges.py)
+    far = [m for m in evaluations["ladder"].matches if m.truth["distance_m"] > 10.0]
+    assert len(far) == 1 and far[0].found is not None
+    assert far[0].x_paper <= 1.0
+    assert abs(far[0].found.width_m - far[0].truth["width_m"]) <= PAPER_SIZE_ERROR_M
