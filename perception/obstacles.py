@@ -65,6 +65,8 @@ _FACE_TOL_FRACTION = 0.05
 _SPLIT_MIN_SHARE = 0.1
 #: the yawed face model must lower the photometric RMS by this fraction to be preferred
 _YAW_GAIN = 0.03
+#: a silhouette edge's disparity is known to this (px: the median over its rows of sub-pixel steps)
+_EDGE_TOL_PX = 0.25
 #: the whole cost curve is taken over at most this many of a blob's pixels (evenly spread): the mean
 #: error of a few hundred 3x3 windows is steady to a few hundredths of a grey level
 _CURVE_MAX_PIXELS = 600
@@ -780,8 +782,17 @@ class ObstacleExtractor:
             if measured is not None:
                 return measured
         if flat_edges is not None and refined:
+            # a face's disparity lies between its silhouette's edges' (its front corners, or a front and a
+            # back corner seen past a side); a fit outside them, by more than the edges' own error, missed
+            # the face: the edges place it
+            fit_d = median(d[on_face]) if on_face.any() else median(d)
+            lo, hi = sorted(flat_edges.edge_disparity_px)
+            if not lo - _EDGE_TOL_PX <= fit_d <= hi + _EDGE_TOL_PX:
+                measured = from_edges()
+                if measured is not None:
+                    return measured
             # the edges' columns, at the fitted face's disparity
-            flat_edges = replace(flat_edges, disparity_px=median(d[on_face]) if on_face.any() else median(d))
+            flat_edges = replace(flat_edges, disparity_px=fit_d)
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
                         edges=flat_edges)
 

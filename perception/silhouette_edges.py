@@ -55,6 +55,8 @@ class EdgeFace:
     right_px: float
     #: the rows (px) the edges were measured over
     rows: tuple[int, int]
+    #: each edge's own disparity (px), left and right
+    edge_disparity_px: tuple[float, float] = (0.0, 0.0)
 
 
 def _peak(grad: np.ndarray, lo: int, hi: int, sign: float) -> tuple[float, float] | None:
@@ -124,4 +126,4 @@ def flat_face_edges(
         return None
     if abs(d - disparity_px) > max(_AGREE_PX, _AGREE_SHARE * disparity_px):
         return None
-    return EdgeFace(d, xl + c0, xr + c0, (r0, r1))
+    return EdgeFace(d, xl + c0, xr + c0, (r0, r1), (dl, dr))
