@@ -3,7 +3,9 @@
 Three activities, each in its own thread, none waiting for another:
 
 - the perception loop: read a frame, ``Perception.process``, queue
-  OBSTACLE_DISTANCE + DISTANCE_SENSOR + one MOWER_OBSTACLE per obstacle.  The
+  OBSTACLE_DISTANCE + DISTANCE_SENSOR as soon as the frame's obstacles are known
+  (before the person detector's result, which they do not need), then the stop
+  the complete frame asks for and one MOWER_OBSTACLE per obstacle.  The
   calling thread only waits for it to end or for a stop request (SIGTERM): a
   slow frame or a long pacing sleep then does not hold up the exit;
 - the ticker (20 Hz): HEARTBEAT at ``link.heartbeat_rate_hz``, MOWER_PERCEPTION_STATUS
@@ -80,8 +82,9 @@ _PERCEPTION_JOIN_S = _READ_TIMEOUT_S + 0.2
 #: systemd's STATUS= (systemctl status) is refreshed this often with the frame rate, besides every state change
 _NOTIFY_STATUS_REFRESH_S = 5.0
 
-#: a perception step: frame -> result (``perception.pipeline.Perception.process``)
-Processor = Callable[[StereoFrame], FrameResult]
+#: a perception step: frame, and what sees its obstacles before the frame is complete -> result
+#: (``perception.pipeline.Perception.process``)
+Processor = Callable[[StereoFrame, Callable[[FrameResult], None] | None], FrameResult]
 
 
 class _NullNotifier:
@@ -385,40 +388,85 @@ class Daemon:
                                       f"frame's {last} ns (out of order or repeated)")
         return False
 
+    def _latency_ms(self, result: FrameResult, frame: StereoFrame, started: float, now: float,
+                    monotonic_timestamps: bool) -> float:
+        """The latency of a (partial) result: the perception's own, and for a live camera (monotonic
+        timestamps) at least the frame's age since its capture."""
+        latency = result.latency_ms if result.latency_ms > 0 else (now - started) * 1000.0
+        if monotonic_timestamps:
+            latency = max(latency, (time.monotonic_ns() - frame.timestamp_ns) / 1e6)
+        return latency
+
+    def _reasons(self, result: FrameResult, latency_ms: float) -> int:
+        """The stop reasons a (partial) result gives: unsure, something in the near zone, late (and a
+        pedestrian, once the frame is complete)."""
+        reasons = encode.REASON_PEDESTRIAN if result.stop else 0
+        if not result.confident:
+            reasons |= encode.REASON_UNSURE
+        if result.near_unknown is not None and bool(result.near_unknown.any()):
+            reasons |= encode.REASON_NEAR_UNKNOWN
+        if latency_ms > self.config.service.max_latency_ms:
+            reasons |= encode.REASON_LATE
+        return reasons
+
+    def _send_obstacle_view(self, result: FrameResult, now: float) -> None:
+        """OBSTACLE_DISTANCE and DISTANCE_SENSOR of a frame: they need its obstacles, not their classes."""
+        calib = self._processor_calibration
+        self._send(encode.obstacle_distance(self.mav, result, calib, self.config.link))
+        self._send(encode.distance_sensor(self.mav, result, calib, self.config.link, int((now - self._t0) * 1000)))
+
+    def _obstacles_ready(self, frame: StereoFrame, partial: FrameResult, started: float,
+                         monotonic_timestamps: bool) -> bool:
+        """The perception has the frame's reported obstacles while the person detector still runs: a
+        stop reason they give (unsure, near zone, late) asks for the stop at once (the status keeps the
+        previous frame's reasons besides, until the frame is complete); the frame's OBSTACLE_DISTANCE and
+        DISTANCE_SENSOR leave now unless it is late already.  Returns whether they were sent."""
+        now = time.monotonic()
+        latency = self._latency_ms(partial, frame, started, now, monotonic_timestamps)
+        reasons = self._reasons(partial, latency)
+        if reasons:
+            with self._lock:
+                self._last_frame_t = now
+                self._camera_lost = False
+                self._frame_reasons |= reasons
+                self._frame_degraded = True
+            self._command_now(now)
+        if reasons & encode.REASON_LATE:
+            return False
+        self._send_obstacle_view(partial, now)
+        return True
+
     def process(self, frame: StereoFrame, monotonic_timestamps: bool = False) -> FrameResult | None:
         """Process one frame and queue its telemetry; ``None`` when the frame failed (counted).
 
-        With ``monotonic_timestamps`` (a live camera) the latency counts from the frame's capture.
+        OBSTACLE_DISTANCE and DISTANCE_SENSOR leave as soon as the perception has the frame's obstacles
+        (``_obstacles_ready``, while the person detector finishes), else with the whole frame; the stop the
+        complete frame asks for leaves ahead of its MOWER_OBSTACLE messages.  With
+        ``monotonic_timestamps`` (a live camera) the latency counts from the frame's capture.
         """
         started = time.monotonic()
+        early: list[bool] = []
+
+        def obstacles_ready(partial: FrameResult) -> None:
+            early.append(self._obstacles_ready(frame, partial, started, monotonic_timestamps))
+
         try:
-            result = self._processor_for_calibration(frame.calibration)(frame)
+            result = self._processor_for_calibration(frame.calibration)(frame, obstacles_ready)
         except Exception as exc:  # a bad frame must not take the daemon down
             self._fail_frame(frame.index, f"failed to process: {exc}", exc)
             return None
         now = time.monotonic()
-        latency = result.latency_ms if result.latency_ms > 0 else (now - started) * 1000.0
-        if monotonic_timestamps:
-            latency = max(latency, (time.monotonic_ns() - frame.timestamp_ns) / 1e6)
+        latency = self._latency_ms(result, frame, started, now, monotonic_timestamps)
         result.latency_ms = latency
-        reasons = 0
-        if result.stop:
-            reasons |= encode.REASON_PEDESTRIAN
-        if not result.confident:
-            reasons |= encode.REASON_UNSURE
-        near = result.near_unknown is not None and bool(result.near_unknown.any())
-        if near:
-            reasons |= encode.REASON_NEAR_UNKNOWN
-        late = latency > self.config.service.max_latency_ms
-        if late:
-            reasons |= encode.REASON_LATE
+        reasons = self._reasons(result, latency)
+        late = bool(reasons & encode.REASON_LATE)
         with self._lock:
             self.frames += 1
             self._frame_times.append(now)
             self._last_frame_t = now
             self._camera_lost = False
             self._frame_reasons = reasons
-            self._frame_degraded = late or not result.confident or near
+            self._frame_degraded = bool(reasons & ~encode.REASON_PEDESTRIAN)
             self._on_time = self._on_time or not late
             self._last_latency_ms = latency
             self._last_nearest = result.nearest_m
@@ -428,9 +476,8 @@ class Daemon:
         if late:  # stale: the controller must not take it for the view now (the status says late)
             log.debug("frame %d late (%.0f ms): its telemetry is not sent", frame.index, latency)
             return result
-        calib = self._processor_calibration
-        self._send(encode.obstacle_distance(self.mav, result, calib, self.config.link))
-        self._send(encode.distance_sensor(self.mav, result, calib, self.config.link, int((now - self._t0) * 1000)))
+        if not early:
+            self._send_obstacle_view(result, now)
         for msg in encode.obstacle_messages(self.mav, result, self.classified, self.config.link.max_obstacle_messages):
             self._send(msg)
         return result

@@ -6,6 +6,10 @@ the time of every stage is recorded in ``FrameResult.stage_ms`` under its name. 
 (pedestrians, tracking, stop logic) is added with ``insert_stage``::
 
     perception.insert_stage("pedestrians", detect, after="obstacles")
+
+``process(frame, on_obstacles)`` hands out the frame's reported obstacles as soon as they are known,
+before the person detector's result (``obstacles_ready`` in perception/pedestrians/stage.py): what
+OBSTACLE_DISTANCE and DISTANCE_SENSOR carry can leave while the SSD finishes.
 """
 
 from __future__ import annotations
@@ -51,6 +55,27 @@ class FrameContext:
     near_unknown: np.ndarray | None = None
     stop: bool = False
     stage_ms: dict[str, float] = field(default_factory=dict)
+    #: when the frame's processing began (time.perf_counter), for the latency of what is handed out early
+    started: float = field(default_factory=time.perf_counter)
+    #: told the frame's reported obstacles once they are final, before the person detector's result
+    on_obstacles: ObstaclesReady | None = None
+
+    def result(self, obstacles: list[Obstacle]) -> FrameResult:
+        """The frame's result as far as the stages have come, with ``obstacles`` as its obstacles and the
+        latency up to now."""
+        assert self.depth is not None
+        return FrameResult(
+            frame=self.frame.index,
+            timestamp_ns=self.frame.timestamp_ns,
+            obstacles=obstacles,
+            stop=self.stop,
+            latency_ms=(time.perf_counter() - self.started) * 1e3,
+            stage_ms=dict(self.stage_ms),
+            depth_m=self.depth.depth_m,
+            confident=self.confident,
+            range_m=self.range_m,
+            near_unknown=self.near_unknown,
+        )
 
     @property
     def plane(self) -> GroundPlane:
@@ -59,6 +84,8 @@ class FrameContext:
 
 
 Stage = Callable[[FrameContext], None]
+#: sees a frame's obstacles before the frame is complete (``Perception.process``)
+ObstaclesReady = Callable[[FrameResult], None]
 
 
 def effective_calibration(config: Config, calib: Calibration) -> Calibration:
@@ -174,23 +201,16 @@ class Perception:
         ctx.obstacles = [o for o in found if ge.resolves(o.distance_m, o.height_m, ctx.ground)]
 
     # -- per frame ---------------------------------------------------------------------------
-    def process(self, frame: StereoFrame) -> FrameResult:
-        t0 = time.perf_counter()
-        ctx = FrameContext(frame, frame.left_gray, frame.right_gray)
+    def process(self, frame: StereoFrame, on_obstacles: ObstaclesReady | None = None) -> FrameResult:
+        """The frame's result; ``on_obstacles`` (on this thread, at most once) gets a partial result as
+        soon as the reported obstacles, the range, the confidence and the near zone are final and the
+        person detector cannot change them: ``stop`` is not decided there (False) and the obstacles carry
+        no labels yet (perception/pedestrians/stage.py ``stage_obstacles_ready``)."""
+        ctx = FrameContext(frame, frame.left_gray, frame.right_gray, on_obstacles=on_obstacles)
         for name, stage in self.stages:
             ts = time.perf_counter()
             stage(ctx)
             ctx.stage_ms[name] = (time.perf_counter() - ts) * 1e3
-        assert ctx.depth is not None
-        return FrameResult(
-            frame=frame.index,
-            timestamp_ns=frame.timestamp_ns,
-            obstacles=ctx.obstacles,
-            stop=ctx.stop,
-            latency_ms=(time.perf_counter() - t0) * 1e3,
-            stage_ms=ctx.stage_ms,
-            depth_m=ctx.depth.depth_m,
-            confident=ctx.confident,
-            range_m=ctx.range_m,
-            near_unknown=ctx.near_unknown,
-        )
+        result = ctx.result(ctx.obstacles)
+        result.stage_ms = ctx.stage_ms
+        return result

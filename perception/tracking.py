@@ -76,12 +76,23 @@ class ObstacleTracker:
         self.max_missed_frames = int(max_missed_frames)
         self.tracks: list[Track] = []
         self._next_id = 1
+        #: the tracks ``associate`` paired with this frame's obstacles (and those it began), for ``label``
+        self._unlabelled: tuple[list[tuple[Track, Obstacle]], list[tuple[Track, Obstacle]]] = ([], [])
 
     def reset(self) -> None:
         self.tracks.clear()
+        self._unlabelled = ([], [])
 
     def update(self, obstacles: list[Obstacle], timestamp_ns: int) -> list[Obstacle]:
-        """Set ``id`` (and ``pedestrian`` from the track) of this frame's obstacles, in place; returns them."""
+        """Set ``id`` (and ``pedestrian`` from the track) of this frame's obstacles, in place; returns them:
+        ``associate`` then ``label``."""
+        self.associate(obstacles, timestamp_ns)
+        return self.label(obstacles)
+
+    def associate(self, obstacles: list[Obstacle], timestamp_ns: int) -> list[Obstacle]:
+        """The first half of ``update``, which needs no pedestrian label: each obstacle's track (its ``id``),
+        the tracks' positions and evidence (``evidence``); ``label`` then carries the labels along the tracks
+        it paired (so the stereo's part is known before the person detector has looked at the frame)."""
         if self.tracks and timestamp_ns < min(t.timestamp_ns for t in self.tracks):
             self.reset()  # time went backwards: a new recording or a replay loop
         positions = [ground_position(o) for o in obstacles]
@@ -95,6 +106,7 @@ class ObstacleTracker:
         pairs.sort()
         used_t: set[int] = set()
         used_o: set[int] = set()
+        matched: list[tuple[Track, Obstacle]] = []
         for _, ti, oi in pairs:
             if ti in used_t or oi in used_o:
                 continue
@@ -103,9 +115,8 @@ class ObstacleTracker:
             t, o = self.tracks[ti], obstacles[oi]
             t.update(*positions[oi], timestamp_ns)
             t.evidence += o.confidence
-            self._count_person(t, o.pedestrian)
             o.id = t.id
-            o.pedestrian = o.pedestrian or t.pedestrian
+            matched.append((t, o))
         survivors = []
         for ti, t in enumerate(self.tracks):
             if ti not in used_t:
@@ -113,16 +124,36 @@ class ObstacleTracker:
             if t.missed <= self.max_missed_frames:
                 survivors.append(t)
         self.tracks = survivors
-        self._label_fragments(obstacles)
+        born: list[tuple[Track, Obstacle]] = []
         for oi, o in enumerate(obstacles):
             if oi in used_o:
                 continue
             t = Track(self._next_id, *positions[oi], timestamp_ns, evidence=o.confidence)
-            self._count_person(t, o.pedestrian)
             self._next_id += 1
             self.tracks.append(t)
             o.id = t.id
+            born.append((t, o))
+        self._unlabelled = (matched, born)
         return obstacles
+
+    def label(self, obstacles: list[Obstacle]) -> list[Obstacle]:
+        """The second half of ``update``, once the frame's obstacles carry this frame's detections
+        (``pedestrian``): count them on their tracks, and give every obstacle of a pedestrian track the
+        label (and the fragments inside a pedestrian, ``_label_fragments``)."""
+        matched, born = self._unlabelled
+        self._unlabelled = ([], [])
+        for t, o in matched:
+            self._count_person(t, o.pedestrian)
+            o.pedestrian = o.pedestrian or t.pedestrian
+        self._label_fragments(obstacles)
+        for t, o in born:
+            self._count_person(t, o.pedestrian)
+        return obstacles
+
+    def labelled_before(self, track_id: int) -> bool:
+        """Whether the track with this id was a confirmed pedestrian before this frame's ``label`` (its
+        obstacles keep the label whatever the detector finds now)."""
+        return any(t.pedestrian for t in self.tracks if t.id == track_id)
 
     def evidence(self, track_id: int) -> float:
         """The accumulated evidence of the track with this id (0 for none)."""

@@ -39,8 +39,8 @@ def test_stop_request_in_a_slow_frame_ends_the_daemon_within_2_s_with_a_final_st
     def slow_board(config: Config, calibration: object) -> object:
         real = Perception(config, calibration).process  # the real pipeline, on a board that stalls on frame 1
 
-        def process(frame: object) -> FrameResult:
-            result = real(frame)
+        def process(frame: object, on_obstacles: object = None) -> FrameResult:
+            result = real(frame, on_obstacles)
             if result.frame >= 1:
                 in_slow_frame.set()
                 release.wait(30.0)

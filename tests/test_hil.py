@@ -163,23 +163,42 @@ def test_stop_and_auto_resume_against_the_mock_controller(person_passing: Path, 
         "mode AUTO -> HOLD (DO_SET_MODE)", "mode HOLD -> AUTO (DO_SET_MODE)"]
 
 
-def test_the_stop_command_goes_out_ahead_of_the_telemetry_of_the_frame_that_decided_it(
+def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_stop_ahead_of_the_rest(
     person_passing: Path, modem: NullModem
 ) -> None:
-    """The frame that sees the pedestrian sends the stop command itself, before its own OBSTACLE_DISTANCE
-    (not at the status ticker's next tick, when its telemetry would already be on the wire)."""
+    """OBSTACLE_DISTANCE and DISTANCE_SENSOR need the frame's obstacles, not the person detector: they are
+    on the wire before the stop command that the same frame's pedestrian sends (the SSD's result), and
+    that command leaves ahead of the frame's remaining telemetry, its classified MOWER_OBSTACLE messages
+    (not at the status ticker's next tick, when they would already be on the wire)."""
     cfg = _config(modem.port_b, person_passing)
-    first_stop: list[int] = []
+    results: list[Any] = []
     with Peer(modem.port_a) as peer:
-        run = Running(Daemon(cfg, on_frame=lambda r: first_stop.append(r.timestamp_ns) if r.stop and not first_stop
-                             else None))
-        assert wait_until(lambda: first_stop and peer.of_type("COMMAND_LONG") and any(
-            m.time_usec == first_stop[0] // 1000 for m in peer.of_type("OBSTACLE_DISTANCE")), 10.0)
+        run = Running(Daemon(cfg, on_frame=results.append))
+
+        def first_stop_usec() -> int | None:
+            return next((r.timestamp_ns // 1000 for r in list(results) if r.stop), None)
+
+        assert wait_until(lambda: first_stop_usec() is not None and any(
+            m.time_usec == first_stop_usec() for m in peer.of_type("MOWER_OBSTACLE")), 10.0)
         assert run.stop() == 0
-        order = [(m.get_type(), getattr(m, "time_usec", None)) for m in list(peer.msgs)]
-    command_at = next(i for i, (kind, _) in enumerate(order) if kind == "COMMAND_LONG")
-    telemetry_at = order.index(("OBSTACLE_DISTANCE", first_stop[0] // 1000))
-    assert command_at < telemetry_at, order[command_at - 3 : telemetry_at + 3]
+        arrivals = [(t, m.get_type(), getattr(m, "time_usec", None)) for t, m in zip(list(peer.times), list(peer.msgs),
+                                                                                     strict=False)]
+    usec = first_stop_usec()
+    stop_frame = next(r for r in results if r.stop)
+    assert not any(r.stop for r in results[: results.index(stop_frame)])
+    # the frames before were clear lawn on time: no stop command was on the wire before this frame's
+    kinds = [(kind, u) for _, kind, u in arrivals]
+    command_at = kinds.index(("COMMAND_LONG", None))
+    sectors_at = kinds.index(("OBSTACLE_DISTANCE", usec))
+    sensor_at = next(i for i in range(sectors_at, len(kinds)) if kinds[i][0] == "DISTANCE_SENSOR")
+    classified_at = [i for i, (kind, u) in enumerate(kinds) if kind == "MOWER_OBSTACLE" and u == usec]
+    pedestrians = [m for m in list(peer.of_type("MOWER_OBSTACLE")) if m.time_usec == usec
+                   and m.obstacle_class == encode.CLASS_PEDESTRIAN]
+    assert pedestrians, "the stop frame reports its pedestrian"
+    window = kinds[max(0, sectors_at - 3) : max(classified_at) + 2]
+    assert sectors_at < sensor_at < command_at < min(classified_at), window
+    # the sectors were on the wire while the SSD still ran: a gap before the person detector's command
+    assert arrivals[command_at][0] > arrivals[sectors_at][0], window
 
 
 def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> None:

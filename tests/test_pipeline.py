@@ -2,14 +2,20 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
+from hil_recording import write_person_passing_recording
 
 from bench.accuracy import match
 from camera.frames import Mount, StereoFrame
+from camera.replay import ReplaySource
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import Config
+from perception.pedestrians.stage import PedestrianStages
 from perception.pipeline import FrameContext, Perception
+from perception.result import FrameResult, Obstacle
 
 MOUNT = Mount(0.35, 8.0, 0.0)
 BOX = Box.at_distance(3.17, 0.3, 0.589, 0.4, 0.558, texture="cardboard")
@@ -108,3 +114,67 @@ def test_the_person_detector_runs_beside_the_stereo_bands_and_both_branches_agre
     assert a.obstacles[0].height_m == pytest.approx(b.obstacles[0].height_m, abs=0.01)
     with pytest.raises(RuntimeError):  # closed: the worker takes no more frames
         banded.process(frame)
+
+
+def test_the_reported_obstacles_are_handed_out_before_the_person_detector_and_match_the_result(
+    tmp_path: Path,
+) -> None:
+    """``process(frame, on_obstacles)``: on a pedestrian passing (the real SSD), every frame hands out its
+    obstacles before the "pedestrians" stage, and they are the ones the complete frame reports."""
+    recording = tmp_path / "passing"
+    write_person_passing_recording(recording, clear=3, person=7)
+    source = ReplaySource(str(recording))
+    perception = Perception(Config(), source.calibration)
+    early_frames, pedestrian_frames = 0, 0
+    for frame in source:
+        told: list[FrameResult] = []
+        result = perception.process(frame, told.append)
+        assert len(told) <= 1
+        pedestrian_frames += any(o.pedestrian for o in result.obstacles)
+        if not told:
+            continue
+        early_frames += 1
+        partial = told[0]
+        assert "obstacles_ready" not in partial.stage_ms and "pedestrians" not in partial.stage_ms
+        assert {"depth", "obstacles", "tracking"} <= set(partial.stage_ms)
+        assert partial.latency_ms <= result.latency_ms and not partial.stop
+        assert (partial.frame, partial.timestamp_ns, partial.confident, partial.range_m) == (
+            result.frame, result.timestamp_ns, result.confident, result.range_m)
+        assert [(o.id, o.distance_m, o.bearing_min_deg, o.bearing_max_deg) for o in partial.obstacles] == [
+            (o.id, o.distance_m, o.bearing_min_deg, o.bearing_max_deg) for o in result.obstacles]
+        assert not any(o.pedestrian for o in partial.obstacles)  # copies, taken before the labels
+    perception.close()
+    assert pedestrian_frames >= 4 and early_frames >= len(source) - 1
+
+
+def obstacle(distance_m: float, confidence: float, pedestrian: bool = False) -> Obstacle:
+    return Obstacle(id=0, distance_m=distance_m, bearing_deg=0.0, width_m=0.5, height_m=0.5, bbox=(300, 150, 40, 60),
+                    confidence=confidence, pedestrian=pedestrian)
+
+
+@pytest.mark.parametrize("detector", ["ssd", "none"])
+def test_a_weak_first_sighting_waits_for_the_detector_only_when_there_is_one(detector: str) -> None:
+    """A blob too weak to be reported on its own is reported when the detector labels it a pedestrian:
+    with a detector its frame's obstacles are not known before the detection; without one they are."""
+    cfg = Config()
+    cfg.pedestrians.detector = detector
+    stages = PedestrianStages(cfg, oakd_calibration())
+    strong, weak = obstacle(4.0, 1.0), obstacle(6.0, 0.4)
+    stages.tracker.associate([strong, weak], 0)
+    reported = stages.reported_before_detection([strong, weak])
+    assert reported == (None if detector == "ssd" else [strong])
+    stages.tracker.label([strong, weak])
+    # the next frame: the weak blob's track has gathered the evidence (0.8 >= 0.75)
+    strong2, weak2 = obstacle(4.0, 1.0), obstacle(6.0, 0.4)
+    stages.tracker.associate([strong2, weak2], 100_000_000)
+    assert stages.reported_before_detection([strong2, weak2]) == [strong2, weak2]
+
+
+def test_a_confirmed_pedestrian_track_is_reported_before_the_detection() -> None:
+    stages = PedestrianStages(Config(), oakd_calibration())
+    for i in range(2):  # two frames with the label: a confirmed pedestrian track (confirm_frames 2)
+        stages.tracker.update([obstacle(3.0, 0.2, pedestrian=True)], i * 100_000_000)
+    legs = obstacle(3.0, 0.2)  # legs only: weak, the detector may not fire
+    stages.tracker.associate([legs], 200_000_000)
+    assert stages.tracker.evidence(legs.id) < Config().obstacles.min_evidence
+    assert stages.reported_before_detection([legs]) == [legs]

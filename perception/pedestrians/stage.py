@@ -1,11 +1,15 @@
 """The pedestrian stages of the pipeline: detect -> fuse -> track -> stop decision.
 
-``PedestrianStages(config, calibration).install(perception)`` adds three
-stages after "obstacles": "pedestrians" (person boxes on ``frame.color`` when
-the recording has colour, else on the left mono image, fused with the
-obstacles), "tracking" (stable ``Obstacle.id``, sticky pedestrian label) and
-"stop" (``FrameResult.stop`` with hysteresis).  With ``detector = "none"``
-the tracking and the stop logic still run (nothing is ever a pedestrian).
+``PedestrianStages(config, calibration).install(perception)`` adds these
+stages after "obstacles": "tracking" (stable ``Obstacle.id`` and the tracks'
+evidence, from the stereo alone), "obstacles_ready" (the frame's reported
+obstacles handed out before the person detector's result, when it cannot
+change them: ``Perception.process``'s ``on_obstacles``), "pedestrians"
+(person boxes on ``frame.color`` when the recording has colour, else on the
+left mono image, fused with the obstacles), "labels" (the sticky pedestrian
+label along the tracks), "stop" (``FrameResult.stop`` with hysteresis) and
+"evidence" (what is reported).  With ``detector = "none"`` the tracking and
+the stop logic still run (nothing is ever a pedestrian).
 Obstacles that may be legs only (cut by the image's top, person-wide, near)
 and that no person box explains get a second look (``detect_legs``: the SSD
 on a window with room above the legs) before the fusion.
@@ -21,6 +25,7 @@ itself (perception/work_sharing.py), waits for the others and fuses.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Sequence
 from concurrent.futures import Executor, Future
@@ -98,9 +103,11 @@ class PedestrianStages:
             # perception thread, the detection only the "pedestrians" stage after the obstacles
             self._pool = perception.worker
             perception.insert_stage("pedestrians_start", self.stage_start, after="depth_start")
-        perception.insert_stage("pedestrians", self.stage_pedestrians, after=after)
-        perception.insert_stage("tracking", self.stage_tracking, after="pedestrians")
-        perception.insert_stage("stop", self.stage_stop, after="tracking")
+        perception.insert_stage("tracking", self.stage_tracking, after=after)
+        perception.insert_stage("obstacles_ready", self.stage_obstacles_ready, after="tracking")
+        perception.insert_stage("pedestrians", self.stage_pedestrians, after="obstacles_ready")
+        perception.insert_stage("labels", self.stage_labels, after="pedestrians")
+        perception.insert_stage("stop", self.stage_stop, after="labels")
         perception.insert_stage("evidence", self.stage_evidence, after="stop")
 
     def detect(self, image: np.ndarray, rois: list[Box]) -> list[PersonBox]:
@@ -200,7 +207,32 @@ class PedestrianStages:
         )
 
     def stage_tracking(self, ctx: FrameContext) -> None:
-        self.tracker.update(ctx.obstacles, ctx.frame.timestamp_ns)
+        self.tracker.associate(ctx.obstacles, ctx.frame.timestamp_ns)
+
+    def stage_labels(self, ctx: FrameContext) -> None:
+        self.tracker.label(ctx.obstacles)
+
+    def reported_before_detection(self, obstacles: Sequence[Obstacle]) -> list[Obstacle] | None:
+        """The obstacles ``stage_evidence`` will report, known before this frame's person detection: those
+        whose track has the evidence or was a pedestrian already; ``None`` when another one's fate hangs
+        on the detector (a weak blob is reported if it is labelled a pedestrian in this frame)."""
+        need = self.config.obstacles.min_evidence
+        reported = []
+        for o in obstacles:
+            if self.tracker.evidence(o.id) >= need or self.tracker.labelled_before(o.id):
+                reported.append(o)
+            elif self.detector is not None:
+                return None
+        return reported
+
+    def stage_obstacles_ready(self, ctx: FrameContext) -> None:
+        """Hand the frame's reported obstacles (copies: the later stages label them) to ``on_obstacles``
+        when the person detector cannot change them; otherwise they come with the whole frame."""
+        if ctx.on_obstacles is None:
+            return
+        reported = self.reported_before_detection(ctx.obstacles)
+        if reported is not None:
+            ctx.on_obstacles(ctx.result([dataclasses.replace(o) for o in reported]))
 
     def stage_evidence(self, ctx: FrameContext) -> None:
         """Report an obstacle once its track has gathered ``obstacles.min_evidence``: a clear one (a
