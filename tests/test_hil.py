@@ -231,6 +231,23 @@ def test_stop_is_repeated_at_5_hz_until_acknowledged(covered_lens: Path, modem: 
     assert run.daemon.commander.stop_acknowledged
 
 
+def test_a_covered_lens_sends_the_stop_ahead_of_its_frame_s_sectors_inside_the_start_up_grace(
+    covered_lens: Path, modem: NullModem
+) -> None:
+    """A reason known once the obstacle stage is done (too little depth: unsure) sends the stop at once,
+    before the frame's OBSTACLE_DISTANCE (its sectors unknown) and before the person detector has run."""
+    cfg = _config(modem.port_b, covered_lens)
+    with Peer(modem.port_a) as peer:
+        run = Running(Daemon(cfg))
+        assert wait_until(lambda: peer.of_type("COMMAND_LONG") and peer.of_type("OBSTACLE_DISTANCE"), 8.0)
+        assert run.stop() == 0
+        kinds = [m.get_type() for m in list(peer.msgs)]
+    first_sectors = peer.of_type("OBSTACLE_DISTANCE")[0]
+    assert set(first_sectors.distances) == {encode.UINT16_MAX}  # unsure: every sector unknown
+    assert kinds.index("COMMAND_LONG") < kinds.index("OBSTACLE_DISTANCE"), kinds[:12]
+    assert run.daemon.frames >= 1
+
+
 def test_pause_variant_pauses_the_controller(covered_lens: Path, modem: NullModem) -> None:
     cfg = _config(modem.port_b, covered_lens, stop_command="pause")
     with MockController(modem.port_a) as ctl:
