@@ -59,20 +59,23 @@ class EdgeFace:
     edge_disparity_px: tuple[float, float] = (0.0, 0.0)
 
 
-def _peak(grad: np.ndarray, lo: int, hi: int, sign: float) -> tuple[float, float] | None:
-    """The sub-pixel column of the strongest step of ``sign`` in ``grad[lo:hi]`` (``grad[i]`` lies
-    between pixels i and i + 1), and its size; None at the window's ends."""
-    lo, hi = max(0, lo), min(grad.size, hi)
-    if hi - lo < 3:
-        return None
-    seg = grad[lo:hi] * sign
-    i = int(np.argmax(seg))
-    if i == 0 or i == seg.size - 1:
-        return None
-    a, b, c = float(seg[i - 1]), float(seg[i]), float(seg[i + 1])
-    curve = a - 2.0 * b + c
-    off = 0.5 * (a - c) / curve if curve < 0 else 0.0
-    return lo + i + 0.5 + off, b
+def _peaks(grad: np.ndarray, lo: np.ndarray, width: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of ``grad`` (``grad[r, i]`` lies between pixels i and i + 1), the sub-pixel column of the
+    strongest step of ``sign`` among the ``width`` columns from ``lo[r]`` (a parabola through the peak),
+    and its size; NaN and 0 where the window leaves the strip or the peak is at its ends."""
+    rows = np.arange(grad.shape[0])
+    cols = lo[:, None] + np.arange(width)[None, :]
+    inside = (cols >= 0) & (cols < grad.shape[1])
+    seg = np.where(inside, grad[rows[:, None], np.clip(cols, 0, grad.shape[1] - 1)] * sign, -np.inf)
+    i = np.argmax(seg, axis=1)
+    ok = (i > 0) & (i < width - 1) & inside.all(axis=1)
+    j = np.clip(i, 1, width - 2)
+    a, b, c = seg[rows, j - 1], seg[rows, j], seg[rows, j + 1]
+    with np.errstate(invalid="ignore", divide="ignore"):  # rows whose window left the strip hold -inf
+        curve = a - 2.0 * b + c
+        off = np.where(curve < 0, 0.5 * (a - c) / curve, 0.0)
+    at = np.where(ok, lo + j + 0.5 + off, np.nan)
+    return at, np.where(ok, b, 0.0)
 
 
 def flat_face_edges(
@@ -104,21 +107,19 @@ def flat_face_edges(
             return None
         # the step's sign going left to right: into the face on its left edge, out of it on its right
         sign = into * math.copysign(1.0, inside - float(np.median(outside)))
-        cols, shifts = [], []
-        for r in range(r1 - r0):
-            at_l = _peak(gl[r], lo, hi, sign)
-            if at_l is None or at_l[1] < step:
-                continue
-            # the same edge in the right view: within a few pixels of where the blob's disparity puts it
-            at = int(round(at_l[0] - disparity_px))
-            at_r = _peak(gr[r], at - _SEARCH_DISPARITY_PX, at + _SEARCH_DISPARITY_PX + 1, sign)
-            if at_r is None or at_r[1] < step:
-                continue
-            cols.append(at_l[0])
-            shifts.append(at_l[0] - at_r[0])
-        if len(cols) < _MIN_ROWS:
+        n, lo = r1 - r0, max(0, lo)
+        width = min(gl.shape[1], hi) - lo
+        if width < 3:
             return None
-        sides.append((median(np.asarray(cols)), median(np.asarray(shifts))))
+        at_l, size_l = _peaks(gl, np.full(n, lo), width, sign)
+        # the same edge in the right view: within a few pixels of where the blob's disparity puts it
+        guess = np.rint(np.nan_to_num(at_l) - disparity_px).astype(np.intp)
+        at_r, size_r = _peaks(gr, guess - _SEARCH_DISPARITY_PX, 2 * _SEARCH_DISPARITY_PX + 1, sign)
+        good = (size_l >= step) & (size_r >= step) & np.isfinite(at_l) & np.isfinite(at_r)
+        cols, shifts = at_l[good], (at_l - at_r)[good]
+        if cols.size < _MIN_ROWS:
+            return None
+        sides.append((median(cols), median(shifts)))
     (xl, dl), (xr, dr) = sides
     d = 0.5 * (dl + dr)
     # the two edges of one face agree, and with the blob's own disparity (SGBM's, smeared along them)
