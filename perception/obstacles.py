@@ -736,15 +736,20 @@ class ObstacleExtractor:
 
         # a flat face: SGBM matched its silhouette, not its interior; its edges give its width (the fit
         # still its distance: the silhouette's edges may be the box's back corners, seen past its sides)
-        flat_edges = None
-        if left_gray is not None and right_gray is not None and self._flat(views, box):
-            flat_edges = flat_face_edges(left_gray, right_gray, box, median(d), depth.noise_sigma)
+        sgbm_d = median(d)
+
+        def locate_edges() -> EdgeFace | None:
+            if left_gray is None or right_gray is None:
+                return None
+            return flat_face_edges(left_gray, right_gray, box, sgbm_d, depth.noise_sigma)
+
+        flat = self._flat(views, box)
+        flat_edges = locate_edges() if flat else None
 
         def from_edges() -> Measured | None:
-            # no face model: the silhouette's edges place the face (better than SGBM's smear)
-            edges = flat_edges
-            if edges is None and left_gray is not None and right_gray is not None:
-                edges = flat_face_edges(left_gray, right_gray, box, median(d), depth.noise_sigma)
+            # no face model: the silhouette's edges place the face (better than SGBM's smear); a flat
+            # face's were located already
+            edges = flat_edges if flat else locate_edges()
             if edges is None:
                 return None
             every = np.ones(d.shape, dtype=bool)
