@@ -35,7 +35,7 @@ STEP_PX = 0.25
 #: the 3x3 error's reach are within it, a texture period is longer
 OTHER_MIN_PX = 2.0
 #: the blob's own reading is the best within this of SGBM's median disparity (px)
-_OWN_REACH_PX = 0.5
+OWN_REACH_PX = 0.5
 
 
 @dataclass(frozen=True)
@@ -50,7 +50,7 @@ class CostCurve:
     sgbm_px: float
 
     def _own(self) -> int:
-        near = np.abs(self.disparity_px - self.sgbm_px) <= _OWN_REACH_PX
+        near = np.abs(self.disparity_px - self.sgbm_px) <= OWN_REACH_PX
         return int(np.flatnonzero(near)[np.argmin(self.cost[near])])
 
     def distinctness(self) -> float:
@@ -70,6 +70,16 @@ class CostCurve:
             return 1.0
         return (float(c[local].min()) - float(c[i])) / margin
 
+    def lowest_px(self) -> float:
+        """The candidate disparity that matches best."""
+        return float(self.disparity_px[np.argmin(self.cost)])
+
+    def support(self) -> float:
+        """The own reading's error as a share of a typical disparity's (the curve's median): 1 = the
+        images do not prefer it (a flat sky, a flat wall), 0 = they match only there."""
+        typical = float(median(self.cost))
+        return float(self.cost[self._own()]) / typical if typical > 0 else 1.0
+
     def farther_as_good(self) -> bool:
         """Does a disparity at least ``OTHER_MIN_PX`` smaller (farther) match at least as well as the
         blob's own reading?"""
@@ -77,16 +87,12 @@ class CostCurve:
         return bool(farther.any()) and float(self.cost[farther].min()) <= float(self.cost[self._own()])
 
 
-def blob_cost_curve(
-    left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, sgbm_px: float, max_px: float,
-    normalised: bool = True,
-) -> CostCurve:
-    """The cost curve of the pixels (``ys``, ``xs``) of the rectified pair at the disparities 0 ..
-    ``max_px`` (the right view is sampled that far left of the left view's pixel, linearly between
-    whole pixels); ``sgbm_px`` is SGBM's reading of them.  ``normalised``: on the views with their
-    local mean removed and the right one at the left's contrast (see the module); otherwise on the
-    grey levels themselves, 3x3 means."""
-    reach = int(np.ceil(max_px)) + 1
+def _views(
+    left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, reach: int, normalised: bool
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The 3x3 means of the two views around the pixels (``ys``, ``xs``), ``reach`` px of the right
+    view to their left included: (left at the pixels, the right view's patch, the pixels' rows and
+    columns in it).  ``normalised``: local mean removed, the right view at the left's contrast."""
     pad = _MEAN_WINDOW_PX if normalised else 1
     x0 = max(0, int(xs.min()) - reach - pad)
     x1 = min(left.shape[1], int(xs.max()) + 1 + pad)
@@ -104,10 +110,59 @@ def blob_cost_curve(
     lb = cv2.blur(lv, (3, 3))
     rb = cv2.blur(rv, (3, 3))
     py, px = ys - y0, xs - x0
-    ref = lb[py, px]
+    return lb[py, px], rb, py, px
+
+
+def blob_cost_curve(
+    left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, sgbm_px: float, max_px: float,
+    normalised: bool = True,
+) -> CostCurve:
+    """The cost curve of the pixels (``ys``, ``xs``) of the rectified pair at the disparities 0 ..
+    ``max_px`` (the right view is sampled that far left of the left view's pixel, linearly between
+    whole pixels); ``sgbm_px`` is SGBM's reading of them.  ``normalised``: on the views with their
+    local mean removed and the right one at the left's contrast (see the module); otherwise on the
+    grey levels themselves, 3x3 means."""
+    reach = int(np.ceil(max_px)) + 1
+    ref, rb, py, px = _views(left, right, ys, xs, reach, normalised)
     whole = rb[py[:, None], np.clip(px[:, None] - np.arange(reach + 1)[None, :], 0, None)]
     ds = np.arange(0.0, max_px + 1e-9, STEP_PX)
     lo = np.minimum(ds.astype(np.intp), reach - 1)
     f = (ds - lo).astype(np.float32)
     cost = np.abs(ref[:, None] - (whole[:, lo] * (1.0 - f) + whole[:, lo + 1] * f)).mean(axis=0)
     return CostCurve(ds, cost, sgbm_px)
+
+
+def _sample(rb: np.ndarray, py: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """The right view's 3x3 means at rows ``py`` and fractional columns ``at`` (linear between pixels)."""
+    lo = np.floor(at).astype(np.intp)
+    f = (at - lo).astype(np.float32)
+    last = rb.shape[1] - 1
+    return rb[py, np.clip(lo, 0, last)] * (1.0 - f) + rb[py, np.clip(lo + 1, 0, last)] * f
+
+
+def pixel_costs(
+    left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, disparity_px: np.ndarray
+) -> np.ndarray:
+    """The contrast-normalised 3x3 matching error of each pixel (``ys``, ``xs``) at its own candidate
+    disparity (``disparity_px``, one per pixel, linearly between whole pixels): the same error as the
+    normalised cost curve's, for readings that differ from pixel to pixel (the ground's, row by row)."""
+    d = np.maximum(np.asarray(disparity_px, dtype=np.float64), 0.0)
+    reach = int(np.ceil(float(d.max()))) + 1 if d.size else 1
+    ref, rb, py, px = _views(left, right, ys, xs, reach, normalised=True)
+    return np.abs(ref - _sample(rb, py, px - d))
+
+
+def offset_cost_curve(
+    left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, disparity_px: np.ndarray,
+    max_nearer_px: float,
+) -> CostCurve:
+    """The normalised cost curve of pixels whose readings differ from pixel to pixel (a slanted face):
+    the mean error at each pixel's own ``disparity_px`` plus a common offset, from the offset that
+    reaches disparity 0 at the smallest reading up to ``max_nearer_px`` nearer.  Its ``disparity_px``
+    axis is the offset (so the hypothesis itself is at 0: ``CostCurve.sgbm_px`` = 0)."""
+    d = np.maximum(np.asarray(disparity_px, dtype=np.float64), 0.0)
+    reach = int(np.ceil(float(d.max()) + max_nearer_px)) + 1
+    ref, rb, py, px = _views(left, right, ys, xs, reach, normalised=True)
+    offsets = np.arange(-np.floor(float(d.min()) / STEP_PX) * STEP_PX, max_nearer_px + 1e-9, STEP_PX)
+    cost = np.array([float(np.abs(ref - _sample(rb, py, px - d - o)).mean()) for o in offsets])
+    return CostCurve(offsets, cost, 0.0)

@@ -26,7 +26,14 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import DepthConfig, GroundConfig, ObstacleConfig
-from perception.cost_curve import CostCurve, blob_cost_curve
+from perception.cost_curve import (
+    OTHER_MIN_PX,
+    OWN_REACH_PX,
+    CostCurve,
+    blob_cost_curve,
+    offset_cost_curve,
+    pixel_costs,
+)
 from perception.depth import (
     DepthMap,
     FaceFit,
@@ -75,6 +82,13 @@ _CURVE_MAX_PIXELS = 600
 #: blob's own costs: on the field tuning seeds 10-29 no box fell below 0.55, 2 % of them below 0.61,
 #: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4)
 _DISTINCT_MIN = 0.4
+#: a hovering blob's contact gap (``contact_gap``) that the ground's disparity, row by row, matches with
+#: at most this share of the error at the blob's own reading shows the ground through where its foot
+#: would be (``_ground_shows_through``): a mismatch.  A face's own foot, or something nearer in front,
+#: matches the blob's reading at least as well (ratio 1 or above); a gap too flat to tell stays near 1.
+#: An effect size, not a fit: on the field tuning seeds 0-29 the hovering boxes' ratios were 0.84 and up
+#: (5 % below 1.02), those of a sixth of the hovering false obstacles under 0.8
+_GROUND_THROUGH_RATIO = 0.8
 #: the background beside a blob is looked at in strips at least this wide (px) on each side
 _BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
@@ -228,37 +242,44 @@ def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Ca
     return np.maximum(calib.fx * calib.baseline_m / z, floor_px)
 
 
-def ground_visible_below(
-    disparity: np.ndarray, sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration,
-    obstacle_px: float, tolerance_px: float,
-) -> tuple[int, int, int]:
-    """What the image shows between an obstacle's lowest pixels and where the ground at its range is.
+def contact_gap(
+    sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration, obstacle_px: float,
+    image_rows: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The pixels between an obstacle's lowest pixels and where the ground at its range is.
 
     An obstacle standing on the ground meets it at the row where the ground's disparity reaches its
     own (the contact row); between its lowest pixels and that row the view shows its own foot (the
     height band's lower metres) or something nearer in front of it.  A blob whose disparity is wrong
     (a mismatch on a repetitive texture, a face smeared along the horizon) floats instead: there the
     view shows the ground *behind* it.  Per column of ``sub`` (in ``box``), the pixels from one row
-    below its lowest one down to its contact row; returns (pixels in those gaps, of them with a
-    disparity, of those farther than ``obstacle_px - tolerance_px``).
+    below its lowest one down to its contact row: (rows, columns, the ground's disparity there).
     """
     x, y, w, h = box
-    height_img = disparity.shape[0]
     cols = np.flatnonzero(sub.any(axis=0))
     if cols.size == 0:
-        return 0, 0, 0
+        empty = np.zeros(0, dtype=np.intp)
+        return empty, empty, np.zeros(0)
     bottom = y + h - 1 - np.argmax(sub[::-1, cols], axis=0)  # lowest row of the blob in each column
-    rows = np.arange(y, height_img, dtype=np.float64)
+    rows = np.arange(y, image_rows, dtype=np.float64)
     u = (x + cols).astype(np.float64)
     ground = ground_disparity(u[None, :], rows[:, None], plane, calib, 0.0)  # (rows from the box's top, columns)
-    below = rows[:, None] > bottom[None, :] + 1
-    gap = below & (ground < obstacle_px)  # above the contact row
-    if not gap.any():
-        return 0, 0, 0
-    d = disparity[y:, x + cols]
-    known = gap & (d > 0)
+    gap = (rows[:, None] > bottom[None, :] + 1) & (ground < obstacle_px)  # below the blob, above the contact row
+    gy, gc = np.nonzero(gap)
+    return gy + y, cols[gc] + x, ground[gy, gc]
+
+
+def ground_visible_below(
+    disparity: np.ndarray, sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration,
+    obstacle_px: float, tolerance_px: float,
+) -> tuple[int, int, int]:
+    """What the depth shows in the blob's ``contact_gap``: (pixels in the gap, of them with a
+    disparity, of those farther than ``obstacle_px - tolerance_px``)."""
+    gy, gx, _ = contact_gap(sub, box, plane, calib, obstacle_px, disparity.shape[0])
+    d = disparity[gy, gx]
+    known = d > 0
     behind = known & (d < obstacle_px - tolerance_px)
-    return int(gap.sum()), int(known.sum()), int(behind.sum())
+    return int(gy.size), int(known.sum()), int(behind.sum())
 
 
 def face_silhouette(
@@ -545,6 +566,123 @@ def spans_one_face(
     )
 
 
+#: two fragments farther apart in disparity than a depth jump may still be one slanted face when their
+#: disparities differ by at most this ratio (a face turned up to ~60 degrees across a box's width at 3-10 m)
+_SLANT_MAX_RATIO = 1.25
+
+
+#: the span between two fragments is matched this far (px) clear of them: the 9x9 mean removal and the
+#: 3x3 error of ``perception.cost_curve`` reach 5 px, and the fragments' own edges must not decide it
+_SPAN_CLEAR_PX = 6
+#: ... and in this many parts across the gap, each of which must match as the surface joining them
+_SPAN_PARTS = 3
+
+
+def _between(
+    a: tuple[int, int, int, int], b: tuple[int, int, int, int], reach_px: int
+) -> tuple[int, int, int, int] | None:
+    """The part of the image between two boxes that share rows (the columns between them, the shared
+    rows) or columns (the rows between them, the shared columns), at least half the smaller box's, as
+    a box (x, y, w, h) ``_SPAN_CLEAR_PX`` clear of both; side by side, also ``reach_px`` clear of the
+    right-hand box, so that no disparity up to it samples that box in the right view; None when they
+    share too little or nothing is left between them."""
+    (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
+    r0, r1 = max(ay, by), min(ay + ah, by + bh)
+    c0, c1 = max(ax, bx), min(ax + aw, bx + bw)
+    m = _SPAN_CLEAR_PX
+    if r1 - r0 < 0.5 * min(ah, bh) and c1 - c0 < 0.5 * min(aw, bw):
+        return None  # a face's two edges share most of their rows (its top and its foot), or columns
+    if r1 > r0 and c1 <= c0:  # side by side
+        x0, x1 = ax + aw + m, bx - reach_px - m
+        return (x0, r0, x1 - x0, r1 - r0) if x1 > x0 else None
+    if c1 > c0 and r1 <= r0:  # one above the other
+        (_, y0a, _, h0a), (_, y0b, _, h0b) = sorted((a, b), key=lambda box: box[1])
+        y0, y1 = y0a + h0a + m, y0b - m
+        return (c0, y0, c1 - c0, y1 - y0) if y1 > y0 else None
+    return None
+
+
+def _nothing_between(
+    labels: np.ndarray, box_a: tuple[int, int, int, int], box_b: tuple[int, int, int, int], a: int, b: int
+) -> bool:
+    """Is the image between two components' boxes (``_between``) free of every other component?"""
+    span = _between(box_a, box_b, 0)
+    if span is None:
+        return False
+    x, y, w, h = span
+    seen = labels[y : y + h, x : x + w]
+    return bool(((seen == 0) | (seen == a) | (seen == b)).all())
+
+
+def span_matches_pair(
+    left: np.ndarray,
+    right: np.ndarray,
+    disparity: np.ndarray,
+    a: tuple[int, int, int, int],
+    b: tuple[int, int, int, int],
+    d_a: float,
+    d_b: float,
+    min_pixels: int,
+    ground_px: Callable[[np.ndarray, np.ndarray], np.ndarray],
+) -> bool:
+    """Do the images say that what lies between two fragments is the surface joining them?
+
+    The matching-cost side of ``spans_one_face``, for a face with a texture too faint for SGBM's
+    windows (vetoed as flat, or left unmatched) and for a slanted face, whose two edges stand at two
+    depths: the pixels between the fragments (``_between``) are matched at the disparity of the
+    surface joining them (linear in the column, from one fragment's median disparity to the other's)
+    shifted by a common offset (``offset_cost_curve``).  They are that surface when the hypothesis
+    or a nearer offset up to 2 px (the fragments' medians lean farther than their face) is the
+    curve's lowest point and a distinct one (``CostCurve.distinctness`` at least ``_DISTINCT_MIN``, as
+    a blob's own reading must be) with at most ``_GROUND_THROUGH_RATIO`` of a typical offset's error
+    (``CostCurve.support``), and at most that share of the error at the ground's disparity there, row
+    by row (``ground_px(rows, columns)``), in each of ``_SPAN_PARTS`` parts across the gap: a hedge or a wall
+    seen through a gap between two things matches better at its own, farther disparity, a flat sky or
+    wall matches every offset alike, and the lawn behind matches its own disparity, which changes from
+    row to row as no one offset does.  Nothing SGBM saw between them may stand at another depth
+    (``_SPAN_MAX_CONTRARY``)."""
+    reach = int(np.ceil(max(d_a, d_b)))
+    span = _between(a, b, reach)
+    if span is None:
+        return False
+    x, y, w, h = span
+    if x - reach - 3 < 0 or w * h < min_pixels:
+        return False
+    ca, cb = a[0] + 0.5 * a[2], b[0] + 0.5 * b[2]
+    ys, xs = np.mgrid[y : y + h, x : x + w]
+    ys, xs = ys.ravel(), xs.ravel()
+    t = np.clip((xs - ca) / (cb - ca), 0.0, 1.0) if abs(cb - ca) >= 1.0 else np.full(xs.size, 0.5)
+    hyp = d_a + t * (d_b - d_a)
+    seen = disparity[ys, xs]
+    tol = np.maximum(_FACE_TOL_PX, _FACE_TOL_FRACTION * hyp)
+    if float(np.mean((seen > 0) & (np.abs(seen - hyp) > tol))) > _SPAN_MAX_CONTRARY:
+        return False
+    few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
+    ys, xs, hyp = ys[few], xs[few], hyp[few]
+    # the surface must show all along the span, not only where one fragment's other edge or a tuft
+    # lies in it: each third of it (across the gap between the two) must match as the surface
+    across = xs if a[1] < b[1] + b[3] and b[1] < a[1] + a[3] else ys
+    lo, hi = float(across.min()), float(across.max()) + 1.0
+    for k in range(_SPAN_PARTS):
+        part = (across >= lo + k * (hi - lo) / _SPAN_PARTS) & (across < lo + (k + 1) * (hi - lo) / _SPAN_PARTS)
+        if part.sum() < min_pixels:
+            return False
+        py, px, ph = ys[part], xs[part], hyp[part]
+        curve = offset_cost_curve(left, right, py, px, ph, 2.0)
+        best = curve.lowest_px()
+        if best < -OWN_REACH_PX:
+            return False  # it matches farther than the pair: what is seen between them lies behind them
+        # the fragments' medians lean farther than their face (SGBM fattens an edge into what lies behind
+        # it): a face matching up to 2 px nearer than the line through them is that face
+        curve = replace(curve, sgbm_px=best)
+        if curve.distinctness() < _DISTINCT_MIN or curve.support() > _GROUND_THROUGH_RATIO:
+            return False
+        at_pair = float(pixel_costs(left, right, py, px, ph + best).mean())
+        if at_pair > _GROUND_THROUGH_RATIO * float(pixel_costs(left, right, py, px, ground_px(py, px)).mean()):
+            return False
+    return True
+
+
 def join_fragments(
     labels: np.ndarray,
     stats: np.ndarray,
@@ -554,14 +692,19 @@ def join_fragments(
     min_jump_px: float,
     gray: np.ndarray | None = None,
     noise_sigma: float = 0.0,
+    surface_between: Callable[[tuple[int, int, int, int], tuple[int, int, int, int], float, float], bool] | None = None,
+    min_pixels: int = 1,
 ) -> tuple[int, np.ndarray, np.ndarray]:
     """Relabel the components of one face as one: components whose boxes overlap or lie within
     ``gap_px`` of each other and whose median disparities differ by less than a depth jump (as the
     cuts define it: ``depth_ratio`` of the larger, at least ``min_jump_px``).  A weakly or periodically
     textured face (planks, bricks) leaves holes in SGBM's depth that split its mask; measured as one,
     the face refinement sees all of it.  With the left image (``gray``), components further apart are
-    joined too where they are the two edges of one flat face (``spans_one_face``).  Returns (count,
-    labels, stats) as connectedComponentsWithStats."""
+    joined too where they are the two edges of one flat face (``spans_one_face``), and where
+    ``surface_between(box_a, box_b, d_a, d_b)`` says the images show the surface joining them between
+    them (``span_matches_pair``: a faint or slanted face, its two edges up to ``_SLANT_MAX_RATIO`` apart
+    in disparity), if both have ``min_pixels`` and no other component lies between them (the nearer
+    one is the neighbour to join).  Returns (count, labels, stats) as connectedComponentsWithStats."""
     count = len(stats)
     if count <= 2:
         return count, labels, stats
@@ -583,12 +726,21 @@ def join_fragments(
         for b in range(a + 1, count):
             box_a, box_b = tuple(int(v) for v in stats[a, :4]), tuple(int(v) for v in stats[b, :4])
             near, far = max(med[a], med[b]), min(med[a], med[b])
-            tol = jump_px(near, depth_ratio, min_jump_px)
-            if far <= 0 or near - far > tol:
+            if far <= 0 or root(a) == root(b):
                 continue
-            if _boxes_touch(box_a, box_b, gap_px) or (  # type: ignore[arg-type]
+            tol = jump_px(near, depth_ratio, min_jump_px)
+            one_depth = near - far <= tol
+            slanted = (
+                surface_between is not None and near <= _SLANT_MAX_RATIO * far
+                and min(stats[a, 4], stats[b, 4]) >= min_pixels
+                and _nothing_between(labels, box_a, box_b, a, b)  # type: ignore[arg-type]
+            )
+            if (one_depth and (_boxes_touch(box_a, box_b, gap_px) or (  # type: ignore[arg-type]
                 gray is not None
                 and spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far), tol, noise_sigma)  # type: ignore[arg-type]
+            ))) or (
+                slanted and surface_between is not None
+                and surface_between(box_a, box_b, med[a], med[b])  # type: ignore[arg-type]
             ):
                 parent[root(b)] = root(a)
     roots = np.array([root(i) for i in range(count)])
@@ -676,8 +828,26 @@ class ObstacleExtractor:
         c = self.config
         return join_fragments(
             labels, stats, views.depth.disparity_px, c.close_px, c.split_disparity_ratio, c.split_min_jump_px,
-            views.left_gray, views.depth.noise_sigma,
+            views.left_gray, views.depth.noise_sigma, self._surface_between(views), c.min_pixels,
         )
+
+    def _surface_between(
+        self, views: FrameViews
+    ) -> Callable[[tuple[int, int, int, int], tuple[int, int, int, int], float, float], bool] | None:
+        """``span_matches_pair`` on this frame's views (None without both of them)."""
+        left, right = views.left_gray, views.right_gray
+        if left is None or right is None:
+            return None
+        l_img, r_img = left, right
+
+        def ground_px(ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+            return ground_disparity(xs.astype(np.float64), ys.astype(np.float64), views.plane, self.calib, 0.0)
+
+        def between(a: tuple[int, int, int, int], b: tuple[int, int, int, int], d_a: float, d_b: float) -> bool:
+            return span_matches_pair(l_img, r_img, views.depth.disparity_px, a, b, d_a, d_b, self.config.min_pixels,
+                                     ground_px)
+
+        return between
 
     def _pieces(
         self, views: FrameViews, part: np.ndarray, x: int, y: int, whole: bool
@@ -947,6 +1117,41 @@ class ObstacleExtractor:
             log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
         return floats
 
+    def _ground_shows_through(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
+        """Do the images show the ground behind the blob where its foot would be?  The photometric side
+        of ``_floats``, for the gaps SGBM left without depth (a lawn too fine or too far to match pixel by
+        pixel): over the blob's ``contact_gap`` (subsampled), the mean matching error at the ground's
+        disparity, row by row, against the error at the blob's own.  Its own foot, or something nearer
+        in front, matches the blob's reading at least as well; the lawn behind matches its own.  Summed
+        over hundreds of pixels, a texture too weak for SGBM's windows still tells the two apart."""
+        left, right = views.left_gray, views.right_gray
+        if left is None or right is None:
+            return False
+        x, y, w, h = box
+        own = views.depth.disparity_px[y : y + h, x : x + w][sub]
+        own = own[own > 0]
+        if own.size == 0:
+            return False
+        d_o = median(own)
+        gy, gx, gd = contact_gap(sub, box, views.plane, self.calib, d_o, left.shape[0])
+        # below the whole blob (a column it covers only in part may show more of its own face there: a
+        # brick face matched at the ground's reading a period off), where the right view sees the pixel
+        # at the blob's reading, and where the ground's reading is another one (``OTHER_MIN_PX`` from it:
+        # just above the contact row the two cannot be told apart)
+        inside = (gy >= y + h) & (gx - d_o >= 0) & (gd <= d_o - OTHER_MIN_PX)
+        gy, gx, gd = gy[inside], gx[inside], gd[inside]
+        if gy.size < self.config.min_pixels:
+            return False
+        few = np.linspace(0, gy.size - 1, min(gy.size, _CURVE_MAX_PIXELS)).astype(np.intp)
+        gy, gx, gd = gy[few], gx[few], gd[few]
+        at_own = float(pixel_costs(left, right, gy, gx, np.full(gy.size, d_o)).mean())
+        at_ground = float(pixel_costs(left, right, gy, gx, gd).mean())
+        through = at_ground <= _GROUND_THROUGH_RATIO * at_own
+        if through:
+            log.debug("blob at %s: the ground behind shows below it (error %.2f against %.2f at its reading)",
+                      box, at_ground, at_own)
+        return through
+
     def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float) -> bool:
         """Are the blob's lowest points above the height band by more than this frame's height error at
         its range (``ground.resolve_sigmas`` sd, plus half of SGBM's window, which blurs a foot)?  A face
@@ -1029,6 +1234,8 @@ class ObstacleExtractor:
         hovers = self._hovers(views, distance, float(bottom))
         if hovers and distinct < _DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
+            return None
+        if hovers and self._ground_shows_through(views, sub, box):
             return None
         suspect = hovers and curves is not None and curves[1].farther_as_good()
         p = c.extent_percentile

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.cost_curve import blob_cost_curve
+from perception.cost_curve import blob_cost_curve, offset_cost_curve, pixel_costs
 
 _H, _W = 80, 160
 _DISP = 12.0
@@ -74,3 +74,35 @@ def test_a_gain_and_offset_difference_between_the_cameras_changes_nothing() -> N
                                2 * _DISP + 4)
     assert abs(brighter.distinctness() - same.distinctness()) < 0.1
     assert abs(brighter.disparity_px[np.argmin(brighter.cost)] - _DISP) <= 0.25
+
+
+def _slanted_pair(texture: np.ndarray, near_px: float, far_px: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The right view of a surface slanted across the columns: its disparity goes linearly from
+    ``near_px`` at the left edge to ``far_px`` at the right one; returns (left, right, disparity per column)."""
+    xs = np.arange(_W, dtype=np.float64)
+    disp = near_px + (far_px - near_px) * xs / (_W - 1)
+    # the right view at column x shows the surface point whose left column xl satisfies xl - d(xl) = x
+    right = np.stack([np.interp(xs, xs - disp, row) for row in texture])
+    return texture, right, disp
+
+
+def test_a_slanted_surface_matches_at_its_own_disparity_pixel_by_pixel() -> None:
+    rng = np.random.default_rng(6)
+    left, right, disp = _slanted_pair(_smooth_texture(rng), 16.0, 10.0)
+    ys, xs = _blob()
+    lu, ru = _u8(left, rng, 2.0), _u8(right, rng, 2.0)
+    slanted = offset_cost_curve(lu, ru, ys, xs, disp[xs], 2.0)
+    # the hypothesis itself (offset 0) is the distinct minimum, the images prefer it clearly
+    assert abs(slanted.disparity_px[np.argmin(slanted.cost)]) <= 0.25
+    assert slanted.distinctness() > 0.6 and slanted.support() < 0.5
+    # each pixel matches better at its own reading than at the fronto-parallel one through the middle
+    own = pixel_costs(lu, ru, ys, xs, disp[xs]).mean()
+    assert own < 0.6 * pixel_costs(lu, ru, ys, xs, np.full(xs.size, 13.0)).mean()
+
+
+def test_a_flat_view_supports_no_reading() -> None:
+    rng = np.random.default_rng(7)
+    flat = np.full((_H, _W), 200.0)
+    ys, xs = _blob()
+    curve = offset_cost_curve(_u8(flat, rng, 3.0), _u8(flat, rng, 3.0), ys, xs, np.full(xs.size, _DISP), 2.0)
+    assert curve.support() > 0.9

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import pytest
 
@@ -11,7 +12,13 @@ from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_
 from mowerd.config import Config
 from perception.depth import StereoDepth
 from perception.geometry import GroundPlane, back_project
-from perception.obstacles import discontinuities, far_side_of_jumps, obstacle_mask, spans_one_face
+from perception.obstacles import (
+    discontinuities,
+    far_side_of_jumps,
+    obstacle_mask,
+    span_matches_pair,
+    spans_one_face,
+)
 from perception.pipeline import Perception
 from perception.result import FrameResult
 
@@ -122,6 +129,66 @@ def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: 
     found = Perception(Config(), calib).process(f).obstacles
     false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
     assert [o for o in false if o.distance_m < 5.0] == []
+
+
+def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
+    scenario = get_scenario(family)
+    calib = oakd_calibration(mount=scenario.mount_at(seed))
+    f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
+    assert f.truth is not None
+    return f, Perception(Config(), calib).process(f).obstacles
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_terrain", 29, 1), ("field_terrain", 29, 3), ("field_terrain", 2, 3)])
+def test_a_blob_whose_foot_shows_the_lawn_behind_it_is_no_obstacle(family: str, seed: int, frame: int) -> None:
+    # field scenes of tuning seeds (bench/splits.py): a hedge or a wall behind the lawn matched too near was
+    # reported 1.9-5.1 m away (confidence 0.96-1.0), hovering, with no depth below it; between its lowest
+    # pixels and the row where the ground reaches its range the images match the lawn's own disparity, row
+    # by row, better than the blob's (ObstacleExtractor._ground_shows_through)
+    f, found = _field_frame(family, seed, frame)
+    false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
+    assert false == []
+    assert all(match(found, t) is not None for t in f.truth.obstacles)
+
+
+def test_a_slanted_faint_face_seen_only_at_its_edges_is_one_obstacle() -> None:
+    # a tuning field scene (ladder seed 24, frame 0, noise sigma 5): the paper's box turned to the camera at
+    # 2.64 m, its face too faint for SGBM but for its two edges, which stand at two depths (2.74 and 2.93 m);
+    # measured apart they were two thin obstacles, one of them a false one; the images match the span between
+    # them as the slanted surface joining them (span_matches_pair), so they are one face
+    f, found = _field_frame("field_ladder", 24, 0)
+    (truth,) = f.truth.obstacles
+    assert len(found) == 1
+    ob = match(found, truth)
+    assert ob is not None
+    assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.03
+    assert abs(ob.width_m - truth.width_m) < 0.1
+
+
+def test_a_span_matches_the_pair_only_where_the_images_show_the_surface_joining_them() -> None:
+    rng = np.random.default_rng(5)
+    h, w, d = 80, 200, 10.0
+    left = np.full((h, w), 200.0)
+    left[10:70, 40:60] = left[10:70, 140:160] = 60.0  # two posts, their insides flat
+    face = left.copy()  # ... or one board, its face with a faint texture of its own
+    face[10:70, 40:160] = 90.0 + 6.0 * cv2.GaussianBlur(rng.normal(0.0, 4.0, (60, 120)), (0, 0), 1.0)
+    disparity = np.zeros((h, w), np.float32)
+    disparity[10:70, 40:60] = disparity[10:70, 140:160] = d
+    a, b = (40, 10, 20, 60), (140, 10, 20, 60)
+
+    def views(img: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xs = np.arange(w, dtype=np.float64)
+        right = np.stack([np.interp(xs + d, xs, row) for row in img])  # everything at the posts' disparity
+        return (np.clip(img + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8),
+                np.clip(right + rng.normal(0, 2, img.shape), 0, 255).astype(np.uint8))
+
+    def no_ground(ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        return np.zeros(ys.shape)
+
+    board_l, board_r = views(face)
+    assert span_matches_pair(board_l, board_r, disparity, a, b, d, d, 40, no_ground)
+    posts_l, posts_r = views(left)  # a flat sky between them matches every disparity alike
+    assert not span_matches_pair(posts_l, posts_r, disparity, a, b, d, d, 40, no_ground)
 
 
 def test_spans_one_face_needs_a_flat_span_unlike_the_background_and_at_no_other_depth() -> None:
