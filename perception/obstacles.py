@@ -82,13 +82,22 @@ _CURVE_MAX_PIXELS = 600
 #: blob's own costs: on the field tuning seeds 10-29 no box fell below 0.55, 2 % of them below 0.61,
 #: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4)
 _DISTINCT_MIN = 0.4
-#: a hovering blob's contact gap (``contact_gap``) that the ground's disparity, row by row, matches with
-#: at most this share of the error at the blob's own reading shows the ground through where its foot
-#: would be (``_ground_shows_through``): a mismatch.  A face's own foot, or something nearer in front,
-#: matches the blob's reading at least as well (ratio 1 or above); a gap too flat to tell stays near 1.
-#: An effect size, not a fit: on the field tuning seeds 0-29 the hovering boxes' ratios were 0.84 and up
-#: (5 % below 1.02), those of a sixth of the hovering false obstacles under 0.8
-_GROUND_THROUGH_RATIO = 0.8
+#: the matching evidence for one reading over another: its mean error is at most this share of the
+#: other's (a fifth better; an effect size, not a fit).  Used three ways:
+#: - a blob's own reading against a typical disparity (``CostCurve.support``): a blob the images do not
+#:   support so (noise or compression blocks matched in a flat sky, grass texture matched at random) is
+#:   a mismatch, unless its silhouette edges placed it (a flat face's evidence is at its edges only).  On
+#:   the field tuning seeds 0-29 no box standing on the lawn was above 0.65, a third of the false
+#:   obstacles were; the one box above 0.8 (a flat face) has its edges;
+#: - a hovering blob's contact gap (``contact_gap``) that the ground's disparity, row by row, matches so
+#:   much better than the blob's shows the ground through where its foot would be
+#:   (``_ground_shows_through``): a mismatch.  A face's own foot, or something nearer in front, matches
+#:   the blob's reading at least as well (ratio 1 or above); a gap too flat to tell stays near 1.  On the
+#:   tuning seeds the hovering boxes' ratios were 0.84 and up, a sixth of the hovering false obstacles'
+#:   under 0.8;
+#: - the span between two fragments against a typical offset and the ground behind it
+#:   (``span_matches_pair``)
+_EVIDENCE_RATIO = 0.8
 #: the background beside a blob is looked at in strips at least this wide (px) on each side
 _BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
@@ -634,7 +643,7 @@ def span_matches_pair(
     shifted by a common offset (``offset_cost_curve``).  They are that surface when the hypothesis
     or a nearer offset up to 2 px (the fragments' medians lean farther than their face) is the
     curve's lowest point and a distinct one (``CostCurve.distinctness`` at least ``_DISTINCT_MIN``, as
-    a blob's own reading must be) with at most ``_GROUND_THROUGH_RATIO`` of a typical offset's error
+    a blob's own reading must be) with at most ``_EVIDENCE_RATIO`` of a typical offset's error
     (``CostCurve.support``), and at most that share of the error at the ground's disparity there, row
     by row (``ground_px(rows, columns)``), in each of ``_SPAN_PARTS`` parts across the gap: a hedge or a wall
     seen through a gap between two things matches better at its own, farther disparity, a flat sky or
@@ -675,10 +684,10 @@ def span_matches_pair(
         # the fragments' medians lean farther than their face (SGBM fattens an edge into what lies behind
         # it): a face matching up to 2 px nearer than the line through them is that face
         curve = replace(curve, sgbm_px=best)
-        if curve.distinctness() < _DISTINCT_MIN or curve.support() > _GROUND_THROUGH_RATIO:
+        if curve.distinctness() < _DISTINCT_MIN or curve.support() > _EVIDENCE_RATIO:
             return False
         at_pair = float(pixel_costs(left, right, py, px, ph + best).mean())
-        if at_pair > _GROUND_THROUGH_RATIO * float(pixel_costs(left, right, py, px, ground_px(py, px)).mean()):
+        if at_pair > _EVIDENCE_RATIO * float(pixel_costs(left, right, py, px, ground_px(py, px)).mean()):
             return False
     return True
 
@@ -1146,7 +1155,7 @@ class ObstacleExtractor:
         gy, gx, gd = gy[few], gx[few], gd[few]
         at_own = float(pixel_costs(left, right, gy, gx, np.full(gy.size, d_o)).mean())
         at_ground = float(pixel_costs(left, right, gy, gx, gd).mean())
-        through = at_ground <= _GROUND_THROUGH_RATIO * at_own
+        through = at_ground <= _EVIDENCE_RATIO * at_own
         if through:
             log.debug("blob at %s: the ground behind shows below it (error %.2f against %.2f at its reading)",
                       box, at_ground, at_own)
@@ -1204,6 +1213,9 @@ class ObstacleExtractor:
             return None
         pts = self._face_points(views, sub, box)
         if pts is None:
+            return None
+        if curves is not None and pts.edges is None and curves[0].support() > _EVIDENCE_RATIO:
+            log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, curves[0].support())
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
         z_med = median(dist)
