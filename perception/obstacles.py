@@ -1126,6 +1126,27 @@ class ObstacleExtractor:
             log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
         return floats
 
+    def _edges_support(self, views: FrameViews, edges: EdgeFace | None) -> bool:
+        """Do the images prefer a flat face's reading at its silhouette edges (``CostCurve.support`` of
+        the columns around its two edges, at most ``_EVIDENCE_RATIO``)?  A flat face's evidence is at its
+        edges only, so its blob's whole curve is no test of it; noise steps taken for edges in a flat sky
+        match no better at the face's reading than anywhere."""
+        left, right = views.left_gray, views.right_gray
+        if edges is None or left is None or right is None:
+            return False
+        r0, r1 = edges.rows
+        half = self.depth_config.block_size_px // 2
+        cols = np.concatenate([np.arange(round(c) - half, round(c) + half + 1) for c in (edges.left_px, edges.right_px)])
+        cols = cols[(cols >= 0) & (cols < left.shape[1])]
+        ys, xs = np.mgrid[r0 : r1 + 1, 0 : cols.size]
+        ys, xs = ys.ravel(), cols[xs.ravel()]
+        if ys.size < self.config.min_pixels:
+            return False
+        few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
+        d = edges.disparity_px
+        curve = blob_cost_curve(left, right, ys[few], xs[few], d, max(2.0 * d + 4.0, d + 8.0))
+        return curve.support() <= _EVIDENCE_RATIO
+
     def _ground_shows_through(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
         """Do the images show the ground behind the blob where its foot would be?  The photometric side
         of ``_floats``, for the gaps SGBM left without depth (a lawn too fine or too far to match pixel by
@@ -1214,7 +1235,7 @@ class ObstacleExtractor:
         pts = self._face_points(views, sub, box)
         if pts is None:
             return None
-        if curves is not None and pts.edges is None and curves[0].support() > _EVIDENCE_RATIO:
+        if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, pts.edges):
             log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, curves[0].support())
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)

@@ -151,12 +151,14 @@ def test_a_blob_whose_foot_shows_the_lawn_behind_it_is_no_obstacle(family: str, 
     assert all(match(found, t) is not None for t in f.truth.obstacles)
 
 
-@pytest.mark.parametrize("family,seed,frame", [("field_empty", 15, 0), ("field_garden", 4, 2)])
+@pytest.mark.parametrize("family,seed,frame", [("field_empty", 15, 0), ("field_garden", 4, 2), ("field_ladder", 21, 3)])
 def test_compression_blocks_matched_in_a_flat_sky_are_no_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py) from JPEG cameras (quality 36 and 73): the sky's and a
     # backdrop's compression blocks, different in the two views, were matched into blobs reported 6 m
     # away (confidence 0.75-0.89); at their reading the images match barely better than at a typical
-    # disparity (CostCurve.support 0.91-0.95, where every box standing on the tuning lawns is under 0.65)
+    # disparity (CostCurve.support 0.9-0.95, where every box standing on the tuning lawns is under 0.65);
+    # in ladder 21 frame 3 (JPEG 52) a 1 m blob of the sky and a tree 8.7 m away whose noise steps passed as a
+    # flat face's silhouette edges: at those edges too the images barely prefer its reading
     f, found = _field_frame(family, seed, frame)
     false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
     assert false == []
