@@ -131,9 +131,12 @@ def ray_dot(calib: Calibration, vector: np.ndarray) -> np.ndarray:
     return (c[0] * ru).astype(np.float32)[None, :] + (c[1] * rv + c[2]).astype(np.float32)[:, None]
 
 
-def back_project(depth_m: np.ndarray, calib: Calibration) -> np.ndarray:
-    """(H, W, 3) float32 camera-frame points from a z-depth map (0 depth gives the origin)."""
+def back_project(depth_m: np.ndarray, calib: Calibration, stride: int = 1) -> np.ndarray:
+    """(H, W, 3) float32 camera-frame points from a z-depth map (0 depth gives the origin); with a
+    ``stride``, only every ``stride``-th pixel of every ``stride``-th row (the same values there)."""
     ru, rv = rays(calib)
+    if stride > 1:
+        ru, rv, depth_m = ru[::stride, ::stride], rv[::stride, ::stride], depth_m[::stride, ::stride]
     z = depth_m.astype(np.float32, copy=False)
     return np.stack([ru * z, rv * z, z], axis=-1)
 

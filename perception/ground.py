@@ -18,7 +18,7 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import GroundConfig
-from perception.geometry import GroundPlane
+from perception.geometry import GroundPlane, back_project
 
 log = logging.getLogger(__name__)
 
@@ -126,7 +126,11 @@ class GroundEstimator:
     def candidates(self, points: np.ndarray, valid: np.ndarray) -> np.ndarray:
         """(N, 3) float64 points that may be ground: valid, ahead, within range and near the prior."""
         s = _STRIDE_PX
-        p = points[::s, ::s][valid[::s, ::s]].astype(np.float64)
+        return self._near_prior(points[::s, ::s][valid[::s, ::s]])
+
+    def _near_prior(self, sampled: np.ndarray) -> np.ndarray:
+        """``candidates`` of the valid points (N, 3) of the pixels the fit samples (``_STRIDE_PX``)."""
+        p = sampled.astype(np.float64)
         if p.size == 0:
             return p.reshape(0, 3)
         fwd, right, h = self.prior.ground_coordinates(p)
@@ -164,10 +168,21 @@ class GroundEstimator:
 
     def estimate(self, points: np.ndarray, valid: np.ndarray) -> GroundFit:
         """The ground plane of this frame from camera-frame points (H, W, 3) and their validity."""
-        prior = self.prior
         if not self.config.refine:
-            return GroundFit(prior, False, 0.0, 0)
-        cand = self.candidates(points, valid)
+            return GroundFit(self.prior, False, 0.0, 0)
+        return self._fit(self.candidates(points, valid))
+
+    def estimate_depth(self, depth_m: np.ndarray) -> GroundFit:
+        """``estimate`` from the z-depth map (H, W) itself (valid where positive): only the pixels the
+        fit samples are back-projected (a sixteenth of the frame's points)."""
+        if not self.config.refine:
+            return GroundFit(self.prior, False, 0.0, 0)
+        s = _STRIDE_PX
+        return self._fit(self._near_prior(back_project(depth_m, self.calib, s)[depth_m[::s, ::s] > 0]))
+
+    def _fit(self, cand: np.ndarray) -> GroundFit:
+        """``estimate`` from the ground candidates (``candidates``)."""
+        prior = self.prior
         n = len(cand)
         if n < 30:
             return GroundFit(prior, False, 0.0, n)

@@ -27,7 +27,7 @@ import numpy as np
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from perception.depth import refine_face_disparity
-from perception.geometry import GroundPlane, back_project_pixels
+from perception.geometry import GroundPlane, back_project, back_project_pixels
 from perception.ground import _TOL_PER_M, GroundEstimator, plane_in_disparity
 
 log = logging.getLogger(__name__)
@@ -102,8 +102,8 @@ class MountFitter:
         ctx = FrameContext(frame, frame.left_gray, frame.right_gray)
         self.perception.stage_depth_start(ctx)
         self.perception.stage_depth(ctx)
-        assert ctx.depth is not None and ctx.points is not None
-        return ctx.points, ctx.depth.valid
+        assert ctx.depth is not None
+        return back_project(ctx.depth.depth_m, self.perception.calibration), ctx.depth.valid
 
     def _estimator(self, ground: object, mount: Mount) -> GroundEstimator:
         return GroundEstimator(ground, self.calibration.with_mount(mount))  # type: ignore[arg-type]

@@ -36,14 +36,29 @@ MIN_COLUMN_SHARE = 0.25
 MIN_RUN_PX = 9
 
 
+#: the roughness test's median window (px)
+_MEDIAN_PX = 5
+
+
 def implausible(depth: DepthMap, plane: GroundPlane, calib: Calibration, min_range_m: float) -> np.ndarray:
-    """(H, W) bool: depth nearer than ``min_range_m``, below the ground, or noise."""
+    """(H, W) bool: depth nearer than ``min_range_m``, below the ground, or noise.  Only the rows from the
+    first to the last with any depth are looked at (above the horizon a lawn's frame has none)."""
     z = depth.depth_m
     valid = z > 0
-    height = z * ray_dot(calib, plane.normal) + np.float32(plane.offset_m)
-    d = np.ascontiguousarray(depth.disparity_px, dtype=np.float32)
-    rough = np.abs(d - cv2.medianBlur(d, 5)) > ROUGH_PX
-    return np.asarray(valid & ((z < min_range_m) | (height < -BELOW_GROUND_M) | rough))
+    out = np.zeros(z.shape, dtype=bool)
+    seen = np.flatnonzero(valid.any(axis=1))
+    if not seen.size:
+        return out
+    a, b = int(seen[0]), int(seen[-1]) + 1
+    # the median's window reaches this many rows beyond: those take part, its border stays the image's
+    reach = _MEDIAN_PX // 2
+    m0, m1 = max(0, a - reach), min(z.shape[0], b + reach)
+    d = np.ascontiguousarray(depth.disparity_px[m0:m1], dtype=np.float32)
+    rough = np.abs(d - cv2.medianBlur(d, _MEDIAN_PX))[a - m0 : b - m0] > ROUGH_PX
+    zb = z[a:b]
+    height = zb * ray_dot(calib, plane.normal)[a:b] + np.float32(plane.offset_m)
+    out[a:b] = valid[a:b] & ((zb < min_range_m) | (height < -BELOW_GROUND_M) | rough)
+    return out
 
 
 def near_zone_columns(depth: DepthMap, plane: GroundPlane, calib: Calibration, min_range_m: float) -> np.ndarray:

@@ -26,7 +26,7 @@ from numpy.lib.stride_tricks import sliding_window_view
 
 #: patch side (Liu et al. use 7: 49 dimensions is enough to find a direction without texture)
 PATCH_PX = 7
-#: patches sampled per frame at the most (a grid with this many cells): ~2 ms at 640x400
+#: patches sampled per frame at the most (a grid with this many cells): ~0.8 ms at 640x400
 MAX_PATCHES = 6000
 #: rounds of keeping the patches below the median gradient of those kept (1/2, 1/4, 1/8 of them)
 SELECTION_ROUNDS = 3
@@ -54,25 +54,40 @@ def noise_texture_quantile(window_px: int, quantile: float, rows_px: int | None 
     return float(np.quantile(texture_strength(noise, window_px, rows_px)[m:-m, m:-m], quantile))
 
 
+def _box_sums(steps: np.ndarray, rows: np.ndarray, cols: np.ndarray, height: int, width: int) -> np.ndarray:
+    """float64 sums of ``steps`` over the ``height`` x ``width`` boxes whose top-left corners are each of
+    ``rows`` x ``cols`` (one integral image; exact integers for 8-bit steps)."""
+    s = cv2.integral(steps, sdepth=cv2.CV_32S if steps.dtype == np.uint8 else cv2.CV_64F)
+    r, c = rows[:, None], cols[None, :]
+    return np.asarray(s[r + height, c + width] - s[r, c + width] - s[r + height, c] + s[r, c], dtype=np.float64)
+
+
 def noise_sigma(gray: np.ndarray) -> float:
     """The standard deviation (grey levels) of the frame's additive noise, at least the 8-bit
     quantisation's."""
-    g = np.asarray(gray, dtype=np.float32)
+    g = np.asarray(gray)
+    if g.dtype != np.uint8:
+        g = g.astype(np.float32)
     h, w = g.shape[:2]
-    if h < PATCH_PX or w < PATCH_PX:
+    p = PATCH_PX
+    if h < p or w < p:
         return QUANTISATION_SIGMA
-    cells = (h - PATCH_PX + 1) * (w - PATCH_PX + 1)
+    cells = (h - p + 1) * (w - p + 1)
     stride = max(1, math.ceil(math.sqrt(cells / MAX_PATCHES)))
-    patches = sliding_window_view(g, (PATCH_PX, PATCH_PX))[::stride, ::stride].reshape(-1, PATCH_PX * PATCH_PX)
-    grid = patches.reshape(-1, PATCH_PX, PATCH_PX)
-    strength = np.abs(np.diff(grid, axis=2)).sum(axis=(1, 2)) + np.abs(np.diff(grid, axis=1)).sum(axis=(1, 2))
-    keep = np.ones(len(patches), dtype=bool)
+    # a patch's summed absolute gradient (its 7 x 6 horizontal and 6 x 7 vertical steps) from the steps'
+    # integral images: the same integers for an 8-bit frame as summing every patch's own steps, at half
+    # the cost; only the weakest patches (a few hundred) are then copied out
+    rows, cols = np.arange(0, h - p + 1, stride), np.arange(0, w - p + 1, stride)
+    strength = (_box_sums(cv2.absdiff(g[:, 1:], g[:, :-1]), rows, cols, p, p - 1)
+                + _box_sums(cv2.absdiff(g[1:], g[:-1]), rows, cols, p - 1, p)).ravel()
+    keep = np.ones(strength.size, dtype=bool)
     for _ in range(SELECTION_ROUNDS):
         weaker = keep & (strength <= np.median(strength[keep]))
-        if weaker.sum() < 2 * PATCH_PX * PATCH_PX:  # too few patches for a covariance
+        if weaker.sum() < 2 * p * p:  # too few patches for a covariance
             break
         keep = weaker
-    sel = patches[keep].astype(np.float64)
+    patches = sliding_window_view(g, (p, p))[::stride, ::stride]
+    sel = patches[keep.reshape(patches.shape[:2])].reshape(-1, p * p).astype(np.float64)
     sel -= sel.mean(axis=0)
     n, dims = sel.shape
     cov = sel.T @ sel / max(1, n - 1)

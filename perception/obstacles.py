@@ -174,6 +174,25 @@ def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return yx[0], yx[1]
 
 
+def components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
+    """``cv2.connectedComponentsWithStats(mask, connectivity=4)`` (count, labels, stats), labelled on the
+    mask's bounding box only: the same labels (numbered in raster order) and boxes in frame coordinates,
+    at a fraction of the cost on a mask of a few percent of the frame (0.02 against 0.8 ms on 640x400).
+    The background's row of ``stats`` is not measured (zeros)."""
+    labels = np.zeros(mask.shape, dtype=np.int32)
+    rows = np.flatnonzero(mask.any(axis=1))
+    if not rows.size:
+        return 1, labels, np.zeros((1, 5), dtype=np.int32)
+    cols = np.flatnonzero(mask.any(axis=0))
+    r0, r1, c0, c1 = int(rows[0]), int(rows[-1]) + 1, int(cols[0]), int(cols[-1]) + 1
+    count, crop, stats, _ = cv2.connectedComponentsWithStats(mask[r0:r1, c0:c1], connectivity=4)
+    labels[r0:r1, c0:c1] = crop
+    stats[0] = 0
+    stats[1:, 0] += c0
+    stats[1:, 1] += r0
+    return count, labels, stats
+
+
 def obstacle_mask(
     depth: DepthMap, plane: GroundPlane, calib: Calibration, ground: GroundConfig, obstacles: ObstacleConfig
 ) -> np.ndarray:
@@ -811,7 +830,7 @@ class ObstacleExtractor:
             mask_fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
         views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px, height_error_m)
         m = self.mask(depth, plane)
-        count, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=4)
+        _, labels, stats = components(m)
         count, labels, stats = self._join(labels, stats, views)
         found: list[Obstacle] = []
         for label in range(1, count):

@@ -27,7 +27,7 @@ from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from mowerd.errors import ConfigError
 from perception.depth import DepthMap, PendingDepth, StereoDepth
-from perception.geometry import GroundPlane, back_project
+from perception.geometry import GroundPlane
 from perception.ground import GroundEstimator, GroundFit
 from perception.near_zone import near_zone_columns
 from perception.obstacles import ObstacleExtractor
@@ -45,7 +45,6 @@ class FrameContext:
     right_gray: np.ndarray | None
     pending_depth: PendingDepth | None = None
     depth: DepthMap | None = None
-    points: np.ndarray | None = None  # (H, W, 3) camera-frame points
     ground: GroundFit | None = None
     obstacles: list[Obstacle] = field(default_factory=list)
     confident: bool = True
@@ -163,17 +162,17 @@ class Perception:
             ctx.pending_depth = None
         else:
             raise ConfigError(f"frame {f.index}: neither a right image nor on-device depth")
-        ctx.points = back_project(ctx.depth.depth_m, self.calibration)
         # safety: a covered lens or a blinded camera gives (almost) no depth where the ground should be
-        lower = ctx.depth.valid[ctx.depth.valid.shape[0] // 2 :]
+        z = ctx.depth.depth_m
+        lower = z[z.shape[0] // 2 :] > 0
         frac = float(lower.mean()) if lower.size else 0.0
         if frac < self.config.obstacles.min_valid_fraction:
             log.debug("frame %d: only %.0f %% valid depth in the lower half", f.index, 100 * frac)
             ctx.confident = False
 
     def stage_ground(self, ctx: FrameContext) -> None:
-        assert ctx.depth is not None and ctx.points is not None
-        ctx.ground = self.ground_estimator.estimate(ctx.points, ctx.depth.valid)
+        assert ctx.depth is not None
+        ctx.ground = self.ground_estimator.estimate_depth(ctx.depth.depth_m)
 
     def stage_near_zone(self, ctx: FrameContext) -> None:
         assert ctx.depth is not None
