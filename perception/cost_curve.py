@@ -24,6 +24,7 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.lib.stride_tricks import sliding_window_view
 
 from perception.order_stats import median
 
@@ -124,11 +125,24 @@ def blob_cost_curve(
     grey levels themselves, 3x3 means."""
     reach = int(np.ceil(max_px)) + 1
     ref, rb, py, px = _views(left, right, ys, xs, reach, normalised)
-    whole = rb[py[:, None], np.clip(px[:, None] - np.arange(reach + 1)[None, :], 0, None)]
+    # the right view at every whole shift 0 .. reach (its first column repeated beyond the left edge),
+    # one row per shift with the blob's pixels contiguous (each candidate's mean below is then numpy's
+    # pairwise sum over them): each pixel's shifts are one run of the padded view's flat pixels
+    padded = cv2.copyMakeBorder(rb, 0, 0, reach, 0, cv2.BORDER_REPLICATE).ravel()
+    runs = sliding_window_view(padded, reach + 1)[py * (rb.shape[1] + reach) + px]
+    shifted = np.ascontiguousarray(runs[:, ::-1].T)
     ds = np.arange(0.0, max_px + 1e-9, STEP_PX)
-    lo = np.minimum(ds.astype(np.intp), reach - 1)
-    f = (ds - lo).astype(np.float32)
-    cost = np.abs(ref[:, None] - (whole[:, lo] * (1.0 - f) + whole[:, lo + 1] * f)).mean(axis=0)
+    # ... and at every candidate, linearly between whole pixels: candidate j lies between shifts j // k
+    # and j // k + 1 (k candidates per pixel) at the fraction (j % k) / k, so the candidates of one
+    # fraction are every k-th row and their shifts consecutive rows
+    k = round(1.0 / STEP_PX)
+    err = np.empty((ds.size, ref.size), dtype=np.float32)
+    for phase in range(min(k, ds.size)):
+        n = len(range(phase, ds.size, k))
+        f = np.float32(phase / k)
+        err[phase::k] = shifted[:n] if phase == 0 else shifted[:n] * (np.float32(1.0) - f) + shifted[1 : n + 1] * f
+    np.subtract(ref[None, :], err, out=err)
+    cost = np.abs(err, out=err).mean(axis=1)
     return CostCurve(ds, cost, sgbm_px)
 
 

@@ -263,8 +263,9 @@ class StereoDepth:
             # and SGBM, aggregating along whole image paths, matches it; in a flat area (sky, paint, a
             # covered lens) the few windows that noise lifts over the threshold stay a small minority,
             # and beside an obstacle's edge the flat side is the majority
-            share = cv2.blur(textured.astype(np.float32), (wide, wide))
-            textured |= share > 0.5
+            # (more than half: a count over the window, the mean's border and all)
+            count = cv2.boxFilter(textured.view(np.uint8), cv2.CV_16U, (wide, wide), normalize=False)
+            textured |= count > (wide * wide) // 2
         keep &= textured
         disp[~keep] = 0.0
         c = self.config

@@ -19,6 +19,7 @@ import numpy as np
 from camera.frames import Calibration
 from mowerd.config import GroundConfig
 from perception.geometry import GroundPlane, back_project
+from perception.order_stats import median
 
 log = logging.getLogger(__name__)
 
@@ -57,7 +58,7 @@ def disparity_scatter(points: np.ndarray, plane: GroundPlane, fb: float) -> floa
         return 0.0
     rays, d = rays_and_disparities(points, fb)
     predicted = -(fb / plane.offset_m) * (rays @ plane.normal)
-    return float(1.4826 * np.median(np.abs(d - predicted)))
+    return float(1.4826 * median(np.abs(d - predicted)))
 
 
 #: range bins (m) of the height scatter, and the ground points below the plane a bin needs
@@ -80,7 +81,7 @@ def height_scatter(points: np.ndarray, plane: GroundPlane, up_to_m: float) -> tu
     for i, far in enumerate(edges):
         m = below & (dist >= far - _BIN_M) & (dist < far)
         if m.sum() >= _BIN_MIN_BELOW:
-            sd[i] = 1.4826 * float(np.median(-h[m]))
+            sd[i] = 1.4826 * median(-h[m])
     return edges, sd
 
 

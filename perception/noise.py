@@ -24,6 +24,8 @@ import cv2
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
+from perception.order_stats import median
+
 #: patch side (Liu et al. use 7: 49 dimensions is enough to find a direction without texture)
 PATCH_PX = 7
 #: patches sampled per frame at the most (a grid with this many cells): ~0.8 ms at 640x400
@@ -82,7 +84,7 @@ def noise_sigma(gray: np.ndarray) -> float:
                 + _box_sums(cv2.absdiff(g[1:], g[:-1]), rows, cols, p - 1, p)).ravel()
     keep = np.ones(strength.size, dtype=bool)
     for _ in range(SELECTION_ROUNDS):
-        weaker = keep & (strength <= np.median(strength[keep]))
+        weaker = keep & (strength <= median(strength[keep]))
         if weaker.sum() < 2 * p * p:  # too few patches for a covariance
             break
         keep = weaker

@@ -45,7 +45,7 @@ from perception.depth import (
 )
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
 from perception.noise import noise_texture_quantile, texture_strength
-from perception.order_stats import median, percentiles
+from perception.order_stats import median, percentiles, row_medians
 from perception.result import Obstacle
 from perception.silhouette_edges import EdgeFace, flat_face_edges
 
@@ -404,8 +404,8 @@ def decisive_rows(
     if d.shape[1] == 0:
         return np.ones(rows[1] - rows[0], dtype=bool)
     matched = (d > 0).mean(axis=1) >= 0.25
-    level = np.median(g, axis=1, keepdims=True)
-    spread = 1.4826 * np.median(np.abs(g - level), axis=1)
+    level = row_medians(g)[:, None]
+    spread = 1.4826 * row_medians(np.abs(g - level))
     flat = spread <= _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
     ok = matched | flat | ~beyond_range
     # the test's 3x3 error window reaches one row up and down: a row next to an indecisive one is spoiled
@@ -930,11 +930,11 @@ class ObstacleExtractor:
             iy, ix = iy[keep], ix[keep]
         # weakly textured pixels have no SGBM disparity but still take part in the photometric fit
         # (they carry little gradient, so little weight); they start from the component's median
-        d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], median(d))
+        sgbm_d = median(d)
+        d_start = np.where(disp[iy, ix] > 0, disp[iy, ix], sgbm_d)
 
         # a flat face: SGBM matched its silhouette, not its interior; its edges give its width (the fit
         # still its distance: the silhouette's edges may be the box's back corners, seen past its sides)
-        sgbm_d = median(d)
 
         def locate_edges() -> EdgeFace | None:
             if left_gray is None or right_gray is None:
