@@ -159,7 +159,9 @@ class GroundEstimator:
         flip = np.where(d < 0, -1.0, 1.0)  # the camera is above the ground: offset positive
         normal, d = normal * flip[:, None], d * flip
         ok &= self._in_bounds(normal, d)
-        counts = (np.abs(cand @ normal.T + d) < tol[:, None]).sum(axis=0)
+        dist = cand @ normal.T
+        dist += d
+        counts = (np.abs(dist, out=dist) < tol[:, None]).sum(axis=0)
         counts[~ok] = -1
         prior_count = int((np.abs(prior.height(cand)) < tol).sum())
         k = int(np.argmax(counts)) if len(counts) else 0

@@ -289,12 +289,13 @@ def contact_gap(
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty, np.zeros(0)
     bottom = y + h - 1 - np.argmax(sub[::-1, cols], axis=0)  # lowest row of the blob in each column
-    rows = np.arange(y, image_rows, dtype=np.float64)
+    top = int(bottom.min()) + 2  # no gap begins higher
+    rows = np.arange(top, image_rows, dtype=np.float64)
     u = (x + cols).astype(np.float64)
-    ground = ground_disparity(u[None, :], rows[:, None], plane, calib, 0.0)  # (rows from the box's top, columns)
+    ground = ground_disparity(u[None, :], rows[:, None], plane, calib, 0.0)  # (rows from the top one, columns)
     gap = (rows[:, None] > bottom[None, :] + 1) & (ground < obstacle_px)  # below the blob, above the contact row
     gy, gc = np.nonzero(gap)
-    return gy + y, cols[gc] + x, ground[gy, gc]
+    return gy + top, cols[gc] + x, ground[gy, gc]
 
 
 def ground_visible_below(
