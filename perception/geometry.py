@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numpy as np
 
@@ -123,12 +123,21 @@ def ray_dot(calib: Calibration, vector: np.ndarray) -> np.ndarray:
     """(H, W) float32 ``vector . ray(u, v)`` with ``ray = ((u - cx) / fx, (v - cy) / fy, 1)``.
 
     A pixel's point is ``z * ray``, so ``z * ray_dot(calib, axis)`` is its coordinate along ``axis``
-    without building the (H, W, 3) points; computed as one sum of a row and a column vector.
+    without building the (H, W, 3) points; computed as one sum of a row and a column vector, and kept
+    for the last few vectors (a frame's obstacle mask and near zone both take the ground's normal):
+    read-only.
     """
     c = vector
-    ru = (np.arange(calib.width, dtype=np.float64) - calib.cx) / calib.fx
-    rv = (np.arange(calib.height, dtype=np.float64) - calib.cy) / calib.fy
-    return (c[0] * ru).astype(np.float32)[None, :] + (c[1] * rv + c[2]).astype(np.float32)[:, None]
+    return _ray_dot(calib.width, calib.height, calib.fx, calib.fy, calib.cx, calib.cy, float(c[0]), float(c[1]), float(c[2]))
+
+
+@lru_cache(maxsize=4)
+def _ray_dot(width: int, height: int, fx: float, fy: float, cx: float, cy: float, c0: float, c1: float, c2: float) -> np.ndarray:
+    ru = (np.arange(width, dtype=np.float64) - cx) / fx
+    rv = (np.arange(height, dtype=np.float64) - cy) / fy
+    out = (c0 * ru).astype(np.float32)[None, :] + (c1 * rv + c2).astype(np.float32)[:, None]
+    out.setflags(write=False)
+    return out
 
 
 def back_project(depth_m: np.ndarray, calib: Calibration, stride: int = 1) -> np.ndarray:

@@ -247,15 +247,17 @@ def far_side_of_jumps(disparity: np.ndarray, ys: np.ndarray, xs: np.ndarray, rat
     The obstacle mask holds a few percent of the image; testing its pixels alone costs that share
     of the full-image test.
     """
-    d = np.pad(np.asarray(disparity, dtype=np.float32), 1)  # 0 beyond the border: never a cut
-    width = d.shape[1]
-    flat = d.ravel()
-    at = (ys + 1) * width + (xs + 1)  # flat indices: a neighbour is one offset away
-    p = flat[at]
+    d = np.asarray(disparity, dtype=np.float32)
+    height, width = d.shape
+    p = d[ys, xs]
     r, mj = np.float32(ratio), np.float32(min_jump_px)
     cut = np.zeros(p.shape, dtype=bool)
     for dy, dx in _NEIGHBOURS:
-        cut |= _far_side(p, flat[at + (dy * width + dx)], r, mj)
+        ny, nx = ys + dy, xs + dx
+        inside = (ny >= 0) & (ny < height) & (nx >= 0) & (nx < width)
+        # 0 beyond the border: never a cut
+        q = np.where(inside, d[np.clip(ny, 0, height - 1), np.clip(nx, 0, width - 1)], np.float32(0.0))
+        cut |= _far_side(p, q, r, mj)
     return cut
 
 
