@@ -99,6 +99,13 @@ class DepthMap:
         return self.depth_m > 0
 
 
+def rows_with_depth(valid: np.ndarray) -> tuple[int, int]:
+    """(first, last + 1) of the rows of a validity mask (H, W) with any valid pixel; (0, 0) without
+    one.  Above a lawn's horizon there is seldom any depth: per-pixel work can skip those rows."""
+    seen = np.flatnonzero(valid.any(axis=1))
+    return (int(seen[0]), int(seen[-1]) + 1) if seen.size else (0, 0)
+
+
 def num_disparities(calib: Calibration, min_range_m: float, downscale: int = 1) -> int:
     """SGBM's search range: the disparity at ``min_range_m`` (in images ``downscale`` times smaller)
     rounded up to a multiple of 16."""

@@ -22,7 +22,7 @@ import cv2
 import numpy as np
 
 from camera.frames import Calibration
-from perception.depth import DepthMap
+from perception.depth import DepthMap, rows_with_depth
 from perception.geometry import GroundPlane, ray_dot
 
 #: a point this far below the fitted ground is no surface (the lawn's bumps and the plane fit's error
@@ -46,10 +46,9 @@ def implausible(depth: DepthMap, plane: GroundPlane, calib: Calibration, min_ran
     z = depth.depth_m
     valid = z > 0
     out = np.zeros(z.shape, dtype=bool)
-    seen = np.flatnonzero(valid.any(axis=1))
-    if not seen.size:
+    a, b = rows_with_depth(valid)
+    if a == b:
         return out
-    a, b = int(seen[0]), int(seen[-1]) + 1
     # the median's window reaches this many rows beyond: those take part, its border stays the image's
     reach = _MEDIAN_PX // 2
     m0, m1 = max(0, a - reach), min(z.shape[0], b + reach)

@@ -42,7 +42,7 @@ def texture_strength(gray: np.ndarray, window_px: int, rows_px: int | None = Non
     """float32 mean absolute horizontal gradient (grey levels per pixel) over a window ``window_px``
     wide and ``rows_px`` (default: as many) high: what a stereo matcher along the rows locks on to."""
     gx = cv2.Sobel(gray, cv2.CV_32F, 1, 0, ksize=3, scale=0.25)  # Sobel 3x3 sums 4x the central difference
-    return np.asarray(cv2.blur(np.abs(gx), (window_px, window_px if rows_px is None else rows_px)))
+    return np.asarray(cv2.blur(np.abs(gx, out=gx), (window_px, window_px if rows_px is None else rows_px)))
 
 
 @lru_cache(maxsize=16)

@@ -42,6 +42,7 @@ from perception.depth import (
     fit_disparity_plane,
     refine_face_disparity,
     robust_lstsq,
+    rows_with_depth,
 )
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
 from perception.noise import noise_texture_quantile, texture_strength
@@ -203,10 +204,14 @@ def obstacle_mask(
     the range test then looks only at the few percent of pixels inside the band.
     """
     z = depth.depth_m
-    zn = z * ray_dot(calib, plane.normal)  # the height above the ground minus the camera's
+    valid = z > 0
+    m = np.zeros(z.shape, dtype=bool)
+    a, b = rows_with_depth(valid)  # the rows with any depth only
+    zn = z[a:b] * ray_dot(calib, plane.normal)[a:b]  # the height above the ground minus the camera's
     off = np.float32(plane.offset_m)
-    m = (z > 0) & (zn > np.float32(ground.min_height_m) - off) & (zn < np.float32(ground.max_height_m) - off)
-    ys, xs = nonzero_pixels(m)
+    m[a:b] = valid[a:b] & (zn > np.float32(ground.min_height_m) - off) & (zn < np.float32(ground.max_height_m) - off)
+    ys, xs = nonzero_pixels(m[a:b])
+    ys += a
     pts = back_project_pixels(xs, ys, z[ys, xs], calib)
     fwd, right, _ = plane.ground_coordinates(pts)
     far = (fwd <= 0) | (fwd * fwd + right * right >= obstacles.max_distance_m**2)
