@@ -189,8 +189,11 @@ class StereoDepth:
         # of it: SGBM's left-to-right path enters the image from the band, and its aggregated costs take
         # a window's width to settle (on Middlebury Cones the bad share of the band's pixels fell from
         # 4.9 % at the bare window to under plain SGBM's 3.9 % with this margin)
-        cols = np.arange(disp.shape[1], dtype=np.float32)[None, :]
-        disp[cols - disp < self.config.block_size_px + self.config.block_size_px // 2 + 1] = -1.0
+        margin = self.config.block_size_px + self.config.block_size_px // 2 + 1
+        # (SGBM's disparities are under num_disparities: only that many columns more can be so near it)
+        near = disp[:, : margin + pad]
+        cols = np.arange(near.shape[1], dtype=np.float32)[None, :]
+        near[cols - near < margin] = -1.0
         return disp
 
     def texture_threshold(self, disp: np.ndarray, sigma: float) -> float | np.ndarray:
