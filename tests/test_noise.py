@@ -46,3 +46,27 @@ def test_texture_quantiles_of_white_noise() -> None:
     t = texture_strength(noise, 5)[10:-10, 10:-10]
     assert float(np.mean(t > 3.0 * q5)) == pytest.approx(0.001, abs=0.001)
     assert float(np.mean(t)) == pytest.approx(3.0 * 0.691, rel=0.03)
+
+
+def _strength_per_patch(gray: np.ndarray, stride: int) -> np.ndarray:
+    """Each strided 7x7 patch's summed absolute horizontal and vertical steps, patch by patch."""
+    from numpy.lib.stride_tricks import sliding_window_view
+
+    g = gray.astype(np.float32)
+    grid = sliding_window_view(g, (7, 7))[::stride, ::stride].reshape(-1, 7, 7)
+    return np.abs(np.diff(grid, axis=2)).sum(axis=(1, 2)) + np.abs(np.diff(grid, axis=1)).sum(axis=(1, 2))
+
+
+@pytest.mark.parametrize("name", ["cones", "wood2"])
+def test_patch_strengths_from_integral_images_are_the_patches_own(name: str) -> None:
+    """The estimator sums each patch's steps from integral images: on an 8-bit frame the very integers
+    summing every patch gives, so the same patches are kept (any tie broken the same way)."""
+    from perception.noise import _box_sums
+
+    img = _real(name)
+    for gray, stride in ((img, 7), (img[:150, :211], 3), (img[3:40, 5:30], 1)):
+        h, w = gray.shape
+        rows, cols = np.arange(0, h - 6, stride), np.arange(0, w - 6, stride)
+        got = (_box_sums(cv2.absdiff(gray[:, 1:], gray[:, :-1]), rows, cols, 7, 6)
+               + _box_sums(cv2.absdiff(gray[1:], gray[:-1]), rows, cols, 6, 7)).ravel()
+        np.testing.assert_array_equal(got, _strength_per_patch(gray, stride))
