@@ -99,6 +99,9 @@ _DISTINCT_MIN = 0.4
 #: - the span between two fragments against a typical offset and the ground behind it
 #:   (``span_matches_pair``)
 _EVIDENCE_RATIO = 0.8
+#: a strip of a contact gap (``_ground_shows_through``) can show the blob's own foot with this many pixels:
+#: one row of a strip as wide as SGBM's window (a person's feet may fill only the gap's first row)
+_GAP_STRIP_MIN_PIXELS = 5
 #: the background beside a blob is looked at in strips at least this wide (px) on each side
 _BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
@@ -1201,13 +1204,23 @@ class ObstacleExtractor:
             return False
         few = np.linspace(0, gy.size - 1, min(gy.size, _CURVE_MAX_PIXELS)).astype(np.intp)
         gy, gx, gd = gy[few], gx[few], gd[few]
-        at_own = float(pixel_costs(left, right, gy, gx, np.full(gy.size, d_o)).mean())
-        at_ground = float(pixel_costs(left, right, gy, gx, gd).mean())
-        through = at_ground <= _EVIDENCE_RATIO * at_own
-        if through:
-            log.debug("blob at %s: the ground behind shows below it (error %.2f against %.2f at its reading)",
-                      box, at_ground, at_own)
-        return through
+        e_own = pixel_costs(left, right, gy, gx, np.full(gy.size, d_o))
+        e_ground = pixel_costs(left, right, gy, gx, gd)
+        if float(e_ground.mean()) > _EVIDENCE_RATIO * float(e_own.mean()):
+            return False
+        # column by column (strips as wide as SGBM's window): a thing wider above than at its foot (a
+        # person's legs, a table's, a trunk under a canopy) shows the lawn below its wider part, but in
+        # some strip its own foot matches its reading a fifth better than the ground's
+        strip = (gx - x) // max(1, self.depth_config.block_size_px)
+        for s in np.unique(strip):
+            part = strip == s
+            if part.sum() >= _GAP_STRIP_MIN_PIXELS and float(e_own[part].mean()) <= _EVIDENCE_RATIO * float(
+                e_ground[part].mean()
+            ):
+                return False
+        log.debug("blob at %s: the ground behind shows below it (error %.2f against %.2f at its reading)",
+                  box, float(e_ground.mean()), float(e_own.mean()))
+        return True
 
     def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float) -> bool:
         """Are the blob's lowest points above the height band by more than this frame's height error at
