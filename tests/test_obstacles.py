@@ -139,16 +139,21 @@ def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped
     return f, Perception(Config(), calib).process(f).obstacles
 
 
+def _only_the_truth_is_found(family: str, seed: int, frame: int) -> None:
+    """A field frame's obstacles: every one in the truth found, no other."""
+    f, found = _field_frame(family, seed, frame)
+    false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
+    assert false == []
+    assert all(match(found, t) is not None for t in f.truth.obstacles)
+
+
 @pytest.mark.parametrize("family,seed,frame", [("field_terrain", 29, 1), ("field_terrain", 29, 3), ("field_terrain", 2, 3)])
 def test_a_blob_whose_foot_shows_the_lawn_behind_it_is_no_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py): a hedge or a wall behind the lawn matched too near was
     # reported 1.9-5.1 m away (confidence 0.96-1.0), hovering, with no depth below it; between its lowest
     # pixels and the row where the ground reaches its range the images match the lawn's own disparity, row
     # by row, better than the blob's (ObstacleExtractor._ground_shows_through)
-    f, found = _field_frame(family, seed, frame)
-    false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
-    assert false == []
-    assert all(match(found, t) is not None for t in f.truth.obstacles)
+    _only_the_truth_is_found(family, seed, frame)
 
 
 @pytest.mark.parametrize("family,seed,frame", [("field_empty", 15, 0), ("field_garden", 4, 2), ("field_ladder", 21, 3)])
@@ -159,10 +164,7 @@ def test_compression_blocks_matched_in_a_flat_sky_are_no_obstacle(family: str, s
     # disparity (CostCurve.support 0.9-0.95, where every box standing on the tuning lawns is under 0.65);
     # in ladder 21 frame 3 (JPEG 52) a 1 m blob of the sky and a tree 8.7 m away whose noise steps passed as a
     # flat face's silhouette edges: at those edges too the images barely prefer its reading
-    f, found = _field_frame(family, seed, frame)
-    false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
-    assert false == []
-    assert all(match(found, t) is not None for t in f.truth.obstacles)
+    _only_the_truth_is_found(family, seed, frame)
 
 
 def test_a_slanted_faint_face_seen_only_at_its_edges_is_one_obstacle() -> None:
