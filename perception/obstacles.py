@@ -308,17 +308,25 @@ def contact_gap(
     return gy + top, cols[gc] + x, ground[gy, gc]
 
 
+@dataclass(frozen=True)
+class Contact:
+    """A blob's median disparity and its ``contact_gap`` at it (rows, columns, the ground's disparity)."""
+
+    disparity_px: float
+    rows: np.ndarray
+    cols: np.ndarray
+    ground_px: np.ndarray
+
+
 def ground_visible_below(
-    disparity: np.ndarray, sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration,
-    obstacle_px: float, tolerance_px: float,
+    disparity: np.ndarray, gap_rows: np.ndarray, gap_cols: np.ndarray, obstacle_px: float, tolerance_px: float
 ) -> tuple[int, int, int]:
-    """What the depth shows in the blob's ``contact_gap``: (pixels in the gap, of them with a
-    disparity, of those farther than ``obstacle_px - tolerance_px``)."""
-    gy, gx, _ = contact_gap(sub, box, plane, calib, obstacle_px, disparity.shape[0])
-    d = disparity[gy, gx]
+    """What the depth shows in a blob's ``contact_gap`` (its pixels' rows and columns): (pixels in the
+    gap, of them with a disparity, of those farther than ``obstacle_px - tolerance_px``)."""
+    d = disparity[gap_rows, gap_cols]
     known = d > 0
     behind = known & (d < obstacle_px - tolerance_px)
-    return int(gy.size), int(known.sum()), int(behind.sum())
+    return int(gap_rows.size), int(known.sum()), int(behind.sum())
 
 
 def face_silhouette(
@@ -561,6 +569,12 @@ _SPAN_MAX_LOOKALIKE = 0.5
 _SPAN_MIN_CONTRAST_SIGMAS = 3.0
 
 
+def _contradicted(seen: np.ndarray, expected: float | np.ndarray, tol_px: float | np.ndarray) -> bool:
+    """Do more than ``_SPAN_MAX_CONTRARY`` of the disparities SGBM saw in a span (0 = none) stand
+    farther than ``tol_px`` from the ``expected`` one?"""
+    return bool(np.mean((seen > 0) & (np.abs(seen - expected) > tol_px)) > _SPAN_MAX_CONTRARY)
+
+
 def spans_one_face(
     gray: np.ndarray,
     disparity: np.ndarray,
@@ -587,9 +601,7 @@ def spans_one_face(
     r0, r1 = max(ay, by), min(ay + ah, by + bh)
     if x1 - x0 < 3 or r1 - r0 < 0.5 * max(ah, bh):
         return False
-    span_d = disparity[r0:r1, x0:x1]
-    contrary = (span_d > 0) & (np.abs(span_d - d_pair) > tol_px)
-    if contrary.mean() > _SPAN_MAX_CONTRARY:
+    if _contradicted(disparity[r0:r1, x0:x1], d_pair, tol_px):
         return False
     inside = gray[r0:r1, x0:x1].astype(np.float32)
     level = median(inside.ravel())
@@ -692,9 +704,7 @@ def span_matches_pair(
     ys, xs = ys.ravel(), xs.ravel()
     t = np.clip((xs - ca) / (cb - ca), 0.0, 1.0) if abs(cb - ca) >= 1.0 else np.full(xs.size, 0.5)
     hyp = d_a + t * (d_b - d_a)
-    seen = disparity[ys, xs]
-    tol = np.maximum(_FACE_TOL_PX, _FACE_TOL_FRACTION * hyp)
-    if float(np.mean((seen > 0) & (np.abs(seen - hyp) > tol))) > _SPAN_MAX_CONTRARY:
+    if _contradicted(disparity[ys, xs], hyp, np.maximum(_FACE_TOL_PX, _FACE_TOL_FRACTION * hyp)):
         return False
     few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
     ys, xs, hyp = ys[few], xs[few], hyp[few]
@@ -768,19 +778,18 @@ def join_fragments(
             if far <= 0 or root(a) == root(b):
                 continue
             tol = jump_px(near, depth_ratio, min_jump_px)
-            one_depth = near - far <= tol
-            slanted = (
-                surface_between is not None and near <= _SLANT_MAX_RATIO * far
-                and min(stats[a, 4], stats[b, 4]) >= min_pixels
-                and _nothing_between(labels, box_a, box_b, a, b)  # type: ignore[arg-type]
+            joined = near - far <= tol and (
+                _boxes_touch(box_a, box_b, gap_px)  # type: ignore[arg-type]
+                or (gray is not None
+                    and spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far), tol, noise_sigma))  # type: ignore[arg-type]
             )
-            if (one_depth and (_boxes_touch(box_a, box_b, gap_px) or (  # type: ignore[arg-type]
-                gray is not None
-                and spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far), tol, noise_sigma)  # type: ignore[arg-type]
-            ))) or (
-                slanted and surface_between is not None
-                and surface_between(box_a, box_b, med[a], med[b])  # type: ignore[arg-type]
-            ):
+            if not joined and surface_between is not None and near <= _SLANT_MAX_RATIO * far:
+                joined = (
+                    min(stats[a, 4], stats[b, 4]) >= min_pixels
+                    and _nothing_between(labels, box_a, box_b, a, b)  # type: ignore[arg-type]
+                    and surface_between(box_a, box_b, med[a], med[b])  # type: ignore[arg-type]
+                )
+            if joined:
                 parent[root(b)] = root(a)
     roots = np.array([root(i) for i in range(count)])
     if (roots == np.arange(count)).all():
@@ -1134,19 +1143,27 @@ class ObstacleExtractor:
         (right_l, height_l), (right_r, height_r) = out
         return right_l, right_r, np.concatenate([height_l, height_r])
 
-    def _floats(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
-        """Does the blob float above the ground seen behind it (``ground_visible_below``)?  Then its
-        disparity contradicts its place in the image and it is no obstacle (a mismatch)."""
-        c = self.config
+    def _contact(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Contact | None:
+        """The blob's median disparity and its ``contact_gap`` at it; None when no pixel of it has depth."""
         x, y, w, h = box
-        disp = views.depth.disparity_px
-        own = disp[y : y + h, x : x + w][sub]
+        own = views.depth.disparity_px[y : y + h, x : x + w][sub]
         own = own[own > 0]
         if own.size == 0:
-            return False
+            return None
         d_o = median(own)
+        gy, gx, gd = contact_gap(sub, box, views.plane, self.calib, d_o, views.depth.disparity_px.shape[0])
+        return Contact(d_o, gy, gx, gd)
+
+    def _floats(self, views: FrameViews, box: tuple[int, int, int, int], contact: Contact | None) -> bool:
+        """Does the blob float above the ground seen behind it (``ground_visible_below`` of its
+        ``contact``)?  Then its disparity contradicts its place in the image and it is no obstacle (a
+        mismatch)."""
+        if contact is None:
+            return False
+        c = self.config
+        d_o = contact.disparity_px
         tol = jump_px(d_o, c.split_disparity_ratio, c.split_min_jump_px)
-        gap, known, behind = ground_visible_below(disp, sub, box, views.plane, self.calib, d_o, tol)
+        gap, known, behind = ground_visible_below(views.depth.disparity_px, contact.rows, contact.cols, d_o, tol)
         floats = (
             gap >= c.min_pixels
             and known >= c.floating_min_seen_fraction * gap
@@ -1177,23 +1194,18 @@ class ObstacleExtractor:
         curve = blob_cost_curve(left, right, ys[few], xs[few], d, max(2.0 * d + 4.0, d + 8.0))
         return curve.support() <= _EVIDENCE_RATIO
 
-    def _ground_shows_through(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> bool:
+    def _ground_shows_through(self, views: FrameViews, box: tuple[int, int, int, int], contact: Contact | None) -> bool:
         """Do the images show the ground behind the blob where its foot would be?  The photometric side
         of ``_floats``, for the gaps SGBM left without depth (a lawn too fine or too far to match pixel by
-        pixel): over the blob's ``contact_gap`` (subsampled), the mean matching error at the ground's
+        pixel): over the blob's ``contact`` gap (subsampled), the mean matching error at the ground's
         disparity, row by row, against the error at the blob's own.  Its own foot, or something nearer
         in front, matches the blob's reading at least as well; the lawn behind matches its own.  Summed
         over hundreds of pixels, a texture too weak for SGBM's windows still tells the two apart."""
         left, right = views.left_gray, views.right_gray
-        if left is None or right is None:
+        if left is None or right is None or contact is None:
             return False
         x, y, w, h = box
-        own = views.depth.disparity_px[y : y + h, x : x + w][sub]
-        own = own[own > 0]
-        if own.size == 0:
-            return False
-        d_o = median(own)
-        gy, gx, gd = contact_gap(sub, box, views.plane, self.calib, d_o, left.shape[0])
+        d_o, gy, gx, gd = contact.disparity_px, contact.rows, contact.cols, contact.ground_px
         # below the whole blob (a column it covers only in part may show more of its own face there: a
         # brick face matched at the ground's reading a period off), where the right view sees the pixel
         # at the blob's reading, and where the ground's reading is another one (``OTHER_MIN_PX`` from it:
@@ -1291,7 +1303,8 @@ class ObstacleExtractor:
         (distance,) = percentiles(dist[face], [c.distance_percentile if pts.coherent else 50.0])
         if distance > c.max_distance_m:
             return None
-        if self._floats(views, sub, box):
+        contact = self._contact(views, sub, box)
+        if self._floats(views, box, contact):
             return None
 
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
@@ -1308,7 +1321,7 @@ class ObstacleExtractor:
         if hovers and distinct < _DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
             return None
-        if hovers and self._ground_shows_through(views, sub, box):
+        if hovers and self._ground_shows_through(views, box, contact):
             return None
         suspect = hovers and curves is not None and curves[1].farther_as_good()
         p = c.extent_percentile
