@@ -71,6 +71,18 @@ class CostCurve:
             return 1.0
         return (float(c[local].min()) - float(c[i])) / margin
 
+    def own_px(self) -> float:
+        """The blob's own reading to a fraction of the candidates' step: the vertex of the parabola
+        through the best candidate within ``OWN_REACH_PX`` of SGBM's and its two neighbours."""
+        i = self._own()
+        c, d = self.cost, self.disparity_px
+        if not 0 < i < c.size - 1:
+            return float(d[i])
+        den = float(c[i - 1] - 2.0 * c[i] + c[i + 1])
+        if den <= 0.0:
+            return float(d[i])
+        return float(d[i]) + 0.5 * float(d[i + 1] - d[i]) * float(c[i - 1] - c[i + 1]) / den
+
     def lowest_px(self) -> float:
         """The candidate disparity that matches best."""
         return float(self.disparity_px[np.argmin(self.cost)])

@@ -930,7 +930,12 @@ class ObstacleExtractor:
                 pieces.append((plabels[py : py + ph, px : px + pw] == pl, (x + px, y + py, pw, ph)))
         return pieces
 
-    def _face_points(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Measured | None:
+    def _face_points(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_shift_px: float = 0.0
+    ) -> Measured | None:
+        """The blob's points, on its refined face where a face model fits (or placed by its silhouette
+        edges), else SGBM's own, moved by ``own_shift_px`` (the blob's cost curve: where the images match
+        the blob best against SGBM's median reading)."""
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]
@@ -1007,6 +1012,9 @@ class ObstacleExtractor:
             measured = from_edges()
             if measured is not None:
                 return measured
+            # no face model and no edges: SGBM's disparities, at the reading the images match best (SGBM's
+            # smoothing pulls a strip a few windows wide, a face's lone edge, towards what surrounds it)
+            d = np.maximum(d + own_shift_px, 1e-3)
         if flat_edges is not None and refined:
             # a face's disparity lies between its silhouette's edges' (its front corners, or a front and a
             # back corner seen past a side); a fit outside them, by more than the edges' own error, missed
@@ -1291,7 +1299,7 @@ class ObstacleExtractor:
         if distinct < 0.0:
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
             return None
-        pts = self._face_points(views, sub, box)
+        pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px)
         if pts is None:
             return None
         if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, pts.edges):
@@ -1303,11 +1311,13 @@ class ObstacleExtractor:
         if area_m2 < c.min_area_m2:
             return None
         # the nearest point is on the refined face; without enough of it, on the pixels that agree with
-        # the face's model (never the disagreeing rest: a stray SGBM match there would set the distance)
+        # the face's model (never the disagreeing rest: a stray SGBM match there would set the distance);
+        # without a face model, SGBM's per-pixel disparities are noise about the blob's reading (a low
+        # percentile of them is their noise, 10-23 % too near on lone edge strips): their median
         face = pts.on_face if pts.on_face.sum() >= c.min_pixels else pts.consistent
         if face.sum() < c.min_pixels:
             return None
-        (distance,) = percentiles(dist[face], [c.distance_percentile if pts.coherent else 50.0])
+        (distance,) = percentiles(dist[face], [c.distance_percentile if pts.coherent and pts.refined else 50.0])
         if distance > c.max_distance_m:
             return None
         contact = self._contact(views, sub, box)

@@ -106,3 +106,12 @@ def test_a_flat_view_supports_no_reading() -> None:
     ys, xs = _blob()
     curve = offset_cost_curve(_u8(flat, rng, 3.0), _u8(flat, rng, 3.0), ys, xs, np.full(xs.size, _DISP), 2.0)
     assert curve.support() > 0.9
+
+
+def test_the_own_reading_is_found_to_a_fraction_of_the_candidates_step() -> None:
+    rng = np.random.default_rng(7)
+    for disparity in (11.6, 12.1, 12.4):
+        left, right = _pair(_smooth_texture(rng), disparity)
+        ys, xs = _blob()
+        curve = blob_cost_curve(_u8(left, rng, 1.0), _u8(right, rng, 1.0), ys, xs, 12.0, 2 * _DISP + 4)
+        assert abs(curve.own_px() - disparity) < 0.1

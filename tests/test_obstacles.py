@@ -200,6 +200,20 @@ def test_a_slanted_faint_face_seen_only_at_its_edges_is_one_obstacle() -> None:
     assert abs(ob.width_m - truth.width_m) < 0.1
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_faults", 21, 1), ("field_faults", 19, 3), ("field_ladder", 24, 4)])
+def test_a_lone_edge_strip_without_a_face_model_is_placed_where_the_images_match_it(family: str, seed: int, frame: int) -> None:
+    # tuning field scenes (noise sigma 4-5, the faulty rig in two): the paper's box seen only along one edge,
+    # a strip a few SGBM windows wide that no face model fits; its distance was the 2nd percentile of SGBM's
+    # per-pixel distances, their noise: 23 %, 14 % and 19 % too near (5.62 m for 7.32). Its cost curve's
+    # minimum places it (CostCurve.own_px), and the median of its pixels, moved there, is its distance
+    f, found = _field_frame(family, seed, frame)
+    assert f.truth is not None
+    (truth,) = f.truth.obstacles
+    ob = match(found, truth)
+    assert ob is not None
+    assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.08
+
+
 def test_a_span_matches_the_pair_only_where_the_images_show_the_surface_joining_them() -> None:
     rng = np.random.default_rng(5)
     h, w, d = 80, 200, 10.0
