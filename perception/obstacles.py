@@ -95,10 +95,7 @@ _DISTINCT_MIN = 0.4
 #:   (``_ground_shows_through``): a mismatch.  A face's own foot, or something nearer in front, matches
 #:   the blob's reading at least as well (ratio 1 or above); a gap too flat to tell stays near 1.  On the
 #:   tuning seeds the hovering boxes' ratios were 0.84 and up, a sixth of the hovering false obstacles'
-#:   under 0.8.  When neither reading matches the gap a fifth better than the other, nothing shows a
-#:   foot and nothing shows the lawn behind: the blob's place is unproven and it is suspect (half its
-#:   confidence: reported when the next frame sees it again; a lattice fence 18.6 m away whose aliased
-#:   pattern matched 8 m away, above a flat rail and the far lawn);
+#:   under 0.8;
 #: - the span between two fragments against a typical offset and the ground behind it
 #:   (``span_matches_pair``)
 _EVIDENCE_RATIO = 0.8
@@ -1205,15 +1202,13 @@ class ObstacleExtractor:
         curve = blob_cost_curve(left, right, ys[few], xs[few], d, max(2.0 * d + 4.0, d + 8.0))
         return curve.support() <= _EVIDENCE_RATIO
 
-    def _ground_shows_through(self, views: FrameViews, box: tuple[int, int, int, int], contact: Contact | None) -> bool | None:
+    def _ground_shows_through(self, views: FrameViews, box: tuple[int, int, int, int], contact: Contact | None) -> bool:
         """Do the images show the ground behind the blob where its foot would be?  The photometric side
         of ``_floats``, for the gaps SGBM left without depth (a lawn too fine or too far to match pixel by
         pixel): over the blob's ``contact`` gap (subsampled), the mean matching error at the ground's
         disparity, row by row, against the error at the blob's own.  Its own foot, or something nearer
         in front, matches the blob's reading at least as well; the lawn behind matches its own.  Summed
-        over hundreds of pixels, a texture too weak for SGBM's windows still tells the two apart.
-        True: the ground shows through (a mismatch); False: the foot shows, or the gap is too small to
-        look at; None: neither reading matches a fifth better than the other (no evidence either way)."""
+        over hundreds of pixels, a texture too weak for SGBM's windows still tells the two apart."""
         left, right = views.left_gray, views.right_gray
         if left is None or right is None or contact is None:
             return False
@@ -1231,10 +1226,8 @@ class ObstacleExtractor:
         gy, gx, gd = gy[few], gx[few], gd[few]
         e_own = pixel_costs(left, right, gy, gx, np.full(gy.size, d_o))
         e_ground = pixel_costs(left, right, gy, gx, gd)
-        if float(e_own.mean()) <= _EVIDENCE_RATIO * float(e_ground.mean()):
-            return False
         if float(e_ground.mean()) > _EVIDENCE_RATIO * float(e_own.mean()):
-            return None
+            return False
         # column by column (strips as wide as SGBM's window): a thing wider above than at its foot (a
         # person's legs, a table's, a trunk under a canopy) shows the lawn below its wider part, but in
         # some strip its own foot matches its reading a fifth better than the ground's
@@ -1332,17 +1325,15 @@ class ObstacleExtractor:
             return None
         # ground contact with the matching evidence: a blob that hovers above the ground where it should
         # stand is a mismatch when its texture repeats (another reading matches as well: a fence or a wall
-        # at the horizon matched a period too near) or the ground shows through below it, and suspect,
-        # needing a second sighting, when the images below it place neither its foot nor the lawn behind
-        # or a farther reading fits its grey levels as well as its own
+        # at the horizon matched a period too near), and suspect, needing a second sighting, when a
+        # farther reading fits its grey levels as well as its own
         hovers = self._hovers(views, distance, float(bottom))
         if hovers and distinct < _DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
             return None
-        through = self._ground_shows_through(views, box, contact) if hovers else False
-        if through:
+        if hovers and self._ground_shows_through(views, box, contact):
             return None
-        suspect = hovers and (through is None or (curves is not None and curves[1].farther_as_good()))
+        suspect = hovers and curves is not None and curves[1].farther_as_good()
         p = c.extent_percentile
         if pts.edges is not None:
             # the edges' columns at the face's disparity, on the ground

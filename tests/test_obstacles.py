@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
-
 import cv2
 import numpy as np
 import pytest
@@ -114,23 +112,6 @@ def test_a_backdrop_matched_too_near_needs_more_evidence(family: str, seed: int,
     f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
     assert f.truth is not None and f.truth.obstacles == []
     assert Perception(Config(), calib).process(f).obstacles == []
-
-
-def test_a_hovering_blob_whose_foot_the_images_cannot_place_waits_for_a_second_sighting() -> None:
-    # a tuning field scene (empty lawn seed 6, frame 0, noise sigma 4.4): a lattice fence 18.6 m behind the
-    # lawn, its fine pattern aliased differently in the two views, matches best 8 m away (support 0.36,
-    # distinctness 0.82) and was reported there (confidence 0.95); it hovers 0.38 m above the lawn at that
-    # range, and below it, down to where its foot would be, neither its reading nor the ground's matches
-    # a fifth better than the other (a flat rail, the far lawn): nothing shows a foot, nothing shows the
-    # lawn behind. Such a blob is suspect (half the confidence): not reported in its first frame, reported
-    # when the next frame sees it again (it is not dropped: a thing standing there would be reported)
-    f, found = _field_frame("field_empty", 6, 0)
-    assert f.truth is not None and f.truth.obstacles == [] and found == []
-    perception = Perception(Config(), f.calibration)
-    assert perception.process(f).obstacles == []
-    later = dataclasses.replace(f, index=f.index + 1, timestamp_ns=f.timestamp_ns + 66_000_000)
-    (again,) = perception.process(later).obstacles
-    assert 7.0 < again.distance_m < 9.0
 
 
 @pytest.mark.parametrize("family,seed,frame", [("field_faults", 17, 1), ("field_empty", 13, 1), ("field_empty", 25, 2)])
