@@ -249,7 +249,9 @@ class ObstacleConfig:
     #: 10 m and one at 12 m differ by 0.55 px)
     split_min_jump_px: float = 0.5
     #: robust percentiles of the obstacle's 3-D points: distance = low percentile of the horizontal
-    #: distances, width from the low/high lateral percentiles, height from the high percentile
+    #: distances on its refined face (without a face model, the median: SGBM's per-pixel disparities are
+    #: noise about the blob's reading, perception/obstacles.py), width from the low/high lateral
+    #: percentiles, height from the high percentile
     distance_percentile: float = 2.0
     extent_percentile: float = 1.0
     #: ground contact: an obstacle stands on the ground, so between its lowest pixels and the row where the

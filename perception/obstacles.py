@@ -7,7 +7,8 @@ component's range -> per obstacle:
 * the face's sub-pixel disparity (``perception.depth.refine_face_disparity`` over the eroded
   convex hull, an upright-face model, straight or yawed as the pixels decide);
 * ``distance_m``: a low percentile of the horizontal distances of the face's points from the
-  point under the camera;
+  point under the camera (without a face model, the median of SGBM's points, moved to the reading
+  the blob's cost curve places them at);
 * ``width_m`` / ``height_m``: from the face's photometric silhouette (face vs background
   hypothesis per pixel, in both views because each view's occlusions spoil one side), which
   undoes SGBM's foreground fattening; SGBM's mask, corrected for its measured fattening, when the
