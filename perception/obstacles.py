@@ -931,9 +931,11 @@ class ObstacleExtractor:
     def _face_points(
         self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_shift_px: float = 0.0
     ) -> Measured | None:
-        """The blob's points, on its refined face where a face model fits (or placed by its silhouette
-        edges), else SGBM's own, moved by ``own_shift_px`` (the blob's cost curve: where the images match
-        the blob best against SGBM's median reading)."""
+        """The blob's points: on its refined face where a face model fits, placed by its silhouette edges
+        where none fits or the fit misses them; where no face model could be fitted at all and no edges
+        place it, SGBM's own moved by ``own_shift_px`` (the blob's cost curve: where the images match it
+        best against SGBM's median reading); where a model fits but explains too little of the blob
+        (incoherent: a smear, a mixture), SGBM's own as they are."""
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]
