@@ -227,10 +227,16 @@ class GroundConfig:
     #: it; beyond, an obstacle must rise above the band by this many sd of its own height error, and
     #: OBSTACLE_DISTANCE says clear only up to that range (max_distance); 3 is a 0.1 % false-alarm rate
     resolve_sigmas: float = 3.0
+    #: ... and a pixel joins the obstacle mask only where it stands this many sd of the height error at its
+    #: own range above the ground (and min_height_m at the least): beyond about 1.5 R (at 3 sd for R) the lawn's
+    #: own scatter reaches into the band, and those pixels join an obstacle there and widen it; 2 sd leaves
+    #: 2.3 % of the lawn's pixels, nothing changes within about 1.5 R (perception/obstacles.py obstacle_mask)
+    mask_floor_sigmas: float = 2.0
 
     def __post_init__(self) -> None:
         _require(0 <= self.min_height_m < self.max_height_m,
                  f"min_height_m/max_height_m: need 0 <= min < max, got {self.min_height_m}/{self.max_height_m}")
+        _require(self.mask_floor_sigmas >= 0, f"mask_floor_sigmas: must be 0 or more, got {self.mask_floor_sigmas}")
 
 
 @dataclass

@@ -199,13 +199,17 @@ def components(mask: np.ndarray) -> tuple[int, np.ndarray, np.ndarray]:
 
 
 def obstacle_mask(
-    depth: DepthMap, plane: GroundPlane, calib: Calibration, ground: GroundConfig, obstacles: ObstacleConfig
+    depth: DepthMap, plane: GroundPlane, calib: Calibration, ground: GroundConfig, obstacles: ObstacleConfig,
+    height_error_m: Callable[[float], float] | None = None,
 ) -> np.ndarray:
     """uint8 mask (0/1) of the pixels inside the height band and within range.
 
     Straight from the z-depth: a pixel's point is ``z * ray``, so its height is ``z (n . ray) + d``
     (``perception.geometry.ray_dot``: one sum of a row and a column vector, no (H, W, 3) points);
-    the range test then looks only at the few percent of pixels inside the band.
+    the range test then looks only at the few percent of pixels inside the band.  With the frame's
+    ``height_error_m`` (the sd of a height at a range), a pixel must also stand ``mask_floor_sigmas`` of it
+    above the ground at its own range: far beyond the range the frame resolves the band to, the lawn's
+    own scatter reaches into the band, and those pixels would join an obstacle there and widen it.
     """
     z = depth.depth_m
     valid = z > 0
@@ -219,6 +223,12 @@ def obstacle_mask(
     pts = back_project_pixels(xs, ys, z[ys, xs], calib)
     fwd, right, _ = plane.ground_coordinates(pts)
     far = (fwd <= 0) | (fwd * fwd + right * right >= obstacles.max_distance_m**2)
+    if height_error_m is not None and ys.size:
+        # the floor at each pixel's range (the error grows smoothly with range: sampled every 0.25 m)
+        reach = np.arange(0.0, obstacles.max_distance_m + 0.5, 0.25)
+        floor = ground.mask_floor_sigmas * np.array([height_error_m(float(r)) for r in reach])
+        above = zn[ys - a, xs] + off  # the pixels' heights above the ground
+        far |= above < np.interp(np.hypot(fwd, right), reach, floor)
     m[ys[far], xs[far]] = False
     return m.view(np.uint8)
 
@@ -823,8 +833,8 @@ class ObstacleExtractor:
         k = depth.block_size_px + _FACE_ERODE_EXTRA_PX
         self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * k + 1, 2 * k + 1))
 
-    def mask(self, depth: DepthMap, plane: GroundPlane) -> np.ndarray:
-        m = obstacle_mask(depth, plane, self.calib, self.ground_config, self.config)
+    def mask(self, depth: DepthMap, plane: GroundPlane, height_error_m: Callable[[float], float] | None = None) -> np.ndarray:
+        m = obstacle_mask(depth, plane, self.calib, self.ground_config, self.config, height_error_m)
         if self.config.open_px > 1:
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open)
             m = cv2.morphologyEx(m, cv2.MORPH_OPEN, self._open_rows)
@@ -850,7 +860,7 @@ class ObstacleExtractor:
         if mask_fat_px is None:
             mask_fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
         views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px, height_error_m)
-        m = self.mask(depth, plane)
+        m = self.mask(depth, plane, height_error_m)
         _, labels, stats = components(m)
         count, labels, stats = self._join(labels, stats, views)
         found: list[Obstacle] = []

@@ -195,6 +195,21 @@ def test_a_lone_edge_strip_without_a_face_model_is_placed_where_the_images_match
     assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.08
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_terrain", 14, 1), ("field_terrain", 23, 3)])
+def test_the_lawn_far_beyond_the_resolved_range_does_not_widen_an_obstacle(family: str, seed: int, frame: int) -> None:
+    # tuning field scenes (sloped lawns, cartons at 3.5 and 4.4 m): the lawn beside the carton, where its
+    # own height scatter reaches into the band, joined the carton's mask and widened it by 49 and 44 cm; a
+    # pixel now joins the mask only 2 sd of the frame's height error at its range above the ground
+    # (ground.mask_floor_sigmas, obstacle_mask)
+    f, found = _field_frame(family, seed, frame)
+    assert f.truth is not None
+    (truth,) = f.truth.obstacles
+    ob = match(found, truth)
+    assert ob is not None
+    assert abs(ob.width_m - truth.width_m) < 0.3
+    assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.05
+
+
 def test_a_span_matches_the_pair_only_where_the_images_show_the_surface_joining_them() -> None:
     rng = np.random.default_rng(5)
     h, w, d = 80, 200, 10.0
