@@ -147,6 +147,16 @@ def _only_the_truth_is_found(family: str, seed: int, frame: int) -> None:
     assert all(match(found, t) is not None for t in f.truth.obstacles)
 
 
+def _the_truth_as_found(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
+    """A field frame with one obstacle in the truth: (the truth, the obstacle found for it, every obstacle
+    found); the truth must be found."""
+    f, found = _field_frame(family, seed, frame)
+    (truth,) = f.truth.obstacles
+    ob = match(found, truth)
+    assert ob is not None
+    return truth, ob, found
+
+
 @pytest.mark.parametrize("family,seed,frame", [("field_terrain", 29, 1), ("field_terrain", 29, 3), ("field_terrain", 2, 3)])
 def test_a_blob_whose_foot_shows_the_lawn_behind_it_is_no_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py): a hedge or a wall behind the lawn matched too near was
@@ -172,11 +182,8 @@ def test_a_slanted_faint_face_seen_only_at_its_edges_is_one_obstacle() -> None:
     # 2.64 m, its face too faint for SGBM but for its two edges, which stand at two depths (2.74 and 2.93 m);
     # measured apart they were two thin obstacles, one of them a false one; the images match the span between
     # them as the slanted surface joining them (span_matches_pair), so they are one face
-    f, found = _field_frame("field_ladder", 24, 0)
-    (truth,) = f.truth.obstacles
+    truth, ob, found = _the_truth_as_found("field_ladder", 24, 0)
     assert len(found) == 1
-    ob = match(found, truth)
-    assert ob is not None
     assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.03
     assert abs(ob.width_m - truth.width_m) < 0.1
 
@@ -187,11 +194,7 @@ def test_a_lone_edge_strip_without_a_face_model_is_placed_where_the_images_match
     # a strip a few SGBM windows wide that no face model fits; its distance was the 2nd percentile of SGBM's
     # per-pixel distances, their noise: 23 %, 14 % and 19 % too near (5.62 m for 7.32). Its cost curve's
     # minimum places it (CostCurve.own_px), and the median of its pixels, moved there, is its distance
-    f, found = _field_frame(family, seed, frame)
-    assert f.truth is not None
-    (truth,) = f.truth.obstacles
-    ob = match(found, truth)
-    assert ob is not None
+    truth, ob, _ = _the_truth_as_found(family, seed, frame)
     assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.08
 
 
@@ -201,11 +204,7 @@ def test_the_lawn_far_beyond_the_resolved_range_does_not_widen_an_obstacle(famil
     # own height scatter reaches into the band, joined the carton's mask and widened it by 49 and 44 cm; a
     # pixel now joins the mask only 2 sd of the frame's height error at its range above the ground
     # (ground.mask_floor_sigmas, obstacle_mask)
-    f, found = _field_frame(family, seed, frame)
-    assert f.truth is not None
-    (truth,) = f.truth.obstacles
-    ob = match(found, truth)
-    assert ob is not None
+    truth, ob, _ = _the_truth_as_found(family, seed, frame)
     assert abs(ob.width_m - truth.width_m) < 0.3
     assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.05
 
