@@ -53,7 +53,7 @@ from bench.people import (
 )
 from camera.frames import Mount, StereoFrame, TruthObstacle
 from camera.synthetic import Billboard, Box, Scene, SceneObject, Stone, oakd_calibration, render
-from mowerd.config import Config
+from mowerd.config import Config, PedestrianConfig
 from mowerd.progress import progress
 from perception.fusion import overlap
 from perception.pedestrians import make_detector
@@ -66,8 +66,22 @@ log = logging.getLogger(__name__)
 BENCH_MOUNT = Mount(height_m=0.35, pitch_deg=8.0)
 FPS = 10.0
 FRAME_NS = int(1e9 / FPS)
-DETECTORS = ("hog", "cascade", "ssd")
-BRANCH = {"hog": "PD-ML (HOG)", "cascade": "PD-ML (cascade)", "ssd": "PD-DL (SSD)"}
+#: the branches compared: a detector name (``pedestrians.detector``), "-float32" for the SSD's float model
+#: (``pedestrians.ssd_precision``; the default is its 8-bit quantization)
+DETECTORS = ("hog", "cascade", "ssd", "ssd-float32")
+BRANCH = {"hog": "PD-ML (HOG)", "cascade": "PD-ML (cascade)", "ssd": "PD-DL (SSD, int8 model)",
+          "ssd-float32": "PD-DL (SSD, float32 model)"}
+
+
+def configure_branch(cfg: PedestrianConfig, name: str) -> None:
+    """``cfg`` set for the branch ``name``: "DETECTOR[-float32][-sequential]" (BRANCH; "-sequential": the
+    SSD after the stereo, not beside it)."""
+    detector, *options = name.split("-")
+    cfg.detector = detector
+    if "float32" in options:
+        cfg.ssd_precision = "float32"
+    if "sequential" in options:
+        cfg.concurrent = False
 #: the paper's HOG detector: 41 ms per 320x240 frame (its Fig. 14 setting: the whole frame)
 PAPER_HOG_MS = 41.0
 PAPER_HOG_SIZE = (320, 240)
@@ -289,7 +303,7 @@ def count_labels(res: DetectorResult, result: FrameResult, truth: TruthObstacle 
 
 def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], None] | None = None) -> DetectorResult:
     cfg = Config()
-    cfg.pedestrians.detector = name
+    configure_branch(cfg.pedestrians, name)
     if configure is not None:
         configure(cfg)
     calib = cases[0].frames[0].calibration
@@ -409,7 +423,8 @@ def photo_scores(name: str, photos: Sequence[tuple[str, np.ndarray, Truth]], gra
     cfg = Config().pedestrians
     cfg.roi_only = False
     cfg.full_frame_upscale = 2.0
-    det = make_detector(name, cfg)
+    configure_branch(cfg, name)
+    det = make_detector(cfg.detector, cfg)
     assert det is not None
     res = PhotoScore()
     for _, img, truths in photos:
@@ -501,8 +516,7 @@ def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) 
     pipelines = {}
     for name in ["none", *names, *(["ssd-sequential"] if "ssd" in names else [])]:
         cfg = Config()
-        cfg.pedestrians.detector = name.split("-")[0]
-        cfg.pedestrians.concurrent = not name.endswith("-sequential")
+        configure_branch(cfg.pedestrians, name)
         pipelines[name] = Perception(cfg, calib)
     ms: dict[str, list[float]] = {k: [] for k in ["sgbm", *pipelines]}
     for rep in range(repeats):
@@ -521,7 +535,7 @@ def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) 
 def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str]], list[list[str]]]:
     """The SSD's cost split on ``frames``: (session option rows, tiles-vs-candidate-crops rows)."""
     from perception.pedestrians.base import person_search_window, to_bgr
-    from perception.pedestrians.ssd import SSDDetector, _session
+    from perception.pedestrians.ssd import BUNDLED_FLOAT_MODEL, SSDDetector, _session
 
     cfg = Config()
     det = SSDDetector.from_config(cfg.pedestrians)
@@ -537,11 +551,13 @@ def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str
         t0 = time.perf_counter()
         tensors.append(det.input_tensor(win))
         pre.append((time.perf_counter() - t0) * 1e3)
-    variants = [("1 thread, all optimizations, sequential (default)", 1, "all", False),
+    variants = [("the int8 model: 1 thread, all optimizations, sequential (default)", 1, "all", False),
                 ("2 threads, all, sequential", 2, "all", False), ("1 thread, basic, sequential", 1, "basic", False),
                 ("1 thread, extended, sequential", 1, "extended", False), ("1 thread, all, parallel", 1, "all", True),
                 ("2 threads, all, parallel", 2, "all", True)]
     sessions = [(label, _session(det.model_path, th, opt, par)) for label, th, opt, par in variants]
+    sessions.append(("the float32 model (person_ssdlite.onnx), 1 thread, all, sequential",
+                     _session(BUNDLED_FLOAT_MODEL, 1, "all", False)))
     run_ms: dict[str, list[float]] = {label: [] for label, _ in sessions}
     for _ in range(repeats):
         for t, win in zip(tensors, windows, strict=True):
@@ -704,7 +720,7 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     if "ssd-sequential" in speed:
         total = speed["ssd-sequential"]
-        rows.append(["PD-DL (SSD), not beside the stereo", "", f"{total:.1f}", f"{1e3 / total:.1f}",
+        rows.append([f"{BRANCH['ssd']}, not beside the stereo", "", f"{total:.1f}", f"{1e3 / total:.1f}",
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     table(
         f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs on a worker thread beside "

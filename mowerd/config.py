@@ -289,8 +289,12 @@ class ObstacleConfig:
 class PedestrianConfig:
     #: "ssd" (SSD-MobileNetV2 on onnxruntime), "hog", "cascade", or "none"
     detector: str = "ssd"
-    #: ONNX model path; empty = the bundled person_ssdlite.onnx
+    #: ONNX model path; empty = the bundled model of ``ssd_precision``
     model_path: str = ""
+    #: the bundled SSD when ``model_path`` is empty: "int8" (person_ssdlite_int8.onnx, the network quantized
+    #: by onnxruntime with its first layers kept float, tools/quantize_person_model.py: ~9 instead of ~17 ms
+    #: per window) or "float32" (person_ssdlite.onnx, as converted). bench/pedestrians.py compares both
+    ssd_precision: str = "int8"
     #: class id of a person in the model's output (1 = "person" in the COCO label map of the TF OD API)
     person_class_id: int = 1
     #: SSD detections below this score are ignored; 0.5 is the TF OD API's usual operating point
@@ -393,9 +397,13 @@ class PedestrianConfig:
     #: 300x300 input; 0 = off): on bench/pedestrians.py legs-only frames 0.8 took the windows alone from
     #: 19/28 to 22/28 (1.2 and 1.6 lost more than they found) with no box >= 0.07 on obstacle-only scenes
     legs_blur_sigma_px: float = 0.8
-    #: at most this many second looks per frame, nearest first: each is one ~17 ms SSD inference after the
+    #: at most this many second looks per frame, nearest first: each is one SSD inference (~17 ms float, ~9 int8) after the
     #: stereo (not beside it), so 2 keep a ~75 ms frame under ~110 ms, inside the 150 ms stop target
     legs_max_candidates: int = 2
+
+    def __post_init__(self) -> None:
+        _require(self.ssd_precision in ("int8", "float32"),
+                 f"ssd_precision: must be \"int8\" or \"float32\", got {self.ssd_precision!r}")
 
 
 @dataclass

@@ -23,15 +23,18 @@ def test_dim_gray_street_photo_finds_the_walkers(lo: int, hi: int) -> None:
     gray = _dim(cv2.cvtColor(load("vtest_frame300.jpg"), cv2.COLOR_BGR2GRAY), lo, hi)
     threshold = PedestrianConfig().score_threshold
 
-    def found(det: SSDDetector) -> int:
-        boxes = [b for b in det.detect(gray) if b.score >= threshold]
-        return sum(any(box_iou(b.bbox, t) > 0.4 for b in boxes) for t in VTEST_WALKERS)
+    def scores(det: SSDDetector) -> list[float]:
+        """Each walker's best score (0: no box on them)."""
+        boxes = det.detect(gray)
+        return [max([b.score for b in boxes if box_iou(b.bbox, t) > 0.4], default=0.0) for t in VTEST_WALKERS]
 
-    stretched = found(SSDDetector.from_config(PedestrianConfig()))
-    assert stretched >= 4
+    stretched = scores(SSDDetector.from_config(PedestrianConfig()))
+    assert sum(s >= threshold for s in stretched) >= 4
     cfg = PedestrianConfig()
     cfg.ssd_gray_stretch = False
-    assert found(SSDDetector.from_config(cfg)) < stretched  # without the stretch the dim view loses walkers
+    # without the stretch the dim view loses score on the walkers: 60-160 loses 0.6-0.8 of the summed
+    # scores (a walker each side of the 0.5 threshold), 90-140 over 2 (float and int8 models alike)
+    assert sum(scores(SSDDetector.from_config(cfg))) < sum(stretched) - 0.5
 
 
 def test_dim_gray_photo_keeps_the_full_contrast_score() -> None:

@@ -13,7 +13,7 @@ from people_data import BASKETBALL_MAN, VTEST_WALKERS, load
 from mowerd.config import PedestrianConfig
 from mowerd.errors import ModelError
 from perception.pedestrians.base import box_iou
-from perception.pedestrians.ssd import BUNDLED_MODEL, SSDDetector
+from perception.pedestrians.ssd import BUNDLED_FLOAT_MODEL, BUNDLED_INT8_MODEL, BUNDLED_MODEL, SSDDetector
 
 
 @pytest.fixture(scope="module")
@@ -21,9 +21,32 @@ def ssd() -> SSDDetector:
     return SSDDetector.from_config(PedestrianConfig())
 
 
-def test_bundled_model_is_the_converted_one() -> None:
-    assert BUNDLED_MODEL.is_file()
-    assert BUNDLED_MODEL.stat().st_size > 10_000_000  # the real 12 MB network, not a pointer file
+def test_bundled_models_are_the_converted_network_and_its_8_bit_version() -> None:
+    assert BUNDLED_FLOAT_MODEL.stat().st_size > 10_000_000  # the real 12 MB network, not a pointer file
+    assert BUNDLED_INT8_MODEL.stat().st_size > 3_000_000  # its weights in 8 bits (~4 MB)
+    assert BUNDLED_MODEL == BUNDLED_INT8_MODEL  # the default
+    assert SSDDetector.from_config(PedestrianConfig()).model_path == BUNDLED_INT8_MODEL
+    assert SSDDetector.from_config(PedestrianConfig(ssd_precision="float32")).model_path == BUNDLED_FLOAT_MODEL
+    with pytest.raises(ValueError, match="ssd_precision"):
+        PedestrianConfig(ssd_precision="int4")
+
+
+@pytest.mark.parametrize("name", ["vtest_frame300.jpg", "basketball1.png"])
+def test_the_8_bit_model_finds_the_people_the_float_model_finds(name: str) -> None:
+    # the quantization's calibration saw these photos' windows (tuning material): the held-out people are
+    # compared in bench/pedestrians.py; here every person box of the float model (score >= 0.3) must have
+    # an 8-bit box on the same person with a score within 0.1, as shot and in gray
+    fp32 = SSDDetector(BUNDLED_FLOAT_MODEL, score_threshold=0.2)
+    int8 = SSDDetector(BUNDLED_INT8_MODEL, score_threshold=0.2)
+    bgr = load(name, cv2.IMREAD_COLOR)
+    for img in (bgr, cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)):
+        ref, boxes = fp32.detect(img), int8.detect(img)
+        people = [b for b in ref if b.score >= 0.3]
+        assert people and boxes
+        for b in people:
+            same = max(boxes, key=lambda q: box_iou(q.bbox, b.bbox))
+            assert box_iou(same.bbox, b.bbox) > 0.7, (name, b)
+            assert abs(same.score - b.score) < 0.1, (name, b, same)
 
 
 def test_finds_the_astronaut_in_colour_and_in_grayscale(ssd: SSDDetector) -> None:

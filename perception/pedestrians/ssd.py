@@ -2,7 +2,8 @@
 
 Two output layouts are accepted:
 
-* TensorFlow Object Detection API (the bundled ``person_ssdlite.onnx``):
+* TensorFlow Object Detection API (the bundled ``person_ssdlite.onnx`` and its 8-bit
+  ``person_ssdlite_int8.onnx``, the default: ``pedestrians.ssd_precision``):
   input ``image_tensor:0`` uint8 NHWC RGB, outputs ``num_detections``,
   ``detection_boxes`` (normalized y0, x0, y1, x1), ``detection_scores``,
   ``detection_classes``;
@@ -42,8 +43,15 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-#: the model shipped with the package (see perception/models/PROVENANCE.md)
-BUNDLED_MODEL = Path(__file__).resolve().parent.parent / "models" / "person_ssdlite.onnx"
+_MODELS = Path(__file__).resolve().parent.parent / "models"
+#: the models shipped with the package (see perception/models/PROVENANCE.md): the converted network, and
+#: the same network quantized to 8 bits by tools/quantize_person_model.py (half the CPU per window)
+BUNDLED_FLOAT_MODEL = _MODELS / "person_ssdlite.onnx"
+BUNDLED_INT8_MODEL = _MODELS / "person_ssdlite_int8.onnx"
+#: ``pedestrians.ssd_precision`` -> the bundled model
+BUNDLED_MODELS = {"int8": BUNDLED_INT8_MODEL, "float32": BUNDLED_FLOAT_MODEL}
+#: the bundled model of the default precision
+BUNDLED_MODEL = BUNDLED_MODELS["int8"]
 
 TF_OUTPUTS = ("num_detections", "detection_boxes", "detection_scores", "detection_classes")
 TORCHVISION_OUTPUTS = ("boxes", "labels", "scores")
@@ -112,8 +120,12 @@ class SSDDetector(PersonDetector):
         legs_context: float = 1.3,
         legs_blur_sigma_px: float = 0.8,
         gray_stretch: bool = True,
+        precision: str = "int8",
     ) -> None:
-        path = Path(model_path) if model_path else BUNDLED_MODEL
+        if not model_path and precision not in BUNDLED_MODELS:
+            raise ModelError(f"pedestrian model: no bundled model of precision {precision!r} "
+                             f"(one of {', '.join(BUNDLED_MODELS)})")
+        path = Path(model_path) if model_path else BUNDLED_MODELS[precision]
         self.model_path = path
         self.person_class_id = int(person_class_id)
         self.score_threshold = float(score_threshold)
@@ -172,6 +184,7 @@ class SSDDetector(PersonDetector):
             legs_context=config.legs_context,
             legs_blur_sigma_px=config.legs_blur_sigma_px,
             gray_stretch=config.ssd_gray_stretch,
+            precision=config.ssd_precision,
         )
 
     def _tensor(self, rgb: np.ndarray) -> np.ndarray:
