@@ -360,7 +360,7 @@ def evaluate(name: str, cases: Sequence[Case], configure: Callable[[Config], Non
                     res.walk_head.add(hit)
         if case.kind == "stepin":
             res.stop_latency_ms.append(math.inf if stop_latency is None else stop_latency)
-    # the detector alone, on the pedestrian frames (it runs beside the obstacle stage in the pipeline)
+    # the detector alone, on the pedestrian frames (it runs beside the stereo in the pipeline)
     det = perception.pedestrians.detector
     if det is not None:
         frames = [c.frames[0] for c in cases if c.kind == "single"][:20]
@@ -720,11 +720,11 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     if "ssd-sequential" in speed:
         total = speed["ssd-sequential"]
-        rows.append([f"{BRANCH['ssd']}, after the obstacles on one thread", "", f"{total:.1f}", f"{1e3 / total:.1f}",
+        rows.append([f"{BRANCH['ssd']}, not beside the stereo", "", f"{total:.1f}", f"{1e3 / total:.1f}",
                      f"{sgbm / total:.2f}", "yes" if 1e3 / total >= TARGET_FPS else "no"])
     table(
-        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs on the workers once the "
-        f"stereo's bands are done; OpenCV SGBM alone {sgbm:.1f} ms = {1e3 / sgbm:.1f} fps)",
+        f"Speed at 640x400, 2 cores (medians; same frames for all; the SSD runs on a worker thread beside "
+        f"the stereo's second band; OpenCV SGBM alone {sgbm:.1f} ms = {1e3 / sgbm:.1f} fps)",
         ["pipeline", "detector alone ms", "pipeline ms", "pipeline fps", "fps / SGBM-alone fps",
          f">= {TARGET_FPS:.0f} fps"],
         rows,

@@ -10,7 +10,7 @@ It prints median and p99 per stage (wall clock), each stage's median relative to
 the main thread's CPU milliseconds (what a stage costs itself, nearly independent of other load on
 a shared machine; OpenCV's worker threads, used by the "3way" and "hh4" modes, are not counted),
 then frames per second; once with the SSD person detector (``pedestrians.detector = "ssd"``,
-which runs on the perception's workers once the stereo's bands are done) and once without
+which runs on a worker thread of its own beside the stereo's second band, ``depth.bands``) and once without
 (``"none"``); then on the OAK's own depth (the StereoDepth emulator), with and without the host's face
 refinement (``depth.refine_device_depth``).  The full run adds SGBM alone and the depth stage per matching mode, with the
 process's CPU milliseconds (all threads).  Last, the whole replay (``mowerd replay --json``'s loop: its

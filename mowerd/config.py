@@ -324,14 +324,13 @@ class PedestrianConfig:
     #: pipeline (tracking, second looks) the crossings' labelled frames went 722 -> 720 of 744 (tuning)
     #: and 222 -> 243 of 248 (held out; at 6 m 92 -> 112 of 114)
     ssd_gray_stretch: bool = True
-    #: run the SSD's windows on the perception's worker threads once the stereo's bands are done, while the
-    #: perception thread fits the ground and extracts the obstacles; it takes back the windows no worker
-    #: has begun (bench/speed.py, bench/latency.py, bench/pedestrians.py); false: after the obstacles, on
-    #: the perception thread
+    #: run the SSD's windows on a worker thread of their own beside the stereo's other band, while the
+    #: perception thread matches its band and extracts the obstacles; it takes back the windows no worker
+    #: has begun (bench/speed.py, bench/latency.py, bench/pedestrians.py)
     concurrent: bool = True
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300
-    #: onnxruntime intra-op threads (0 = all cores); 1 because the SSD runs beside the obstacle stage on the
+    #: onnxruntime intra-op threads (0 = all cores); 1 because the SSD runs beside the stereo on the
     #: other core, and on a busy 2-core board one thread measured faster than two (16 vs 42 ms best case)
     ssd_threads: int = 1
     #: the classic detectors (hog, cascade) slide only over the stereo's obstacle candidates: faster, and

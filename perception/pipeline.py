@@ -112,9 +112,10 @@ class Perception:
         # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
         self.pedestrians = PedestrianStages(config, self.calibration)
         #: the worker threads beside the perception thread: one per SGBM band but the first (depth.bands)
-        #: and one more for a whole-frame person detector's windows (queued once the bands are done, so two
-        #: windows run at once); whatever no worker has begun when the perception thread needs it, it does
-        #: itself (perception/work_sharing.py)
+        #: and one more for a whole-frame person detector's windows, queued in that order ("depth_start"
+        #: runs first); whatever no worker has begun when the perception thread needs it, it does itself
+        #: (perception/work_sharing.py). Three threads on two cores: when another process takes a core,
+        #: the scheduler's fair share gives the perception 3/4 of the cores instead of 2/3 (bench/latency.py)
         workers = max(1, config.depth.bands - 1 + (1 if self.pedestrians.concurrent else 0))
         self.worker = ThreadPoolExecutor(workers, thread_name_prefix="perception-worker")
         self.stages: list[tuple[str, Stage]] = [

@@ -89,15 +89,13 @@ def test_config_mount_override_is_applied(frame: StereoFrame) -> None:
     assert p.calibration.mount == Mount(MOUNT.height_m, 2.0, 0.0)
 
 
-def test_the_person_detector_runs_after_the_stereo_bands_and_both_branches_agree(frame: StereoFrame) -> None:
+def test_the_person_detector_runs_beside_the_stereo_bands_and_both_branches_agree(frame: StereoFrame) -> None:
     banded = Perception(Config(), frame.calibration)
-    # the workers match the lower band, then run the whole-frame SSD's windows beside the obstacle stage:
-    # the perception thread waits for the band after its own and for the SSD only after the obstacles
-    names = [n for n, _ in banded.stages]
-    assert names[:4] == ["depth_start", "depth", "pedestrians_start", "ground"]
-    assert names.index("pedestrians") > names.index("obstacles_ready") > names.index("obstacles")
+    # the workers match the lower band and run the whole-frame SSD's windows: the perception thread
+    # waits for the band after its own and for the SSD only after the obstacles
+    assert [n for n, _ in banded.stages][:3] == ["depth_start", "pedestrians_start", "depth"]
     assert banded.first_band_share is None  # auto: an even split
-    assert banded.worker._max_workers == 2  # the other band, then the detector's two windows at once
+    assert banded.worker._max_workers == 2  # the other band, and the detector's windows
     whole_cfg = Config()
     whole_cfg.depth.bands = 1
     whole_cfg.pedestrians.concurrent = False

@@ -15,14 +15,12 @@ and that no person box explains get a second look (``detect_legs``: the SSD
 on a window with room above the legs) before the fusion.
 
 A detector that needs no obstacle candidates (the SSD looks at the whole
-frame) starts on the perception's workers as soon as the stereo's bands are
-done, in parts (the SSD's windows), so it runs while the perception thread
-fits the ground and extracts the obstacles (onnxruntime and OpenCV release
-the GIL); the "pedestrians" stage then runs the parts no worker has begun
-yet itself (perception/work_sharing.py), waits for the others and fuses.
-A stop needs the obstacles' distances as much as the person boxes, so the
-bands come first: started beside them, the windows slowed them by more than
-they saved (bench/latency.py, README).
+frame) starts at the beginning of the frame on the perception's workers,
+in parts (the SSD's windows) queued after the stereo's other bands (the
+pool has a thread for them), so it runs while the perception thread matches
+its band and extracts the obstacles (onnxruntime and OpenCV release the
+GIL); the "pedestrians" stage then runs the parts no worker has begun yet
+itself (perception/work_sharing.py), waits for the others and fuses.
 """
 
 from __future__ import annotations
@@ -101,11 +99,10 @@ class PedestrianStages:
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
         if self.concurrent:
-            # on the perception's workers once the stereo's bands are done, while the perception thread
-            # fits the ground and extracts the obstacles: the bands hold up both the telemetry and the
-            # stop, and beside them the detection slowed them more than it gained (bench/latency.py)
+            # queued after the stereo's bands on the perception's workers: the bands hold up the
+            # perception thread, the detection only the "pedestrians" stage after the obstacles
             self._pool = perception.worker
-            perception.insert_stage("pedestrians_start", self.stage_start, after="depth")
+            perception.insert_stage("pedestrians_start", self.stage_start, after="depth_start")
         perception.insert_stage("tracking", self.stage_tracking, after=after)
         perception.insert_stage("obstacles_ready", self.stage_obstacles_ready, after="tracking")
         perception.insert_stage("pedestrians", self.stage_pedestrians, after="obstacles_ready")
