@@ -92,6 +92,8 @@ def test_explicit_path_must_exist(tmp_path: Path) -> None:
         ("[stop]\nenter_frames = 3\n", "[stop] enter_frames/window_frames: need 1 <= N <= M, got 3/2"),
         ('[stop]\nstop_command = "halt"\n', '[stop] stop_command: expected "mode" or "pause", got "halt"'),
         ("[camera]\nfps = -1\n", "[camera] fps: must not be negative"),
+        ('[pedestrians]\nssd_precision = "int4"\n',
+         '[pedestrians] ssd_precision: must be "int8" or "float32", got \'int4\''),
     ],
 )
 def test_bad_file_names_file_and_key(tmp_path: Path, text: str, message: str) -> None:
