@@ -162,6 +162,8 @@ class Daemon:
 
         self._lock = threading.Lock()
         self._stopping = threading.Event()
+        #: the signal that asked the daemon to stop (``signal_stop``); ``run``'s loop turns it into ``_stopping``
+        self._signalled: int | None = None
         self._t0 = time.monotonic()
         #: the start-up grace counts from when the source and the perception are ready
         self._grace_from = self._t0
@@ -248,8 +250,17 @@ class Daemon:
             return bool(self._frame_reasons & ~encode.REASON_LATE)
 
     def request_stop(self) -> None:
-        """Ask ``run`` to finish (SIGTERM): the loop ends after the current frame."""
+        """Ask ``run`` to finish: the loop ends after the current frame (from any thread; from a signal
+        handler, ``signal_stop``)."""
         self._stopping.set()
+
+    def signal_stop(self, signum: int) -> None:
+        """``request_stop`` for a signal handler (SIGTERM, SIGINT): it only notes the signal, and ``run``'s
+        loop stops within a tick. A handler runs on the main thread between two bytecodes, possibly while
+        that thread holds the lock of the event ``run`` waits on (inside ``Event.wait``): setting the event,
+        or logging, from the handler would wait for that lock forever (a daemon seen still perceiving
+        minutes after "signal 15")."""
+        self._signalled = signum
 
     # ------------------------------------------------------------------ link
 
@@ -549,8 +560,10 @@ class Daemon:
         worker = threading.Thread(target=perceive, name="daemon-perception", daemon=True)
         worker.start()
         try:
-            while worker.is_alive() and not self._stopping.wait(_TICK_S):
+            while worker.is_alive() and self._signalled is None and not self._stopping.wait(_TICK_S):
                 pass
+            if self._signalled is not None:
+                log.info("signal %d: stopping", self._signalled)
         finally:
             self._stopping.set()
             self.notifier.stopping("shutting down")  # first: the service manager learns it at once
@@ -634,17 +647,22 @@ def main(args: argparse.Namespace) -> int:
         if attach is not None:  # the live page shows the daemon's status: it starts serving now
             attach(daemon)
 
-    def _terminate(signum: int, _frame: Any) -> None:
-        log.info("signal %d: stopping", signum)
-        daemon.request_stop()
-
-    signal.signal(signal.SIGTERM, _terminate)
-    signal.signal(signal.SIGINT, _terminate)
+    install_stop_signals(daemon)
     try:
         return daemon.run()
     finally:
         for observer in observers:
             observer.close()
+
+
+def install_stop_signals(daemon: Daemon) -> None:
+    """SIGTERM (the service manager's stop) and SIGINT end ``daemon.run`` after the current frame."""
+
+    def _terminate(signum: int, _frame: Any) -> None:
+        daemon.signal_stop(signum)
+
+    signal.signal(signal.SIGTERM, _terminate)
+    signal.signal(signal.SIGINT, _terminate)
 
 
 def _observers(args: argparse.Namespace, config: Config) -> list[Any]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import textwrap
 import threading
 import time
 from pathlib import Path
@@ -29,6 +30,32 @@ from mowerd.daemon import Daemon
 from perception.pipeline import Perception
 from perception.result import FrameResult
 from protocol import encode
+
+
+def test_a_stop_signal_landing_while_run_holds_its_event_lock_still_stops_the_daemon(tmp_path: Path) -> None:
+    """Regression (CI, stop 18: a daemon still perceiving minutes after logging "signal 15: stopping"): a
+    signal handler runs on the main thread between two bytecodes, and ``run``'s loop sleeps in
+    ``Event.wait``, which holds the event's lock around its checks; a handler that set the event waited
+    for that lock forever. Here the signal lands exactly there: the daemon must still stop."""
+    recording = tmp_path / "rec"
+    write_small_recording(recording, "demo", frames=3)
+    script = textwrap.dedent("""
+        import signal, sys
+        from camera.replay import ReplaySource
+        from mowerd.config import Config
+        from mowerd.daemon import Daemon, install_stop_signals
+        config = Config()
+        config.pedestrians.detector = "none"  # no frame needs to be perceived: only the stop is tested
+        daemon = Daemon(config, source=ReplaySource(sys.argv[1]))
+        install_stop_signals(daemon)
+        with daemon._stopping._cond:  # what Event.wait holds while it checks the flag (CPython)
+            signal.raise_signal(signal.SIGTERM)  # the handler runs here, on this thread
+        sys.exit(daemon.run())
+    """)
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, "-c", script, str(recording)], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert time.monotonic() - t0 < 30.0
 
 
 def test_stop_request_in_a_slow_frame_ends_the_daemon_within_2_s_with_a_final_status(tmp_path: Path) -> None:
