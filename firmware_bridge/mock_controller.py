@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import math
 import threading
 import time
 from collections import Counter
@@ -259,13 +260,17 @@ def main(args: argparse.Namespace) -> int:
     if not args.duration >= 0:
         raise ConfigError(f"--duration: must be 0 (run until SIGTERM) or positive, got {args.duration:g}")
     ctl = MockController(args.serial, args.baud, perception_timeout_ms=args.perception_timeout_ms)
-    stop = threading.Event()
     import signal
 
-    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # the handler only notes the signal: setting an event that this thread waits on could wait for the lock
+    # Event.wait holds around its checks (the handler runs on this thread, between two bytecodes)
+    signalled: list[int] = []
+    signal.signal(signal.SIGTERM, lambda signum, _frame: signalled.append(signum))
+    end = time.monotonic() + args.duration if args.duration > 0 else math.inf
     with ctl:
         try:
-            stop.wait(args.duration if args.duration > 0 else None)
+            while not signalled and time.monotonic() < end:
+                time.sleep(0.05)
         except KeyboardInterrupt:
             pass
     snap = ctl.snapshot()

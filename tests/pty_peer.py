@@ -24,7 +24,12 @@ def terminate(proc: subprocess.Popen[str], timeout_s: float = 10.0) -> tuple[str
     """SIGTERM to ``proc``, then its stdout, its stderr and the seconds it took to exit."""
     t0 = time.monotonic()
     proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=timeout_s)
+    try:
+        out, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()  # the test fails, and leaves no daemon behind to load the machine for the tests after it
+        proc.communicate()
+        raise
     return out or "", err or "", time.monotonic() - t0
 
 
