@@ -170,7 +170,10 @@ def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_sto
     on the wire before the stop command that the same frame's pedestrian sends (the SSD's result), and
     that command leaves ahead of the frame's remaining telemetry, its classified MOWER_OBSTACLE messages
     (not at the status ticker's next tick, when they would already be on the wire)."""
-    cfg = _config(modem.port_b, person_passing)
+    # a longer start-up grace than the default 3 s: the test is about the order of one frame's messages, and
+    # on a loaded CI machine the first frame once took longer, so the start-up's own unsure-stop command
+    # (reasons 0x02, 0 frames) came first and was taken for the frame's
+    cfg = _config(modem.port_b, person_passing, startup_grace_ms=20_000.0)
     results: list[Any] = []
     with Peer(modem.port_a) as peer:
         run = Running(Daemon(cfg, on_frame=results.append))
