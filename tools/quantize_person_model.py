@@ -28,7 +28,6 @@ Min-max calibration is deterministic: the same windows and the same onnxruntime 
 from __future__ import annotations
 
 import argparse
-import hashlib
 import sys
 import tempfile
 from collections.abc import Iterator
@@ -39,6 +38,8 @@ import numpy as np
 
 REPO = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(REPO))
+
+from convert_person_model import sha256  # noqa: E402  (this folder: the model's other tool)
 
 from bench.field import generator_digest, recording  # noqa: E402
 from bench.people import cutouts, load, paste_person  # noqa: E402
@@ -56,10 +57,6 @@ QUANTIZED_OPS = ["Conv", "Clip", "Add"]
 NETWORK_SCOPES = ("FeatureExtractor/", "BoxPredictor")
 #: the layers that see the image itself stay float (module docstring)
 FLOAT_SCOPES = ("FeatureExtractor/MobilenetV2/Conv/", "FeatureExtractor/MobilenetV2/expanded_conv/")
-
-
-def sha256(path: Path) -> str:
-    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def calibration_windows(det: SSDDetector, cache: Path) -> list[np.ndarray]:
