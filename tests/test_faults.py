@@ -70,6 +70,24 @@ def _heartbeat(peer: Any) -> bytes:
 # ------------------------------------------------------------------ camera
 
 
+def test_late_first_frames_inside_the_start_up_grace_send_no_stop_command(lawn: Path, tmp_path: Path) -> None:
+    """A camera whose first frames arrive late (a USB backlog at start-up) makes the status say late and
+    stop, but within the start-up grace only a reason other than late sends the command: a restarted
+    daemon puts no extra HOLD on a controller for its warm-up (issue 11)."""
+    camera = ScriptedCamera(lawn, {0: "late", 1: "late", 2: "late"}.get, late_s=0.45)
+    with NullModem(tmp_path / "dev") as modem:
+        peer = Peer(modem.port_a)
+        run = Running(Daemon(_config(modem.port_b, lawn), source=camera))
+        assert wait_until(lambda: camera.n >= 12, 20.0)
+        time.sleep(0.3)
+        assert run.stop() == 0
+        peer.close()
+    runs = _states(peer.of_type("MOWER_PERCEPTION_STATUS"))
+    assert (encode.STATE_DEGRADED, encode.REASON_LATE) in runs, runs  # the late frames were seen as late
+    assert (encode.STATE_OK, 0) in runs, runs  # and the frames on time after them as ok
+    assert peer.of_type("COMMAND_LONG") == []  # the clear lawn demands no stop
+
+
 def test_camera_faults_degrade_the_status_never_send_stale_distances_and_recover(lawn: Path, tmp_path: Path) -> None:
     faults = {10: "stall", 20: "repeat", 21: "old", 30: "torn", 31: "wrong_size", 32: "noise",
               40: "late", 41: "late", 42: "late"}
