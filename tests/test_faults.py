@@ -74,11 +74,12 @@ def test_late_first_frames_inside_the_start_up_grace_send_no_stop_command(lawn: 
     """A camera whose first frames arrive late (a USB backlog at start-up) makes the status say late and
     stop, but within the start-up grace only a reason other than late sends the command: a restarted
     daemon puts no extra HOLD on a controller for its warm-up (issue 11)."""
-    camera = ScriptedCamera(lawn, {0: "late", 1: "late", 2: "late"}.get, late_s=0.45)
+    camera = ScriptedCamera(lawn, {0: "late", 1: "late"}.get, late_s=0.45)
     with NullModem(tmp_path / "dev") as modem:
         peer = Peer(modem.port_a)
         run = Running(Daemon(_config(modem.port_b, lawn), source=camera))
-        assert wait_until(lambda: camera.n >= 12, 20.0)
+        # two late frames and six on time: 1.5 s, well inside the 3 s grace (the test is about the grace)
+        assert wait_until(lambda: camera.n >= 8, 20.0)
         time.sleep(0.3)
         assert run.stop() == 0
         peer.close()
