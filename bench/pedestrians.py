@@ -66,20 +66,20 @@ log = logging.getLogger(__name__)
 BENCH_MOUNT = Mount(height_m=0.35, pitch_deg=8.0)
 FPS = 10.0
 FRAME_NS = int(1e9 / FPS)
-#: the branches compared: a detector name (``pedestrians.detector``), "-float32" for the SSD's float model
-#: (``pedestrians.ssd_precision``; the default is its 8-bit quantization)
-DETECTORS = ("hog", "cascade", "ssd", "ssd-float32")
-BRANCH = {"hog": "PD-ML (HOG)", "cascade": "PD-ML (cascade)", "ssd": "PD-DL (SSD, int8 model)",
-          "ssd-float32": "PD-DL (SSD, float32 model)"}
+#: the branches compared: a detector name (``pedestrians.detector``), "-int8" for the SSD's 8-bit model
+#: (``pedestrians.ssd_precision``; the default is the float model)
+DETECTORS = ("hog", "cascade", "ssd", "ssd-int8")
+BRANCH = {"hog": "PD-ML (HOG)", "cascade": "PD-ML (cascade)", "ssd": "PD-DL (SSD, float32 model)",
+          "ssd-int8": "PD-DL (SSD, int8 model)"}
 
 
 def configure_branch(cfg: PedestrianConfig, name: str) -> None:
-    """``cfg`` set for the branch ``name``: "DETECTOR[-float32][-sequential]" (BRANCH; "-sequential": the
+    """``cfg`` set for the branch ``name``: "DETECTOR[-int8][-sequential]" (BRANCH; "-sequential": the
     SSD after the stereo, not beside it)."""
     detector, *options = name.split("-")
     cfg.detector = detector
-    if "float32" in options:
-        cfg.ssd_precision = "float32"
+    if "int8" in options:
+        cfg.ssd_precision = "int8"
     if "sequential" in options:
         cfg.concurrent = False
 #: the paper's HOG detector: 41 ms per 320x240 frame (its Fig. 14 setting: the whole frame)
@@ -535,7 +535,7 @@ def speed_ms(names: Sequence[str], frames: Sequence[StereoFrame], repeats: int) 
 def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str]], list[list[str]]]:
     """The SSD's cost split on ``frames``: (session option rows, tiles-vs-candidate-crops rows)."""
     from perception.pedestrians.base import person_search_window, to_bgr
-    from perception.pedestrians.ssd import BUNDLED_FLOAT_MODEL, SSDDetector, _session
+    from perception.pedestrians.ssd import BUNDLED_INT8_MODEL, SSDDetector, _session
 
     cfg = Config()
     det = SSDDetector.from_config(cfg.pedestrians)
@@ -551,13 +551,13 @@ def ssd_cost(frames: Sequence[StereoFrame], repeats: int) -> tuple[list[list[str
         t0 = time.perf_counter()
         tensors.append(det.input_tensor(win))
         pre.append((time.perf_counter() - t0) * 1e3)
-    variants = [("the int8 model: 1 thread, all optimizations, sequential (default)", 1, "all", False),
+    variants = [("the float32 model: 1 thread, all optimizations, sequential (default)", 1, "all", False),
                 ("2 threads, all, sequential", 2, "all", False), ("1 thread, basic, sequential", 1, "basic", False),
                 ("1 thread, extended, sequential", 1, "extended", False), ("1 thread, all, parallel", 1, "all", True),
                 ("2 threads, all, parallel", 2, "all", True)]
     sessions = [(label, _session(det.model_path, th, opt, par)) for label, th, opt, par in variants]
-    sessions.append(("the float32 model (person_ssdlite.onnx), 1 thread, all, sequential",
-                     _session(BUNDLED_FLOAT_MODEL, 1, "all", False)))
+    sessions.append(("the int8 model (person_ssdlite_int8.onnx), 1 thread, all, sequential",
+                     _session(BUNDLED_INT8_MODEL, 1, "all", False)))
     run_ms: dict[str, list[float]] = {label: [] for label, _ in sessions}
     for _ in range(repeats):
         for t, win in zip(tensors, windows, strict=True):

@@ -291,10 +291,12 @@ class PedestrianConfig:
     detector: str = "ssd"
     #: ONNX model path; empty = the bundled model of ``ssd_precision``
     model_path: str = ""
-    #: the bundled SSD when ``model_path`` is empty: "int8" (person_ssdlite_int8.onnx, the network quantized
-    #: by onnxruntime with its first layers kept float, tools/quantize_person_model.py: ~9 instead of ~17 ms
-    #: per window) or "float32" (person_ssdlite.onnx, as converted). bench/pedestrians.py compares both
-    ssd_precision: str = "int8"
+    #: the bundled SSD when ``model_path`` is empty: "float32" (person_ssdlite.onnx, as converted) or "int8"
+    #: (person_ssdlite_int8.onnx, the network quantized by onnxruntime with its first layers kept float and
+    #: 7-bit weights, tools/quantize_person_model.py: ~9 instead of ~17 ms per window on a CPU with 8-bit dot
+    #: products, no faster on plain AVX2). float32 is the default: its scores are the same on every CPU and
+    #: the 8-bit model's are 0.013 lower on average (PROVENANCE.md). bench/pedestrians.py compares both
+    ssd_precision: str = "float32"
     #: class id of a person in the model's output (1 = "person" in the COCO label map of the TF OD API)
     person_class_id: int = 1
     #: SSD detections below this score are ignored; 0.5 is the TF OD API's usual operating point

@@ -163,6 +163,10 @@ def test_stop_and_auto_resume_against_the_mock_controller(person_passing: Path, 
         "mode AUTO -> HOLD (DO_SET_MODE)", "mode HOLD -> AUTO (DO_SET_MODE)"]
 
 
+#: frames with classified obstacles over which the sectors' head start is judged
+GAP_FRAMES = 8
+
+
 def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_stop_ahead_of_the_rest(
     person_passing: Path, modem: NullModem
 ) -> None:
@@ -181,8 +185,12 @@ def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_sto
         def first_stop_usec() -> int | None:
             return next((r.timestamp_ns // 1000 for r in list(results) if r.stop), None)
 
-        assert wait_until(lambda: first_stop_usec() is not None and any(
-            m.time_usec == first_stop_usec() for m in peer.of_type("MOWER_OBSTACLE")), 10.0)
+        def classified_frames() -> set[int]:
+            return {m.time_usec for m in list(peer.of_type("MOWER_OBSTACLE"))}
+
+        assert wait_until(lambda: first_stop_usec() is not None and first_stop_usec() in classified_frames(), 10.0)
+        # a few more frames with classified obstacles, for the gap below (the recording loops)
+        assert wait_until(lambda: len(classified_frames()) >= GAP_FRAMES, 20.0)
         assert run.stop() == 0
         arrivals = [(t, m.get_type(), getattr(m, "time_usec", None)) for t, m in zip(list(peer.times), list(peer.msgs),
                                                                                      strict=False)]
@@ -200,8 +208,16 @@ def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_sto
     assert pedestrians, "the stop frame reports its pedestrian"
     window = kinds[max(0, sectors_at - 3) : max(classified_at) + 2]
     assert sectors_at < sensor_at < command_at < min(classified_at), window
-    # the sectors were on the wire while the SSD still ran: a gap before the person detector's command
-    assert arrivals[command_at][0] > arrivals[sectors_at][0], window
+    # the sectors are on the wire while the SSD still runs: a frame's OBSTACLE_DISTANCE arrives in an earlier
+    # read than its classified MOWER_OBSTACLE messages.  Over many frames, not one: on a loaded machine the
+    # reading thread is sometimes not scheduled for the SSD's ~10-25 ms and takes both in one read (CI once did).
+    # Sent together after the SSD, they would arrive in one read in every frame.
+    first_read = {}
+    for t, kind, u in arrivals:
+        first_read.setdefault((kind, u), t)
+    frames = [u for u in {u for _, kind, u in arrivals if kind == "MOWER_OBSTACLE"} if ("OBSTACLE_DISTANCE", u) in first_read]
+    gaps = [first_read[("MOWER_OBSTACLE", u)] > first_read[("OBSTACLE_DISTANCE", u)] for u in frames]
+    assert len(frames) >= GAP_FRAMES - 1 and sum(gaps) > len(gaps) / 2, (sum(gaps), len(gaps))
 
 
 def test_a_real_pedestrian_stops_the_mower(tmp_path: Path, modem: NullModem) -> None:

@@ -24,11 +24,29 @@ def ssd() -> SSDDetector:
 def test_bundled_models_are_the_converted_network_and_its_8_bit_version() -> None:
     assert BUNDLED_FLOAT_MODEL.stat().st_size > 10_000_000  # the real 12 MB network, not a pointer file
     assert BUNDLED_INT8_MODEL.stat().st_size > 3_000_000  # its weights in 8 bits (~4 MB)
-    assert BUNDLED_MODEL == BUNDLED_INT8_MODEL  # the default
-    assert SSDDetector.from_config(PedestrianConfig()).model_path == BUNDLED_INT8_MODEL
-    assert SSDDetector.from_config(PedestrianConfig(ssd_precision="float32")).model_path == BUNDLED_FLOAT_MODEL
+    assert BUNDLED_MODEL == BUNDLED_FLOAT_MODEL  # the default
+    assert SSDDetector.from_config(PedestrianConfig()).model_path == BUNDLED_FLOAT_MODEL
+    assert SSDDetector.from_config(PedestrianConfig(ssd_precision="int8")).model_path == BUNDLED_INT8_MODEL
     with pytest.raises(ValueError, match="ssd_precision"):
         PedestrianConfig(ssd_precision="int4")
+
+
+def test_the_8_bit_model_has_7_bit_weights_so_no_cpu_saturates_its_sums() -> None:
+    # onnxruntime's u8 x s8 convolutions on AVX2 without VNNI add pairs of products in 16 bits with
+    # saturation (vpmaddubsw): 2 x 255 x 127 overflows, 2 x 255 x 64 does not. A model with full 8-bit
+    # weights scored a person on empty lawn there (mean score +0.53 on tuning windows) and not on a VNNI
+    # CPU; with weights in [-64, 64] (quantize_static(reduce_range=True)) every CPU computes the same sums
+    import onnx
+    from onnx import numpy_helper
+
+    graph = onnx.load(str(BUNDLED_INT8_MODEL)).graph
+    weights = {t.name: numpy_helper.to_array(t) for t in graph.initializer if t.data_type == onnx.TensorProto.INT8}
+    conv_inputs = {n.input[1] for n in graph.node if n.op_type == "Conv"}
+    dequantized = [n.input[0] for n in graph.node if n.op_type == "DequantizeLinear" and n.output[0] in conv_inputs
+                   and n.input[0] in weights]
+    assert len(dequantized) > 50  # the network's convolutions
+    for name in dequantized:
+        assert int(np.abs(weights[name].astype(np.int32)).max()) <= 64, name
 
 
 @pytest.mark.parametrize("name", ["vtest_frame300.jpg", "basketball1.png"])

@@ -5,12 +5,12 @@
     .venv/bin/python tools/quantize_person_model.py --check   # quantize again, compare with the committed model
 
 Input: ``perception/models/person_ssdlite.onnx`` (see PROVENANCE.md). Method: ``onnxruntime.quantization``
-(``quantize_static``, QDQ format, weights int8 per output channel, activations uint8 by min-max
-calibration) on the feature extractor and box predictor only: the convolutions, their ReLU6 clips (so
+(``quantize_static``, QDQ format, weights int8 per output channel in 7 bits, activations uint8 by
+min-max calibration) on the feature extractor and box predictor only: the convolutions, their ReLU6 clips (so
 onnxruntime fuses each convolution with its clip into one integer convolution) and the inverted
 residuals' additions. The first convolution and the first inverted residual stay float: they see the
 image itself, and quantizing them moved the person scores by 0.023 on average with a bias of -0.018
-(so people near the fusion threshold were lost), against 0.010 and -0.001 with them float, on tuning
+(so people near the fusion threshold were lost), against 0.010 and -0.001 with them float (8-bit weights, on a VNNI CPU), on tuning
 windows (10 % more time per window). The pre- and post-processing (resize, box decoding, the
 non-maximum suppression loop) stay float.
 
@@ -20,6 +20,10 @@ families' tuning seeds (``bench/splits.py``; rendered, or read from the field be
 second one with a tuning person pasted in (``bench/people.py``), and the tuning people's own
 photographs (basketball1, vtest frame 300), as shot and gray: 224 windows. Nothing held out is seen, so the pedestrian bench's held-out rows judge
 the quantized model as they judge the float one.
+
+The weights are 7-bit (``reduce_range=True``): on x86 CPUs with AVX2 but no VNNI onnxruntime adds
+pairs of uint8 x int8 products in saturating 16-bit sums, and full 8-bit weights overflow them (the
+scores then depend on the CPU; PROVENANCE.md).
 
 Min-max calibration is deterministic: the same windows and the same onnxruntime give the same model.
 ``--check`` compares outputs on fixed images rather than bytes (onnx serialisation may differ).
@@ -118,7 +122,7 @@ def quantize(source: Path, out: Path, cache: Path) -> int:
                     and (not n.name.startswith(NETWORK_SCOPES) or n.name.startswith(FLOAT_SCOPES))]
         out.parent.mkdir(parents=True, exist_ok=True)
         quantize_static(str(pre), str(out), Windows(), quant_format=QuantFormat.QDQ, per_channel=True,
-                        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8,
+                        activation_type=QuantType.QUInt8, weight_type=QuantType.QInt8, reduce_range=True,
                         op_types_to_quantize=QUANTIZED_OPS, nodes_to_exclude=excluded,
                         calibrate_method=CalibrationMethod.MinMax)
     print(f"{len(windows)} calibration windows; {out} ({out.stat().st_size / 1e6:.1f} MB) sha256 {sha256(out)}")

@@ -2,8 +2,8 @@
 
 Two output layouts are accepted:
 
-* TensorFlow Object Detection API (the bundled ``person_ssdlite.onnx`` and its 8-bit
-  ``person_ssdlite_int8.onnx``, the default: ``pedestrians.ssd_precision``):
+* TensorFlow Object Detection API (the bundled ``person_ssdlite.onnx``, the default, and its 8-bit
+  ``person_ssdlite_int8.onnx``: ``pedestrians.ssd_precision``):
   input ``image_tensor:0`` uint8 NHWC RGB, outputs ``num_detections``,
   ``detection_boxes`` (normalized y0, x0, y1, x1), ``detection_scores``,
   ``detection_classes``;
@@ -45,13 +45,14 @@ log = logging.getLogger(__name__)
 
 _MODELS = Path(__file__).resolve().parent.parent / "models"
 #: the models shipped with the package (see perception/models/PROVENANCE.md): the converted network, and
-#: the same network quantized to 8 bits by tools/quantize_person_model.py (half the CPU per window)
+#: the same network quantized to 8 bits by tools/quantize_person_model.py (half the CPU per window where
+#: the CPU has 8-bit dot products, AVX-512 VNNI or Arm's; none on plain AVX2)
 BUNDLED_FLOAT_MODEL = _MODELS / "person_ssdlite.onnx"
 BUNDLED_INT8_MODEL = _MODELS / "person_ssdlite_int8.onnx"
 #: ``pedestrians.ssd_precision`` -> the bundled model
 BUNDLED_MODELS = {"int8": BUNDLED_INT8_MODEL, "float32": BUNDLED_FLOAT_MODEL}
 #: the bundled model of the default precision
-BUNDLED_MODEL = BUNDLED_MODELS["int8"]
+BUNDLED_MODEL = BUNDLED_MODELS["float32"]
 
 TF_OUTPUTS = ("num_detections", "detection_boxes", "detection_scores", "detection_classes")
 TORCHVISION_OUTPUTS = ("boxes", "labels", "scores")
@@ -120,7 +121,7 @@ class SSDDetector(PersonDetector):
         legs_context: float = 1.3,
         legs_blur_sigma_px: float = 0.8,
         gray_stretch: bool = True,
-        precision: str = "int8",
+        precision: str = "float32",
     ) -> None:
         if not model_path and precision not in BUNDLED_MODELS:
             raise ModelError(f"pedestrian model: no bundled model of precision {precision!r} "
