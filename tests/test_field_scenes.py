@@ -1,11 +1,11 @@
 """The field scenes' generator: exact truth under the nuisances, left and right really differ,
-a seed names a recording, and the scenes that were there before render bit for bit as before."""
+a seed names a recording, and the scenes that were there before render as before."""
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
 import json
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -27,48 +27,89 @@ from camera.synthetic import (
     render,
 )
 
-#: sha256 (first 16 hex digits) of every scene that existed before the field scenes, 2 frames of seed 3
-#: at 160x100 (and frame 0 of seed 1 at 640x400 for two of them), recorded before the generator got
-#: its nuisances, with numpy 2.4 and OpenCV 4.14 (another version may round a texture lookup differently)
-OLD_SCENES = {
-    "clutter": "54e69247daef3f1f",
-    "demo": "73c196bdc107423b",
-    "empty": "ab749d8a0a74f28b",
-    "pitch_err+2": "e0630108195a89d4",
-    "pitch_err-2": "a58d7833709c887d",
-    "slope10": "70ee894a9f2c42ca",
-    "slope5": "34b568abb2dec543",
-    "stop": "eff9741ff75b9c8c",
-}
-OLD_SCENES_FULL = {"demo": "2505cd4c3049c4f0", "stop": "bff5ece9b8ebdee5"}
-RECORDED_WITH = ("2.4", "4.14")
+#: what every scene that existed before the field scenes rendered as (2 frames of seed 3 at 160x100, and
+#: frame 0 of seed 1 at 640x400 for two of them): block means of the views, the truth's depth and the
+#: truth's obstacles (tests/data/old_scene_signatures.json says how it was recorded).  Block means, not a
+#: hash of the bytes: the CPU's SIMD paths (numpy's, OpenCV's) round a few pixels differently (the bytes'
+#: sha256 recorded on one CI machine did not match on another with the same numpy and OpenCV)
+OLD_SCENES = json.loads((Path(__file__).parent / "data" / "old_scene_signatures.json").read_text())
+#: a view's block mean may move this much (grey levels) from rounding alone; an obstacle moved by a pixel
+#: or a texture changed moves some block by more
+VIEW_TOLERANCE = 0.5
+DEPTH_TOLERANCE_M = 0.01
+#: depth beyond this (the sky, the horizon) is not compared
+DEPTH_CLIP_M = 50.0
 
 
-def _digest(src: SyntheticSource, with_truth: bool) -> str:
-    h = hashlib.sha256()
+def _blocks(img: np.ndarray, side: int) -> list[float]:
+    h, w = img.shape[:2]
+    a = img[: h - h % side, : w - w % side].astype(np.float64)
+    a = a.reshape(h // side, side, w // side, side, -1).mean(axis=(1, 3))
+    return [round(float(v), 3) for v in a.ravel()]
+
+
+def _signature(src: SyntheticSource, with_truth: bool, side: int) -> list[dict]:
+    frames = []
     for f in src:
-        h.update(f.left.tobytes())
-        h.update(f.right.tobytes())
-        if not with_truth:
-            continue
-        h.update(f.truth.depth_m.tobytes())
-        if f.color is not None:
-            h.update(f.color.tobytes())
-        for t in f.truth.obstacles:
-            h.update(repr((t.name, round(t.distance_m, 9), round(t.bearing_deg, 9), t.width_m, t.height_m, t.bbox,
-                           t.head_visible)).encode())
-    return h.hexdigest()[:16]
+        sig: dict = {"left": _blocks(f.left, side), "right": _blocks(f.right, side)}
+        if with_truth:
+            sig["depth"] = _blocks(np.clip(np.nan_to_num(f.truth.depth_m, posinf=DEPTH_CLIP_M), 0, DEPTH_CLIP_M), side)
+            if f.color is not None:
+                sig["color"] = _blocks(f.color, side)
+            sig["obstacles"] = [[t.name, t.distance_m, t.bearing_deg, t.width_m, t.height_m, list(t.bbox), t.head_visible]
+                                for t in f.truth.obstacles]
+        frames.append(sig)
+    return frames
 
 
-def test_the_scenes_from_before_render_bit_for_bit_as_before():
-    versions = (".".join(np.__version__.split(".")[:2]), ".".join(cv2.__version__.split(".")[:2]))
-    if versions != RECORDED_WITH:
-        pytest.skip(f"digests recorded with numpy {RECORDED_WITH[0]} / OpenCV {RECORDED_WITH[1]}, not {versions}")
-    assert set(OLD_SCENES) == set(SCENARIOS)  # a new scene goes into the field families, not here
-    got = {name: _digest(SyntheticSource(name, frames=2, seed=3, width=160, height=100), True) for name in SCENARIOS}
-    assert got == OLD_SCENES
-    full = {name: _digest(SyntheticSource(name, frames=1, seed=1), False) for name in OLD_SCENES_FULL}
-    assert full == OLD_SCENES_FULL
+def old_scene_signatures() -> dict:
+    """The signatures as tests/data/old_scene_signatures.json holds them."""
+    return {
+        "small": {name: _signature(SyntheticSource(name, frames=2, seed=3, width=160, height=100), True, 10)
+                  for name in SCENARIOS},
+        "full": {name: _signature(SyntheticSource(name, frames=1, seed=1), False, 20) for name in ("demo", "stop")},
+    }
+
+
+def _same_frame(got: dict, want: dict, where: str) -> None:
+    assert set(got) == set(want), where
+    for key in ("left", "right", "color"):
+        if key in want:
+            diff = np.abs(np.asarray(got[key]) - np.asarray(want[key]))
+            assert diff.max() <= VIEW_TOLERANCE, (where, key, float(diff.max()))
+    if "depth" in want:
+        diff = np.abs(np.asarray(got["depth"]) - np.asarray(want["depth"]))
+        assert diff.max() <= DEPTH_TOLERANCE_M, (where, "depth", float(diff.max()))
+    for g, w in zip(got.get("obstacles", []), want.get("obstacles", []), strict=True):
+        name, *numbers, bbox, head = w
+        assert g[0] == name and g[6] == head, (where, g, w)
+        assert g[1:5] == pytest.approx(numbers, abs=1e-6), (where, g, w)
+        assert np.abs(np.asarray(g[5]) - np.asarray(bbox)).max() <= 1, (where, g, w)  # a pixel's rounding
+
+
+def test_the_scenes_from_before_render_as_before():
+    assert set(OLD_SCENES["small"]) == set(SCENARIOS)  # a new scene goes into the field families, not here
+    got = old_scene_signatures()
+    for size in ("small", "full"):
+        for name, frames in OLD_SCENES[size].items():
+            assert len(got[size][name]) == len(frames)
+            for i, (g, w) in enumerate(zip(got[size][name], frames, strict=True)):
+                _same_frame(g, w, f"{size} {name} frame {i}")
+
+
+def test_a_changed_scene_does_not_pass_as_before():
+    # the tolerance is rounding's, not a scene's change: the demo scene's frame 0 with its objects 5 cm
+    # further to the side
+    src = SyntheticSource("demo", frames=1, seed=3, width=160, height=100)
+    scene = src.scenario.scene_at(0, src.fps, 3)
+    moved = dataclasses.replace(scene, objects=[dataclasses.replace(o, lateral_m=o.lateral_m + 0.05)
+                                                if isinstance(o, Box) else o for o in scene.objects])
+    want = OLD_SCENES["small"]["demo"][0]
+    _same_frame({"left": _blocks(render(scene, src.calibration, index=0, timestamp_ns=0).left, 10)},
+                {"left": want["left"]}, "unchanged")
+    with pytest.raises(AssertionError):
+        _same_frame({"left": _blocks(render(moved, src.calibration, index=0, timestamp_ns=0).left, 10)},
+                    {"left": want["left"]}, "moved")
 
 
 def _camera_point(mount: Mount, ground_xyz: np.ndarray) -> np.ndarray:
