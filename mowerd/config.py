@@ -295,7 +295,8 @@ class PedestrianConfig:
     #: (person_ssdlite_int8.onnx, the network quantized by onnxruntime with its first layers kept float and
     #: 7-bit weights, tools/quantize_person_model.py: ~9 instead of ~17 ms per window on a CPU with 8-bit dot
     #: products, no faster on plain AVX2). float32 is the default: its scores are the same on every CPU and
-    #: the 8-bit model's are 0.013 lower on average (PROVENANCE.md). bench/pedestrians.py compares both
+    #: the 8-bit model's are 0.013 lower on average (PROVENANCE.md), which loses people: held-out crossings
+    #: at 3 m 54 against 100 %, legs only 6/8 against 8/8 (bench/pedestrians.py compares both; stop 19)
     ssd_precision: str = "float32"
     #: class id of a person in the model's output (1 = "person" in the COCO label map of the TF OD API)
     person_class_id: int = 1

@@ -170,6 +170,9 @@ class SSDDetector(PersonDetector):
             "SSD person detector %s (%s layout, %dx%d %s input)",
             path.name, self.layout, self.input_w, self.input_h, "uint8" if self.input_uint8 else "float",
         )
+        if path == BUNDLED_INT8_MODEL:
+            log.warning("SSD: the 8-bit model finds fewer people than the float one (bench pedestrians, held-out "
+                        "crossings at 3 m: 54 against 100 %); pedestrians.ssd_precision = \"float32\" is the default")
 
     @classmethod
     def from_config(cls, config: PedestrianConfig) -> SSDDetector:
