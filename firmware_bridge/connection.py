@@ -23,6 +23,14 @@ written (the status, the heartbeat, a stop command: a few hundred bytes a second
 that a stalled buffer takes for many seconds); telemetry waits in its bounded
 queue, oldest dropped first, then is tried again.  (A pty cannot tell whether
 the far end reads: its output queue always reads as empty.)
+
+Discarding the output buffer, like losing the port, can cut a frame: the far end
+holds its first bytes, and a MAVLink parser (pymavlink's, the C library's) takes
+as many following bytes as the cut header announced before it checks the CRC, so
+the next frame (a stop command) would be eaten with it.  The first write after a
+discard or a reconnection is therefore preceded by ``RESYNC_PAD``: zero bytes
+enough to complete the longest frame, which the far end then drops as garbage
+(a zero is no MAVLink start byte).  At 115200 baud it costs 24 ms once.
 """
 
 from __future__ import annotations
@@ -45,6 +53,10 @@ log = logging.getLogger(__name__)
 _READ_POLL_S = 0.05
 #: after a write timeout, telemetry waits this long (only priority items are written meanwhile)
 _STALL_HOLD_S = 1.0
+#: the longest MAVLink 2 frame: 10 header bytes, 255 payload, 2 CRC, 13 signature
+MAX_FRAME_BYTES = 280
+#: written before the first item after a discard or a reconnection (see the module's docstring)
+RESYNC_PAD = bytes(MAX_FRAME_BYTES)
 
 
 @dataclass
@@ -59,6 +71,8 @@ class LinkStats:
     requeued_priority: int = 0
     #: times the OS output buffer was discarded after a write timeout
     output_discards: int = 0
+    #: resync pads written (after a discard or a reconnection, before the next item)
+    resync_pads: int = 0
 
 
 class Connection:
@@ -80,6 +94,8 @@ class Connection:
         self._wire_free_at = 0.0
         #: after a write timeout: only priority items are written until then (monotonic seconds)
         self._stalled_until = 0.0
+        #: a frame may have been cut on the wire: pad before the next item
+        self._resync = False
         self.codec = codec
         self.queue = OutboundQueue(telemetry_queue_messages)
         self.initial_backoff_s = initial_backoff_s
@@ -159,6 +175,7 @@ class Connection:
             return min(backoff_s * 2.0, self.max_backoff_s)
         self._lost.clear()
         self._stalled_until = 0.0
+        self._resync = self.stats.connects > 0  # the far end may hold the start of a frame cut by the loss
         dropped = self.queue.clear_telemetry()
         self.stats.connects += 1
         log.info("link %s open%s", self.link.name, f" ({dropped} stale telemetry dropped)" if dropped else "")
@@ -214,8 +231,9 @@ class Connection:
             self._write(item)
 
     def _write(self, item: Outgoing) -> None:
+        pad = RESYNC_PAD if self._resync else b""
         try:
-            self.link.write(item.data)
+            self.link.write(pad + item.data)
         except TimeoutError:
             self.stats.write_timeouts += 1
             if self.stats.write_timeouts == 1:
@@ -223,6 +241,7 @@ class Connection:
                             "discarded, the priority lane retries", self.link.name)
             self.link.discard_output()
             self.stats.output_discards += 1
+            self._resync = True
             self._wire_free_at = 0.0
             self._stalled_until = time.monotonic() + _STALL_HOLD_S
             self._requeue(item)
@@ -231,12 +250,15 @@ class Connection:
             self._requeue(item)
             self._mark_lost(exc)
             return
+        if pad:
+            self._resync = False
+            self.stats.resync_pads += 1
         self.stats.sent_messages += 1
-        self.stats.sent_bytes += len(item.data)
+        self.stats.sent_bytes += len(pad) + len(item.data)
         rate = self.link.bytes_per_s
         if rate:
             now = time.monotonic()
-            self._wire_free_at = max(now, self._wire_free_at) + len(item.data) / rate
+            self._wire_free_at = max(now, self._wire_free_at) + (len(pad) + len(item.data)) / rate
 
     def _requeue(self, item: Outgoing) -> None:
         if item.lane == PRIORITY:

@@ -205,9 +205,10 @@ def test_controller_that_stops_reading_write_timeouts_and_the_stop_still_arrives
         assert run.stop() == 0
     assert cmd.command == ctl.codec.dialect.MAV_CMD_DO_SET_MODE and cmd.param2 == 4
     # bound: one write timeout (0.5 s) for the item being written when the reader came back, then first,
-    # plus a command retry period (0.2 s); on the slow 2-core machine of stop 19 (a frame's perception
-    # ~200 ms) it measured 0.96-1.01 s in 3 of 7 runs, so 1.5 s here (issue 11 keeps the why)
-    assert first_cmd_t - resumed <= 1.5, first_cmd_t - resumed
+    # plus a command retry period (0.2 s).  Stop 19 measured 0.96-1.01 s in 3 of 7 runs on a slow machine:
+    # the frame cut by the discard swallowed the command, sent again at its next retry.  With the resync
+    # pad (``firmware_bridge.connection``) stop 20 measured 1-2 ms in 5 of 5 runs (5-28 ms without it)
+    assert first_cmd_t - resumed <= 1.0, first_cmd_t - resumed
     assert stats.write_timeouts >= 2 and stats.output_discards == stats.write_timeouts
     assert conn.queue.pending()[0] <= 4  # the priority lane holds one item per kind, none dropped
 
@@ -215,7 +216,9 @@ def test_controller_that_stops_reading_write_timeouts_and_the_stop_still_arrives
 def test_a_priority_write_that_times_out_is_requeued_in_front_and_nothing_queued_is_lost() -> None:
     """The connection alone on a real pty whose reader stops: priority items (distinct keys, numbered by
     their ``frames`` field) fill the kernel buffer until a write times out; that item goes back to the
-    front of the lane, and when the reader comes back every item still queued arrives, in order."""
+    front of the lane, and when the reader comes back every item still queued arrives, in order.  The
+    timeout cut a frame the reader already holds: the item written first after it (the requeued one) must
+    not be swallowed by that frame's announced length (``RESYNC_PAD``)."""
     codec = Codec(1, 196)
     with PtyController() as ctl:
         link = open_link(ctl.port, 115200, write_timeout_s=0.3)
@@ -223,13 +226,15 @@ def test_a_priority_write_that_times_out_is_requeued_in_front_and_nothing_queued
         try:
             assert conn.wait_connected(3.0)
             ctl.reading.clear()
+            # one item at a time, each written before the next is queued: the one whose write times out
+            # is then known (``requeued``); the kernel buffer takes a few hundred before it is full
             n = 0
             while conn.stats.write_timeouts == 0 and n < 2000:
                 status = encode.PerceptionStatus(frames=n, uptime_us=n)
                 conn.send_priority(f"s{n}", encode.status_message(codec.mav, status))
+                assert wait_until(lambda: conn.stats.sent_messages > n or conn.stats.write_timeouts > 0, 2.0)
                 n += 1
-                if n % 50 == 0:
-                    time.sleep(0.05)
+            requeued = n - 1
             assert conn.stats.write_timeouts >= 1 and conn.stats.requeued_priority >= 1
             for _ in range(20):  # more behind the requeued one
                 conn.send_priority(f"s{n}", encode.status_message(codec.mav, encode.PerceptionStatus(frames=n)))
@@ -246,6 +251,10 @@ def test_a_priority_write_that_times_out_is_requeued_in_front_and_nothing_queued
     gaps = [i for i in range(1, len(got)) if got[i] != got[i - 1] + 1]
     assert len(gaps) <= 1, gaps
     assert len(got) - (gaps[-1] if gaps else 0) >= 21  # the requeued item and the 20 queued behind it
+    # the requeued item itself arrives: without the pad the cut frame's length took it (stop 20: the
+    # series jumped from the cut frame to r + 1 in 5 of 5 runs)
+    assert got[got.index(requeued):] == list(range(requeued, n)), (requeued, gaps)
+    assert conn.stats.resync_pads >= 1
 
 
 def test_sigterm_while_a_write_is_blocked_exits_0_within_2_s(lawn: Path) -> None:
