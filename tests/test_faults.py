@@ -232,7 +232,7 @@ def test_a_priority_write_that_times_out_is_requeued_in_front_and_nothing_queued
             while conn.stats.write_timeouts == 0 and n < 2000:
                 status = encode.PerceptionStatus(frames=n, uptime_us=n)
                 conn.send_priority(f"s{n}", encode.status_message(codec.mav, status))
-                assert wait_until(lambda: conn.stats.sent_messages > n or conn.stats.write_timeouts > 0, 2.0)
+                assert wait_until(lambda k=n: conn.stats.sent_messages > k or conn.stats.write_timeouts > 0, 2.0)
                 n += 1
             requeued = n - 1
             assert conn.stats.write_timeouts >= 1 and conn.stats.requeued_priority >= 1
