@@ -26,6 +26,7 @@ from camera.device_depth import DEVICE_MASK_FAT_PX
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from mowerd.errors import ConfigError
+from perception.blas_threads import single_threaded_blas
 from perception.depth import DepthMap, PendingDepth, StereoDepth
 from perception.geometry import GroundPlane
 from perception.ground import GroundEstimator, GroundFit
@@ -105,6 +106,7 @@ def effective_calibration(config: Config, calib: Calibration) -> Calibration:
 class Perception:
     def __init__(self, config: Config, calibration: Calibration) -> None:
         self.config = config
+        single_threaded_blas()  # idle BLAS workers spin and take a core from SGBM and the SSD (perception/blas_threads.py)
         self.calibration = effective_calibration(config, calibration)
         self.stereo = StereoDepth(config.depth, self.calibration)
         self.ground_estimator = GroundEstimator(config.ground, self.calibration)

@@ -178,3 +178,31 @@ def test_a_confirmed_pedestrian_track_is_reported_before_the_detection() -> None
     stages.tracker.associate([legs], 200_000_000)
     assert stages.tracker.evidence(legs.id) < Config().obstacles.min_evidence
     assert stages.reported_before_detection([legs]) == [legs]
+
+
+def test_no_blas_worker_spins_beside_the_perception_after_its_linear_algebra(frame: StereoFrame) -> None:
+    """After the frame's noise covariance (a BLAS product), SGBM runs on this thread alone: no other
+    thread of the process burns CPU meanwhile.  (OpenBLAS's workers busy-wait ~0.1 s after each call:
+    before ``perception.blas_threads`` one of them took as much CPU as SGBM itself, a whole second core.)
+    CPU time, not wall time: a loaded machine slows both threads alike."""
+    import time
+
+    from perception.noise import noise_sigma
+
+    perception = Perception(Config(), frame.calibration)  # sets the process's BLAS threads
+    try:
+        matcher = perception.stereo.matcher()
+        assert frame.right_gray is not None
+        noise_sigma(frame.left_gray)
+        matcher.compute(frame.left_gray, frame.right_gray)  # warm-up
+        own = other = 0.0
+        for _ in range(5):
+            p0, t0 = time.process_time(), time.thread_time()
+            noise_sigma(frame.left_gray)
+            matcher.compute(frame.left_gray, frame.right_gray)
+            p1, t1 = time.process_time(), time.thread_time()
+            own += t1 - t0
+            other += (p1 - p0) - (t1 - t0)
+    finally:
+        perception.close()
+    assert other < 0.2 * own, (other, own)
