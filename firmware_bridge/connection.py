@@ -231,9 +231,10 @@ class Connection:
             self._write(item)
 
     def _write(self, item: Outgoing) -> None:
-        pad = RESYNC_PAD if self._resync else b""
+        padded = self._resync
+        data = RESYNC_PAD + item.data if padded else item.data
         try:
-            self.link.write(pad + item.data)
+            self.link.write(data)
         except TimeoutError:
             self.stats.write_timeouts += 1
             if self.stats.write_timeouts == 1:
@@ -250,15 +251,15 @@ class Connection:
             self._requeue(item)
             self._mark_lost(exc)
             return
-        if pad:
+        if padded:
             self._resync = False
             self.stats.resync_pads += 1
         self.stats.sent_messages += 1
-        self.stats.sent_bytes += len(pad) + len(item.data)
+        self.stats.sent_bytes += len(data)
         rate = self.link.bytes_per_s
         if rate:
             now = time.monotonic()
-            self._wire_free_at = max(now, self._wire_free_at) + (len(pad) + len(item.data)) / rate
+            self._wire_free_at = max(now, self._wire_free_at) + len(data) / rate
 
     def _requeue(self, item: Outgoing) -> None:
         if item.lane == PRIORITY:

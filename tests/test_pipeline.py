@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,7 @@ from camera.frames import Mount, StereoFrame
 from camera.replay import ReplaySource
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import Config
+from perception.noise import noise_sigma
 from perception.pedestrians.stage import PedestrianStages
 from perception.pipeline import FrameContext, Perception
 from perception.result import FrameResult, Obstacle
@@ -185,10 +187,6 @@ def test_no_blas_worker_spins_beside_the_perception_after_its_linear_algebra(fra
     thread of the process burns CPU meanwhile.  (OpenBLAS's workers busy-wait ~0.1 s after each call:
     before ``perception.blas_threads`` one of them took as much CPU as SGBM itself, a whole second core.)
     CPU time, not wall time: a loaded machine slows both threads alike."""
-    import time
-
-    from perception.noise import noise_sigma
-
     perception = Perception(Config(), frame.calibration)  # sets the process's BLAS threads
     try:
         matcher = perception.stereo.matcher()
