@@ -174,7 +174,7 @@ def perceive(rec: Path, config: Config, depth: str = "host") -> list[Json]:
     out = io.StringIO()
     try:
         with source:
-            results = run_replay(source, perception.process, out, as_json=True)
+            results = run_replay(source, perception.process_stream, out, as_json=True)
     finally:
         perception.close()
     frames = [json.loads(line) for line in out.getvalue().splitlines()]

@@ -110,7 +110,7 @@ def _replay_run(perception: Perception, recording: Path) -> float:
     source = ReplaySource(str(recording))
     t0 = time.perf_counter()
     with source:
-        run_replay(source, perception.process, io.StringIO(), as_json=True)
+        run_replay(source, perception.process_stream, io.StringIO(), as_json=True)
     return time.perf_counter() - t0
 
 

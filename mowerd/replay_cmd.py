@@ -20,7 +20,8 @@ import json
 import logging
 import math
 import sys
-from collections.abc import Callable, Sized
+from collections import deque
+from collections.abc import Callable, Iterable, Iterator, Sized
 from pathlib import Path
 from typing import TextIO
 
@@ -28,7 +29,7 @@ import cv2
 import numpy as np
 
 from camera.depth_units import depth_to_mm16
-from camera.frames import Calibration
+from camera.frames import Calibration, StereoFrame
 from camera.replay import ReplaySource
 from camera.source import FrameSource
 from mowerd.annotate import DEFAULT_VIDEO_FPS, AnnotationWriter, Annotator, prepare_dir
@@ -75,18 +76,26 @@ def prepare_depth_dir(path: str) -> Path:
 
 def run_replay(
     source: FrameSource,
-    process: Callable[..., FrameResult],
+    process_stream: Callable[[Iterable[StereoFrame]], Iterator[FrameResult]],
     out: TextIO,
     as_json: bool = False,
     depth_dir: Path | None = None,
     annotations: AnnotationWriter | None = None,
 ) -> list[FrameResult]:
-    """Process every frame of ``source``; write one line per frame to ``out`` (flushed)."""
+    """Process every frame of ``source`` through ``process_stream`` (``Perception.process_stream``: the
+    next frame's depth begun while this one finishes); write one line per frame to ``out`` (flushed)."""
     results = []
     total = len(source) if isinstance(source, Sized) else None
-    for frame in progress(source, total=total, desc="replay"):
-        result = process(frame)
-        name = getattr(source, "last_name", None) or f"{frame.index:06d}.png"
+    #: the frames taken and not yet written, with their file names (the stream takes one ahead)
+    taken: deque[tuple[StereoFrame, str]] = deque()
+
+    def frames() -> Iterator[StereoFrame]:
+        for frame in progress(source, total=total, desc="replay"):
+            taken.append((frame, getattr(source, "last_name", None) or f"{frame.index:06d}.png"))
+            yield frame
+
+    for result in process_stream(frames()):
+        frame, name = taken.popleft()
         if depth_dir is not None and result.depth_m is not None:
             save_depth_png(depth_dir / name, result.depth_m)
         if annotations is not None:
@@ -133,7 +142,7 @@ def main(args: argparse.Namespace) -> int:
     perception = Perception(config, source.calibration)
     try:
         with source, annotations or contextlib.nullcontext():
-            results = run_replay(source, perception.process, sys.stdout, as_json=args.json, depth_dir=depth_dir,
+            results = run_replay(source, perception.process_stream, sys.stdout, as_json=args.json, depth_dir=depth_dir,
                                  annotations=annotations)
     finally:
         perception.close()  # its worker threads (the command is also run in-process, by the tests)

@@ -10,13 +10,17 @@ the time of every stage is recorded in ``FrameResult.stage_ms`` under its name. 
 ``process(frame, on_obstacles)`` hands out the frame's reported obstacles as soon as they are known,
 before the person detector's result (``obstacles_ready`` in perception/pedestrians/stage.py): what
 OBSTACLE_DISTANCE and DISTANCE_SENSOR carry can leave while the SSD finishes.
+
+``process_stream(frames)`` gives the same results for a sequence whose next frame is at hand (a
+recording replayed as fast as it goes): each frame's depth is begun on the workers while the frame
+before it finishes its obstacles and its person detection, so the second core is not idle there.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -32,7 +36,7 @@ from perception.geometry import GroundPlane
 from perception.ground import GroundEstimator, GroundFit
 from perception.near_zone import near_zone_columns
 from perception.obstacles import ObstacleExtractor
-from perception.pedestrians.stage import PedestrianStages
+from perception.pedestrians.stage import PedestrianStages, PendingDetection
 from perception.result import FrameResult, Obstacle
 
 log = logging.getLogger(__name__)
@@ -45,6 +49,8 @@ class FrameContext:
     left_gray: np.ndarray
     right_gray: np.ndarray | None
     pending_depth: PendingDepth | None = None
+    #: the person detection begun on the workers (perception/pedestrians/stage.py ``stage_start``)
+    pending_people: PendingDetection | None = None
     depth: DepthMap | None = None
     ground: GroundFit | None = None
     obstacles: list[Obstacle] = field(default_factory=list)
@@ -84,6 +90,9 @@ class FrameContext:
 
 
 Stage = Callable[[FrameContext], None]
+#: the stages that depend on their frame's images alone, not on the frames before it (no tracks, no
+#: stop state): ``Perception.process_stream`` runs them, where they lead the stages, one frame ahead
+AHEAD_STAGES = frozenset({"depth_start", "pedestrians_start"})
 #: sees a frame's obstacles before the frame is complete (``Perception.process``)
 ObstaclesReady = Callable[[FrameResult], None]
 
@@ -208,10 +217,54 @@ class Perception:
         person detector cannot change them: ``stop`` is not decided there (False) and the obstacles carry
         no labels yet (perception/pedestrians/stage.py ``stage_obstacles_ready``)."""
         ctx = FrameContext(frame, frame.left_gray, frame.right_gray, on_obstacles=on_obstacles)
-        for name, stage in self.stages:
-            ts = time.perf_counter()
-            stage(ctx)
-            ctx.stage_ms[name] = (time.perf_counter() - ts) * 1e3
-        result = ctx.result(ctx.obstacles)
-        result.stage_ms = ctx.stage_ms
-        return result
+        _run_stages(ctx, self.stages)
+        return _final_result(ctx)
+
+    def process_stream(self, frames: Iterable[StereoFrame]) -> Iterator[FrameResult]:
+        """The results of ``frames`` in order, the same as ``process`` gives frame by frame; the next
+        frame is taken from ``frames`` once this one's depth is done, and its leading ``AHEAD_STAGES``
+        (the noise estimate, the workers' SGBM bands and SSD windows: work on the frame's own images)
+        begin then, while this frame's obstacles and person detection finish.  For a sequence whose next
+        frame is at hand (a recording replayed as fast as it goes): taking the next frame from a live
+        camera or a paced replay would wait for it.  What taking or beginning the next frame raises is
+        raised after this frame's result, in that frame's turn."""
+        names = [name for name, _ in self.stages]
+        lead = next(i for i, name in enumerate(names) if name not in AHEAD_STAGES)
+        cut = names.index("depth") + 1
+        ahead_stages, until_depth, after_depth = self.stages[:lead], self.stages[lead:cut], self.stages[cut:]
+        it = iter(frames)
+
+        def begin() -> FrameContext | Exception | None:
+            try:
+                frame = next(it, None)
+                if frame is None:
+                    return None
+                ctx = FrameContext(frame, frame.left_gray, frame.right_gray)
+                _run_stages(ctx, ahead_stages)
+                return ctx
+            except Exception as exc:  # raised in its frame's turn: the frame before gets its result
+                return exc
+
+        ahead = begin()
+        while ahead is not None:
+            if isinstance(ahead, Exception):
+                raise ahead
+            ctx = ahead
+            _run_stages(ctx, until_depth)
+            ahead = begin()
+            _run_stages(ctx, after_depth)
+            yield _final_result(ctx)
+
+
+def _run_stages(ctx: FrameContext, stages: Iterable[tuple[str, Stage]]) -> None:
+    """Run ``stages`` on ``ctx`` in order, each one's wall time in ``ctx.stage_ms``."""
+    for name, stage in stages:
+        ts = time.perf_counter()
+        stage(ctx)
+        ctx.stage_ms[name] = (time.perf_counter() - ts) * 1e3
+
+
+def _final_result(ctx: FrameContext) -> FrameResult:
+    result = ctx.result(ctx.obstacles)
+    result.stage_ms = ctx.stage_ms
+    return result

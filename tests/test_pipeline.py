@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +15,7 @@ from camera.frames import Mount, StereoFrame
 from camera.replay import ReplaySource
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import Config
+from mowerd.errors import ConfigError
 from perception.noise import noise_sigma
 from perception.pedestrians.stage import PedestrianStages
 from perception.pipeline import FrameContext, Perception
@@ -147,6 +149,58 @@ def test_the_reported_obstacles_are_handed_out_before_the_person_detector_and_ma
         assert not any(o.pedestrian for o in partial.obstacles)  # copies, taken before the labels
     perception.close()
     assert pedestrian_frames >= 4 and early_frames >= len(source) - 1
+
+
+def _outcome(result: FrameResult) -> tuple[object, ...]:
+    """What a frame's result says (all but its timings)."""
+    return (result.frame, result.timestamp_ns, result.stop, result.confident, result.range_m,
+            [(o.id, o.distance_m, o.bearing_deg, o.width_m, o.height_m, o.bbox, o.confidence, o.pedestrian)
+             for o in result.obstacles],
+            None if result.near_unknown is None else result.near_unknown.tolist())
+
+
+def test_the_stream_begins_each_frame_ahead_and_gives_what_frame_by_frame_gives(tmp_path: Path) -> None:
+    """``process_stream`` (the replay's loop) begins the next frame's bands and SSD windows before this
+    frame's obstacles and detection: on a pedestrian passing (the real SSD, production defaults) the
+    results are those of ``process`` frame by frame, depth maps and all."""
+    recording = tmp_path / "passing"
+    write_person_passing_recording(recording, clear=2, person=5)
+    source = ReplaySource(str(recording))
+    frames = list(source)
+    by_frame = Perception(Config(), source.calibration)
+    expected = [by_frame.process(f) for f in frames]
+    by_frame.close()
+    streamed = Perception(Config(), source.calibration)
+    begun: list[int] = []  # the frames whose depth had begun when each frame's obstacle stage ran
+    streamed.insert_stage("watch", lambda ctx: begun.append(len(taken)), after="obstacles")
+    taken: list[StereoFrame] = []
+
+    def take() -> Iterator[StereoFrame]:
+        for f in frames:
+            taken.append(f)
+            yield f
+
+    got = list(streamed.process_stream(take()))
+    streamed.close()
+    assert [_outcome(r) for r in got] == [_outcome(r) for r in expected]
+    assert any(o.pedestrian for r in got for o in r.obstacles) and any(r.stop for r in got)
+    for a, b in zip(got, expected, strict=True):
+        assert a.depth_m is not None and b.depth_m is not None and np.array_equal(a.depth_m, b.depth_m)
+    # the frame after this one was taken (and begun) before this one's obstacles: all but the last
+    assert begun == [min(i + 2, len(frames)) for i in range(len(frames))]
+
+
+def test_a_frame_that_fails_in_the_stream_fails_after_the_frame_before_it_is_given(frame: StereoFrame) -> None:
+    """Beginning a frame ahead must lose nothing: the frame before it still gets its result, then the
+    bad frame's error is raised in its own turn."""
+    wrong = StereoFrame(1, 100_000_000, frame.left, frame.right[:-8], frame.calibration)  # right view cut short
+    perception = Perception(Config(), frame.calibration)
+    stream = perception.process_stream([frame, wrong])
+    first = next(stream)
+    assert first.frame == frame.index and len(first.obstacles) == 1
+    with pytest.raises(ConfigError, match="differ"):
+        next(stream)
+    perception.close()
 
 
 def obstacle(distance_m: float, confidence: float, pedestrian: bool = False) -> Obstacle:

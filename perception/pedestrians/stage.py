@@ -63,6 +63,16 @@ def stop_person_frac(calibration: Calibration, stop_distance_m: float) -> float 
     return calibration.fy * PERSON_HEIGHT_M / stop_distance_m / calibration.height
 
 
+@dataclasses.dataclass
+class PendingDetection:
+    """A whole-frame detection ``stage_start`` began on the workers: the image, its parts (the SSD's
+    windows) and their futures; it travels with its frame (``FrameContext.pending_people``)."""
+
+    image: np.ndarray
+    parts: list[Callable[[], Any]]
+    futures: list[Future[Any]]
+
+
 def _scale_box(b: Box, sx: float, sy: float) -> Box:
     return (int(round(b[0] * sx)), int(round(b[1] * sy)), int(round(b[2] * sx)), int(round(b[3] * sy)))
 
@@ -93,9 +103,6 @@ class PedestrianStages:
         self.concurrent = self.detector is not None and not self.detector.uses_rois and pc.concurrent
         #: the perception's worker threads (``install``), where the whole-frame detection runs
         self._pool: Executor | None = None
-        #: the whole-frame detection begun on the workers: the frame's index, its image, the parts and
-        #: their futures
-        self._pending: tuple[int, np.ndarray, list[Callable[[], Any]], list[Future[Any]]] | None = None
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
         if self.concurrent:
@@ -170,7 +177,6 @@ class PedestrianStages:
         self.tracker.reset()
         self.stop_decision = StopDecision(self.config.stop)
         self.sightings = []
-        self._pending = None
 
     # -- the stages ---------------------------------------------------------------------------
     @staticmethod
@@ -182,20 +188,20 @@ class PedestrianStages:
         assert self._pool is not None and self.detector is not None
         image = self._image(ctx)
         parts = self.detector.detect_parts(image)
-        self._pending = (ctx.frame.index, image, parts, [self._pool.submit(part) for part in parts])
+        ctx.pending_people = PendingDetection(image, parts, [self._pool.submit(part) for part in parts])
 
-    def _finish_detection(self, image: np.ndarray, parts: list[Callable[[], Any]], futures: list[Future[Any]]) -> list[PersonBox]:
+    def _finish_detection(self, pending: PendingDetection) -> list[PersonBox]:
         """The boxes of the detection ``stage_start`` began: the parts (the SSD's windows) no worker has
         begun yet run here (``perception.work_sharing``)."""
         det = self.detector
         assert det is not None
-        results = join_taking_back(futures, lambda i: parts[i]())
-        return self._in_image(image, [], lambda img, _rois: det.combine(img, results))
+        results = join_taking_back(pending.futures, lambda i: pending.parts[i]())
+        return self._in_image(pending.image, [], lambda img, _rois: det.combine(img, results))
 
     def stage_pedestrians(self, ctx: FrameContext) -> None:
-        pending, self._pending = self._pending, None
-        if pending is not None and pending[0] == ctx.frame.index:
-            boxes = self._finish_detection(*pending[1:])
+        pending, ctx.pending_people = ctx.pending_people, None
+        if pending is not None:
+            boxes = self._finish_detection(pending)
         else:
             boxes = self.detect(self._image(ctx), [o.bbox for o in ctx.obstacles])
         boxes = boxes + self.detect_legs(self._image(ctx), ctx.obstacles, boxes)
