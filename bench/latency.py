@@ -11,8 +11,12 @@ core (a busy-looping process):
 4. OpenCV SGBM alone (the pipeline's matcher on the same frames, same condition) as the reference, and the
    ratio frame-to-wire p99 / SGBM median (target <= 2).
 
-Frames come as fast as the daemon takes them (a replay without pacing): the latency is the daemon's, not a
-frame period's.  The far end acknowledges every stop command, and ``stop.resume_after_s`` is 1 s so each
+Each condition runs twice: with frames as fast as the daemon takes them (a replay without pacing: the
+daemon never idles, each frame's work overlaps the decoding of the next), and paced at the camera's rate
+(``camera.fps``, 10: as the OAK-D delivers them on the mower; a frame's arrival is when the camera would
+have delivered it, and when the daemon falls a whole period behind, the frames it missed are dropped, as
+the device's newest-frame output queue drops them).  Either way the latency is the daemon's, not a frame
+period's.  The far end acknowledges every stop command, and ``stop.resume_after_s`` is 1 s so each
 pass of the pedestrian is one stop (the recording has 4 s of empty lawn between passes).
 """
 
@@ -48,16 +52,21 @@ TARGET_STOP_P99_MS = 150.0
 
 
 class ArrivalSource(FrameSource):
-    """A recording replayed in a loop, unpaced; notes when each frame was handed over (by its timestamp)."""
+    """A recording replayed in a loop; notes when each frame was handed over (by its timestamp).  With
+    ``period_s`` the frames come at that period (a camera): a frame's arrival is its due time, and the
+    frames whose successor is due already are skipped (``skipped``)."""
 
-    def __init__(self, recording: Path, frames: int) -> None:
+    def __init__(self, recording: Path, frames: int, period_s: float = 0.0) -> None:
         self.replay = ReplaySource(str(recording), loop=True)
         self.calibration = self.replay.calibration
         self.limit = frames
+        self.period_s = period_s
         self.arrivals: dict[int, float] = {}
         #: arrival times of the frames where the pedestrian enters the view
         self.person_first: list[float] = []
+        self.skipped = 0
         self._loop_frames = len(self.replay)
+        self._due: float | None = None
 
     @classmethod
     def from_spec(cls, arg: str, config: Any = None) -> ArrivalSource:
@@ -69,8 +78,22 @@ class ArrivalSource(FrameSource):
         frame = self.replay.read()
         assert frame is not None
         now = time.monotonic()
+        person = frame.index % self._loop_frames == CLEAR_FRAMES
+        if self.period_s > 0:
+            due = now if self._due is None else self._due
+            while due + self.period_s <= now:  # the camera's newest frame replaced this one
+                self.skipped += 1
+                if person:  # the pedestrian entered the view in a frame the daemon never got
+                    self.person_first.append(due)
+                frame = self.replay.read()
+                assert frame is not None
+                person = frame.index % self._loop_frames == CLEAR_FRAMES
+                due += self.period_s
+            if due > now:
+                time.sleep(due - now)
+            self._due, now = due + self.period_s, due
         self.arrivals[frame.timestamp_ns // 1000] = now
-        if frame.index % self._loop_frames == CLEAR_FRAMES:
+        if person:
             self.person_first.append(now)
         return frame
 
@@ -88,6 +111,8 @@ class Condition:
     stages: dict[str, list[float]] = field(default_factory=dict)
     sgbm_ms: list[float] = field(default_factory=list)
     frames: int = 0
+    #: frames a paced camera delivered while the daemon was still busy a whole period later (dropped)
+    skipped: int = 0
 
 
 def _pct(values: list[float], q: float) -> float:
@@ -110,11 +135,11 @@ def _acknowledge(peer: CablePeer, stop: threading.Event) -> None:
         time.sleep(0.005)
 
 
-def measure(name: str, recording: Path, frames: int, root: Path) -> Condition:
+def measure(name: str, recording: Path, frames: int, root: Path, paced: bool = False) -> Condition:
     cond = Condition(name)
     cfg = Config()
     cfg.stop.resume_after_s = 1.0
-    source = ArrivalSource(recording, frames)
+    source = ArrivalSource(recording, frames, 1.0 / cfg.camera.fps if paced and cfg.camera.fps > 0 else 0.0)
     with NullModem(root / f"dev-{name}") as modem:
         cfg.link.serial = modem.port_b
         peer = CablePeer(modem.port_a)
@@ -132,7 +157,7 @@ def measure(name: str, recording: Path, frames: int, root: Path) -> Condition:
         stop.set()
         acker.join()
         peer.close()
-    cond.frames = daemon.frames
+    cond.frames, cond.skipped = daemon.frames, source.skipped
     warm = sorted(source.arrivals.values())[5] if len(source.arrivals) > 5 else 0.0  # skip the warm-up
     sent = {m.time_usec: t for t, m in peer.arrivals("OBSTACLE_DISTANCE")}
     for usec, arrived in source.arrivals.items():
@@ -169,10 +194,12 @@ def _hog() -> subprocess.Popen[bytes]:
 def run(frames: int, root: Path, size: tuple[int, int] = (640, 400)) -> list[Condition]:
     recording = root / "passing"
     write_person_passing(recording, *size, clear=CLEAR_FRAMES, person=PERSON_FRAMES)
-    results = [measure("idle", recording, frames, root)]
+    fps = Config().camera.fps
+    results = [measure("idle", recording, frames, root), measure(f"{fps:g} fps, idle", recording, frames, root, True)]
     hog = _hog()
     try:
         results.append(measure("CPU hog on 1 core", recording, frames, root))
+        results.append(measure(f"{fps:g} fps, CPU hog", recording, frames, root, True))
     finally:
         hog.kill()
         hog.wait()
@@ -185,12 +212,12 @@ def print_tables(results: list[Condition], size: tuple[int, int] = (640, 400)) -
     print(f"\n1. frame arrival -> its OBSTACLE_DISTANCE decoded, ms (target p99 <= {TARGET_WIRE_P99_X_SGBM:g}x SGBM "
           "alone's median)")
     print(f"   {'condition':<18} {'frames':>6} {'p50':>7} {'p99':>7} {'max':>7} {'not sent (late)':>16} "
-          f"{'SGBM alone p50':>15} {'p99 / SGBM':>11}")
+          f"{'SGBM alone p50':>15} {'p99 / SGBM':>11} {'dropped by camera':>18}")
     for c in results:
         sgbm = statistics.median(c.sgbm_ms) if c.sgbm_ms else float("nan")
         print(f"   {c.name:<18} {len(c.wire_ms):>6} {_pct(c.wire_ms, .5):>7.1f} {_pct(c.wire_ms, .99):>7.1f} "
               f"{max(c.wire_ms, default=float('nan')):>7.1f} {c.unsent:>16} {sgbm:>15.1f} "
-              f"{_pct(c.wire_ms, .99) / sgbm:>11.2f}")
+              f"{_pct(c.wire_ms, .99) / sgbm:>11.2f} {c.skipped:>18}")
     print(f"\n2. the pedestrian's first frame -> the stop command decoded, ms (target p99 <= {TARGET_STOP_P99_MS:g} "
           "under the hog)")
     print(f"   {'condition':<18} {'passes':>6} {'stops':>6} {'p50':>7} {'p99':>7} {'max':>7}")
