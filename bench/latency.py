@@ -13,9 +13,10 @@ core (a busy-looping process):
 
 Each condition runs twice: with frames as fast as the daemon takes them (a replay without pacing: the
 daemon never idles, each frame's work overlaps the decoding of the next), and paced at the camera's rate
-(``camera.fps``, 10: as the OAK-D delivers them on the mower; a frame's arrival is when the camera would
-have delivered it, and when the daemon falls a whole period behind, the frames it missed are dropped, as
-the device's newest-frame output queue drops them).  Either way the latency is the daemon's, not a frame
+(``camera.fps``, 10: as the OAK-D delivers them on the mower, decoded beforehand, so no PNG decoding runs
+beside the daemon; a frame's arrival is when the camera would have delivered it, and when the daemon
+falls a whole period behind, the frames it missed are dropped, as the device's newest-frame output queue
+drops them).  Either way the latency is the daemon's, not a frame
 period's.  The far end acknowledges every stop command, and ``stop.resume_after_s`` is 1 s so each
 pass of the pedestrian is one stop (the recording has 4 s of empty lawn between passes).
 """
@@ -23,7 +24,10 @@ pass of the pedestrian is one stop (the recording has 4 s of empty lawn between 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import dataclasses
 import os
+import re
 import statistics
 import subprocess
 import sys
@@ -54,7 +58,8 @@ TARGET_STOP_P99_MS = 150.0
 class ArrivalSource(FrameSource):
     """A recording replayed in a loop; notes when each frame was handed over (by its timestamp).  With
     ``period_s`` the frames come at that period (a camera): a frame's arrival is its due time, and the
-    frames whose successor is due already are skipped (``skipped``)."""
+    frames whose successor is due already are skipped (``skipped``); they are decoded once, beforehand,
+    and handed over as fresh copies, as a camera's frames arrive (no PNG decoding beside the daemon)."""
 
     def __init__(self, recording: Path, frames: int, period_s: float = 0.0) -> None:
         self.replay = ReplaySource(str(recording), loop=True)
@@ -67,6 +72,27 @@ class ArrivalSource(FrameSource):
         self.skipped = 0
         self._loop_frames = len(self.replay)
         self._due: float | None = None
+        self._decoded: list[StereoFrame] = []
+        if period_s > 0:
+            with ReplaySource(str(recording)) as once:
+                self._decoded = list(once)
+        self._taken = 0
+
+    def _take(self) -> StereoFrame:
+        """The recording's next frame (looped): decoded now, or a copy of the one decoded beforehand."""
+        if not self._decoded:
+            frame = self.replay.read()
+            assert frame is not None
+            return frame
+        loops, i = divmod(self._taken, len(self._decoded))
+        self._taken += 1
+        f = self._decoded[i]
+        step = self._decoded[1].timestamp_ns - self._decoded[0].timestamp_ns if len(self._decoded) > 1 else 1
+        span = self._decoded[-1].timestamp_ns - self._decoded[0].timestamp_ns + step
+        return dataclasses.replace(
+            f, index=f.index + loops * len(self._decoded), timestamp_ns=f.timestamp_ns + loops * span,
+            left=f.left.copy(), right=None if f.right is None else f.right.copy(),
+            color=None if f.color is None else f.color.copy())
 
     @classmethod
     def from_spec(cls, arg: str, config: Any = None) -> ArrivalSource:
@@ -75,8 +101,7 @@ class ArrivalSource(FrameSource):
     def read(self, timeout_s: float | None = None) -> StereoFrame | None:
         if len(self.arrivals) >= self.limit:
             return None
-        frame = self.replay.read()
-        assert frame is not None
+        frame = self._take()
         now = time.monotonic()
         person = frame.index % self._loop_frames == CLEAR_FRAMES
         if self.period_s > 0:
@@ -85,8 +110,7 @@ class ArrivalSource(FrameSource):
                 self.skipped += 1
                 if person:  # the pedestrian entered the view in a frame the daemon never got
                     self.person_first.append(due)
-                frame = self.replay.read()
-                assert frame is not None
+                frame = self._take()
                 person = frame.index % self._loop_frames == CLEAR_FRAMES
                 due += self.period_s
             if due > now:
@@ -191,19 +215,58 @@ def _hog() -> subprocess.Popen[bytes]:
     return subprocess.Popen([sys.executable, "-c", code])
 
 
-def run(frames: int, root: Path, size: tuple[int, int] = (640, 400)) -> list[Condition]:
+#: the systemd unit the daemon runs under on the mower (its Nice= is measured too)
+UNIT = Path(__file__).resolve().parents[1] / "systemd" / "mowerd.service"
+
+
+def unit_nice(unit: Path = UNIT) -> int | None:
+    """The ``Nice=`` of the systemd unit (None when the unit or the setting is missing)."""
+    try:
+        text = unit.read_text()
+    except OSError:
+        return None
+    found = re.search(r"^\s*Nice\s*=\s*(-?\d+)\s*$", text, re.MULTILINE)
+    return int(found.group(1)) if found else None
+
+
+def _renice_process(nice: int) -> None:
+    """Every thread of this process at ``nice`` (systemd's ``Nice=`` starts them all there; the threads
+    started later inherit it); PermissionError without CAP_SYS_NICE for a negative value."""
+    for tid in os.listdir("/proc/self/task"):
+        with contextlib.suppress(ProcessLookupError):  # a thread that ended meanwhile
+            os.setpriority(os.PRIO_PROCESS, int(tid), nice)
+
+
+def run(frames: int, root: Path, size: tuple[int, int] = (640, 400)) -> tuple[list[Condition], str | None]:
+    """The conditions' figures, and why the unit's priority was not measured (None when it was)."""
     recording = root / "passing"
     write_person_passing(recording, *size, clear=CLEAR_FRAMES, person=PERSON_FRAMES)
     fps = Config().camera.fps
     results = [measure("idle", recording, frames, root), measure(f"{fps:g} fps, idle", recording, frames, root, True)]
+    nice, skipped = unit_nice(), None
     hog = _hog()
     try:
         results.append(measure("CPU hog on 1 core", recording, frames, root))
         results.append(measure(f"{fps:g} fps, CPU hog", recording, frames, root, True))
+        if nice is None:
+            skipped = f"{UNIT} sets no Nice="
+        else:
+            # the daemon as the unit runs it, the hog (another program) at the default priority
+            try:
+                _renice_process(nice)
+            except PermissionError:
+                _renice_process(0)  # the threads it reached, if any (raising the value is always allowed)
+                skipped = f"Nice={nice} (the unit's) needs CAP_SYS_NICE: not measured"
+            else:
+                try:
+                    results.append(measure(f"hog, Nice={nice}", recording, frames, root))
+                    results.append(measure(f"{fps:g} fps, hog, Nice={nice}", recording, frames, root, True))
+                finally:
+                    _renice_process(0)
     finally:
         hog.kill()
         hog.wait()
-    return results
+    return results, skipped
 
 
 def print_tables(results: list[Condition], size: tuple[int, int] = (640, 400)) -> None:
@@ -211,27 +274,27 @@ def print_tables(results: list[Condition], size: tuple[int, int] = (640, 400)) -
           f"{os.cpu_count()} cores")
     print(f"\n1. frame arrival -> its OBSTACLE_DISTANCE decoded, ms (target p99 <= {TARGET_WIRE_P99_X_SGBM:g}x SGBM "
           "alone's median)")
-    print(f"   {'condition':<18} {'frames':>6} {'p50':>7} {'p99':>7} {'max':>7} {'not sent (late)':>16} "
+    print(f"   {'condition':<22} {'frames':>6} {'p50':>7} {'p99':>7} {'max':>7} {'not sent (late)':>16} "
           f"{'SGBM alone p50':>15} {'p99 / SGBM':>11} {'dropped by camera':>18}")
     for c in results:
         sgbm = statistics.median(c.sgbm_ms) if c.sgbm_ms else float("nan")
-        print(f"   {c.name:<18} {len(c.wire_ms):>6} {_pct(c.wire_ms, .5):>7.1f} {_pct(c.wire_ms, .99):>7.1f} "
+        print(f"   {c.name:<22} {len(c.wire_ms):>6} {_pct(c.wire_ms, .5):>7.1f} {_pct(c.wire_ms, .99):>7.1f} "
               f"{max(c.wire_ms, default=float('nan')):>7.1f} {c.unsent:>16} {sgbm:>15.1f} "
               f"{_pct(c.wire_ms, .99) / sgbm:>11.2f} {c.skipped:>18}")
     print(f"\n2. the pedestrian's first frame -> the stop command decoded, ms (target p99 <= {TARGET_STOP_P99_MS:g} "
           "under the hog)")
-    print(f"   {'condition':<18} {'passes':>6} {'stops':>6} {'p50':>7} {'p99':>7} {'max':>7}")
+    print(f"   {'condition':<22} {'passes':>6} {'stops':>6} {'p50':>7} {'p99':>7} {'max':>7}")
     for c in results:
-        print(f"   {c.name:<18} {c.passes:>6} {len(c.stop_ms):>6} {_pct(c.stop_ms, .5):>7.1f} "
+        print(f"   {c.name:<22} {c.passes:>6} {len(c.stop_ms):>6} {_pct(c.stop_ms, .5):>7.1f} "
               f"{_pct(c.stop_ms, .99):>7.1f} {max(c.stop_ms, default=float('nan')):>7.1f}")
     print("\n3. per stage, ms (median / p99)")
     stages = sorted({s for c in results for s in c.stages}, key=lambda s: -statistics.median(results[0].stages.get(s, [0])))
-    print(f"   {'stage':<14} " + " ".join(f"{c.name:>22}" for c in results))
+    print(f"   {'stage':<14} " + " ".join(f"{c.name:>24}" for c in results))
     for s in stages:
         cells = []
         for c in results:
             v = c.stages.get(s, [])
-            cells.append(f"{_pct(v, .5):>10.1f} / {_pct(v, .99):>9.1f}" if v else f"{'':>22}")
+            cells.append(f"{_pct(v, .5):>12.1f} / {_pct(v, .99):>9.1f}" if v else f"{'':>24}")
         print(f"   {s:<14} " + " ".join(cells))
 
 
@@ -240,8 +303,10 @@ def main(args: argparse.Namespace | None = None) -> int:
     frames = int(getattr(args, "frames", None) or (60 if quick else 1000))
     size = (320, 200) if quick else (640, 400)  # --quick: a smoke run
     with tempfile.TemporaryDirectory(prefix="mowerd-latency-") as tmp:
-        results = run(frames, Path(tmp), size)
+        results, skipped = run(frames, Path(tmp), size)
     print_tables(results, size)
+    if skipped:
+        print(f"\n(the daemon at the systemd unit's priority: {skipped})")
     return 0
 
 

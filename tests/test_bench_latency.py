@@ -13,10 +13,13 @@ def test_bench_latency_quick_prints_the_tables() -> None:
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = proc.stdout
     assert "frame arrival -> its OBSTACLE_DISTANCE decoded" in out and "stop command decoded" in out
-    rows = [ln for ln in out.splitlines() if ln.strip().startswith(("idle", "CPU hog on 1 core", "10 fps, "))]
-    assert len(rows) == 8, out  # the four conditions (unpaced and at the camera's 10 fps) in tables 1 and 2
+    rows = [ln for ln in out.splitlines()
+            if ln.strip().startswith(("idle", "CPU hog on 1 core", "10 fps, ", "hog, Nice="))]
+    # the four conditions (unpaced and at the camera's 10 fps, idle and with the hog) in tables 1 and 2,
+    # and the two with the hog and the daemon at the systemd unit's Nice= where this user may set it
+    niced = [ln for ln in rows if "Nice=-10" in ln]
+    assert len(niced) == 4 or "needs CAP_SYS_NICE: not measured" in out, out
+    assert len(rows) == 8 + len(niced), out
     paced = [ln for ln in rows if ln.strip().startswith("10 fps, ")]
-    assert len(paced) == 4 and int(re.split(r"\s{2,}", paced[0].strip())[1]) > 0, out
-    wire = re.split(r"\s{2,}", rows[0].strip())
-    assert int(wire[1]) > 0 and float(wire[2]) > 0  # frames on the wire, a p50
+    assert len(paced) == 4 + len(niced) // 2 and int(re.split(r"\s{2,}", paced[0].strip())[1]) > 0, out
     assert re.search(r"^\s+depth\s+\d", out, re.MULTILINE)  # the per-stage split

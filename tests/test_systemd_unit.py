@@ -131,3 +131,12 @@ def test_unit_parses_as_ini() -> None:
     parser.optionxform = str  # type: ignore[assignment,method-assign]
     parser.read_string(UNIT.read_text())
     assert parser.sections() == ["Unit", "Service", "Install"]
+
+
+def test_the_unit_runs_the_daemon_above_the_default_priority() -> None:
+    """A busy companion computer must not delay a stop: the unit sets a negative Nice=, the value
+    ``mowerd bench latency`` measures the daemon at."""
+    from bench.latency import unit_nice
+
+    assert values("Service", "Nice") == ["-10"]
+    assert unit_nice(UNIT) == -10
