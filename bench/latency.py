@@ -16,9 +16,11 @@ daemon never idles, each frame's work overlaps the decoding of the next), and pa
 (``camera.fps``, 10: as the OAK-D delivers them on the mower, decoded beforehand, so no PNG decoding runs
 beside the daemon; a frame's arrival is when the camera would have delivered it, and when the daemon
 falls a whole period behind, the frames it missed are dropped, as the device's newest-frame output queue
-drops them).  Either way the latency is the daemon's, not a frame
-period's.  The far end acknowledges every stop command, and ``stop.resume_after_s`` is 1 s so each
-pass of the pedestrian is one stop (the recording has 4 s of empty lawn between passes).
+drops them).  Either way the latency is the daemon's, not a frame period's.  The far end acknowledges
+every stop command, and ``stop.resume_after_s`` is 1 s so each pass of the pedestrian is one stop (the
+recording has 4 s of empty lawn between passes).  The hog's two conditions run again with every thread of
+the daemon at the systemd unit's ``Nice=`` (``systemd/mowerd.service``; where this user may set it), the
+hog at the default priority: the mower's daemon beside another program.
 """
 
 from __future__ import annotations
@@ -73,9 +75,12 @@ class ArrivalSource(FrameSource):
         self._loop_frames = len(self.replay)
         self._due: float | None = None
         self._decoded: list[StereoFrame] = []
+        self._span_ns = 0  # the decoded loop's length in time (its frames' span and one period)
         if period_s > 0:
             with ReplaySource(str(recording)) as once:
                 self._decoded = list(once)
+            ts = [f.timestamp_ns for f in self._decoded]
+            self._span_ns = ts[-1] - ts[0] + (ts[1] - ts[0] if len(ts) > 1 else 1)
         self._taken = 0
 
     def _take(self) -> StereoFrame:
@@ -87,10 +92,8 @@ class ArrivalSource(FrameSource):
         loops, i = divmod(self._taken, len(self._decoded))
         self._taken += 1
         f = self._decoded[i]
-        step = self._decoded[1].timestamp_ns - self._decoded[0].timestamp_ns if len(self._decoded) > 1 else 1
-        span = self._decoded[-1].timestamp_ns - self._decoded[0].timestamp_ns + step
         return dataclasses.replace(
-            f, index=f.index + loops * len(self._decoded), timestamp_ns=f.timestamp_ns + loops * span,
+            f, index=f.index + loops * len(self._decoded), timestamp_ns=f.timestamp_ns + loops * self._span_ns,
             left=f.left.copy(), right=None if f.right is None else f.right.copy(),
             color=None if f.color is None else f.color.copy())
 
