@@ -83,6 +83,10 @@ class ArrivalSource(FrameSource):
             self._span_ns = ts[-1] - ts[0] + (ts[1] - ts[0] if len(ts) > 1 else 1)
         self._taken = 0
 
+    def _enters(self, frame: StereoFrame) -> bool:
+        """Is this the frame where the pedestrian enters the view?"""
+        return frame.index % self._loop_frames == CLEAR_FRAMES
+
     def _take(self) -> StereoFrame:
         """The recording's next frame (looped): decoded now, or a copy of the one decoded beforehand."""
         if not self._decoded:
@@ -106,7 +110,7 @@ class ArrivalSource(FrameSource):
             return None
         frame = self._take()
         now = time.monotonic()
-        person = frame.index % self._loop_frames == CLEAR_FRAMES
+        person = self._enters(frame)
         if self.period_s > 0:
             due = now if self._due is None else self._due
             while due + self.period_s <= now:  # the camera's newest frame replaced this one
@@ -114,7 +118,7 @@ class ArrivalSource(FrameSource):
                 if person:  # the pedestrian entered the view in a frame the daemon never got
                     self.person_first.append(due)
                 frame = self._take()
-                person = frame.index % self._loop_frames == CLEAR_FRAMES
+                person = self._enters(frame)
                 due += self.period_s
             if due > now:
                 time.sleep(due - now)

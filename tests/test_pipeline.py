@@ -171,9 +171,9 @@ def test_the_stream_begins_each_frame_ahead_and_gives_what_frame_by_frame_gives(
     expected = [by_frame.process(f) for f in frames]
     by_frame.close()
     streamed = Perception(Config(), source.calibration)
+    taken: list[StereoFrame] = []
     begun: list[int] = []  # the frames whose depth had begun when each frame's obstacle stage ran
     streamed.insert_stage("watch", lambda ctx: begun.append(len(taken)), after="obstacles")
-    taken: list[StereoFrame] = []
 
     def take() -> Iterator[StereoFrame]:
         for f in frames:

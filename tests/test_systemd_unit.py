@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 
+from bench.latency import unit_nice
 from mowerd.config_loader import load_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -136,7 +137,5 @@ def test_unit_parses_as_ini() -> None:
 def test_the_unit_runs_the_daemon_above_the_default_priority() -> None:
     """A busy companion computer must not delay a stop: the unit sets a negative Nice=, the value
     ``mowerd bench latency`` measures the daemon at."""
-    from bench.latency import unit_nice
-
     assert values("Service", "Nice") == ["-10"]
     assert unit_nice(UNIT) == -10
