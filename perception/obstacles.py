@@ -623,9 +623,70 @@ def spans_one_face(
     sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
     band = _SPAN_MIN_CONTRAST_SIGMAS * spread
     # the background seen through a gap would show the span's level beside the pair too
-    return bool(sides) and all(
+    if bool(sides) and all(
         float(np.mean(np.abs(sd.astype(np.float32) - level) <= band)) <= _SPAN_MAX_LOOKALIKE for sd in sides
-    )
+    ):
+        return True
+    # where the background beside the pair looks like the span (a dark face before a shadowed lawn or a
+    # dark wall), the face's own top edge still tells it: an occluding face ends in an edge at its top
+    # that runs across the whole span and stops where the face stops
+    return top_edge_closes(gray, (ax, min(ay, by), bx + bw - ax, r1 - min(ay, by)), (x0, x1),
+                           (min(ay, by), max(ay, by)), noise_sigma)
+
+
+#: the top edge of a face between two fragments: the grey-level step between the rows above and below it,
+#: each averaged over this many rows ...
+_TOP_EDGE_ROWS = 3
+#: ... must exceed this many of the step's noise sd (the frame's noise, ``sqrt(2 / rows)`` of it averaged)
+_TOP_EDGE_SIGMAS = 4.0
+#: ... in at least this share of the span's columns, one sign, and in at most _SPAN_MAX_LOOKALIKE of the
+#: columns on either side of the pair (the edge stops with the face)
+_TOP_EDGE_MIN_SHARE = 0.8
+#: the row of the edge is searched this far about the fragments' top rows (their masks are fattened by
+#: SGBM's window and the mask's morphology)
+_TOP_EDGE_SEARCH_PX = 6
+#: beside the pair the same edge is looked for this many rows above and below the span's
+_TOP_EDGE_SLANT_PX = 3
+
+
+def top_edge_closes(
+    gray: np.ndarray, pair: tuple[int, int, int, int], span_cols: tuple[int, int], tops: tuple[int, int],
+    noise_sigma: float,
+) -> bool:
+    """Does a horizontal edge at the top of two fragments close the span between them?
+
+    A face's top occludes what lies behind it: in every column of the span its grey level steps at
+    one row, the fragments' top (within ``_TOP_EDGE_SEARCH_PX`` of their mask's tops), by more than
+    ``_TOP_EDGE_SIGMAS`` of the step's noise (the frame's own, ``noise_sigma``), and the step ends where the
+    pair ends: beside the pair, in those rows, it shows in at most ``_SPAN_MAX_LOOKALIKE`` of the columns.
+    Two posts with the sky or a wall seen between them have no such edge between them (the background
+    runs on above and below their tops), and a horizon or a wall's top behind them runs on beside them."""
+    x, _, w, _ = pair
+    x0, x1 = span_cols
+    k = _TOP_EDGE_ROWS
+    lo, hi = max(k, tops[0] - _TOP_EDGE_SEARCH_PX), min(gray.shape[0] - k, tops[1] + _TOP_EDGE_SEARCH_PX)
+    if x1 - x0 < 3 or hi <= lo:
+        return False
+    g = gray.astype(np.float32)
+    # the mean of k rows above each row and of k rows below it (row sums of a k-row box filter)
+    means = cv2.boxFilter(g, -1, (1, k), anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+    step = means[lo:hi] - means[lo - k : hi - k]  # (rows, cols): below minus above, at rows lo..hi
+    limit = _TOP_EDGE_SIGMAS * max(noise_sigma, 1.0) * float(np.sqrt(2.0 / k))
+    span = step[:, x0:x1]
+    shares = np.maximum(np.mean(span > limit, axis=1), np.mean(span < -limit, axis=1))
+    row = int(np.argmax(shares))
+    if shares[row] < _TOP_EDGE_MIN_SHARE:
+        return False
+    sign = 1.0 if np.mean(span[row] > limit) >= np.mean(span[row] < -limit) else -1.0
+    # the same edge beside the pair: a step of the same sign, at least half the span's, a few rows up or
+    # down (a slanted crest or wall top runs on at a neighbouring row)
+    same = max(limit, 0.5 * median(np.abs(span[row])))
+    near_rows = (sign * step[max(0, row - _TOP_EDGE_SLANT_PX) : row + _TOP_EDGE_SLANT_PX + 1]).max(axis=0, keepdims=True)
+    side = max(_BESIDE_MIN_PX, x1 - x0)
+    for sd in beside(near_rows, (x, 0, w, 1), (0, 1), 0, side):
+        if sd.shape[1] >= 3 and float(np.mean(sd > same)) > _SPAN_MAX_LOOKALIKE:
+            return False
+    return True
 
 
 #: two fragments farther apart in disparity than a depth jump may still be one slanted face when their
@@ -794,6 +855,11 @@ def join_fragments(
                 or (gray is not None
                     and spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far), tol, noise_sigma))  # type: ignore[arg-type]
             )
+            if not joined and gray is not None and near <= _SLANT_MAX_RATIO * far:
+                # a flat face whose two edges SGBM reads apart (a slanted face, or one edge misread in a
+                # noisy camera): its span and its top edge must say it is one face
+                joined = spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far),  # type: ignore[arg-type]
+                                        0.5 * (near - far) + tol, noise_sigma)
             if not joined and surface_between is not None and near <= _SLANT_MAX_RATIO * far:
                 joined = (
                     min(stats[a, 4], stats[b, 4]) >= min_pixels

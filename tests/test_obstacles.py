@@ -259,6 +259,50 @@ def test_spans_one_face_needs_a_flat_span_unlike_the_background_and_at_no_other_
     assert not spans_one_face(face, disparity, a, (65, 35, 5, 15), 8.0, 0.5, 2.0)
 
 
+def test_a_face_like_the_background_beside_it_is_closed_by_its_top_edge() -> None:
+    rng = np.random.default_rng(1)
+
+    def noisy(img: np.ndarray) -> np.ndarray:
+        return np.clip(img + rng.normal(0, 3.0, img.shape), 0, 255).astype(np.uint8)
+
+    scene = np.full((60, 100), 200.0)  # a bright sky down to row 20, a dark lawn below
+    scene[20:] = 60.0
+    disparity = np.zeros((60, 100), np.float32)
+    a, b = (30, 10, 5, 40), (65, 10, 5, 40)  # two edges, rows 10-50
+    disparity[10:50, 30:35] = disparity[10:50, 65:70] = 8.0
+    face = scene.copy()
+    face[10:50, 30:70] = 60.0  # a dark face as dark as the lawn beside it, its top against the sky
+    # the lawn beside the pair looks like the span, but the face's top edge runs across the span and
+    # stops with it: one face
+    assert spans_one_face(noisy(face), disparity, a, b, 8.0, 0.5, 3.0)
+    # two posts with the sky and the lawn seen between them: the sky's edge lies 10 rows below their tops
+    posts = scene.copy()
+    posts[10:50, 30:35] = posts[10:50, 65:70] = 60.0
+    assert not spans_one_face(noisy(posts), disparity, a, b, 8.0, 0.5, 3.0)
+    # two posts whose tops meet the horizon: the edge between them runs on beside them
+    level = np.full((60, 100), 200.0)
+    level[10:] = 60.0
+    assert not spans_one_face(noisy(level), disparity, a, b, 8.0, 0.5, 3.0)
+    # a slanted crest behind two lawn blobs: the edge runs on beside them a row or two lower
+    crest = np.full((60, 100), 200.0)
+    for x in range(100):
+        crest[10 + x // 25 :, x] = 60.0
+    assert not spans_one_face(noisy(crest), disparity, a, b, 8.0, 0.5, 3.0)
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_faults", 26, 3), ("field_faults", 25, 0)])
+def test_a_dark_box_before_a_dark_background_is_one_obstacle(family: str, seed: int, frame: int) -> None:
+    # field scenes of tuning seeds (bench/splits.py), noisy faulty rigs (sigma 4): SGBM matched only the
+    # flat dark box's two vertical edges, and the background beside it (a shadowed lawn, a dark brick wall)
+    # looked like its face, so the two edges were two thin obstacles (6-10 cm wide; in 25 f0 the edges read
+    # 6.04 and 6.22 m); the box's top edge against the sky closes the span (top_edge_closes)
+    f, found = _field_frame(family, seed, frame)
+    (truth,) = f.truth.obstacles
+    assert len(found) == 1
+    assert abs(found[0].width_m - truth.width_m) < 0.06
+    assert abs(found[0].distance_m - truth.distance_m) / truth.distance_m < 0.05
+
+
 @pytest.mark.parametrize(
     "name,scene,true_mount",
     [
