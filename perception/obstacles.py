@@ -610,7 +610,11 @@ def spans_one_face(
     (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
     x0, x1 = ax + aw, bx  # the span's columns
     r0, r1 = max(ay, by), min(ay + ah, by + bh)
-    if x1 - x0 < 3 or r1 - r0 < 0.5 * max(ah, bh):
+    shares_most = r1 - r0 >= 0.5 * max(ah, bh)
+    # an edge strip cut short below (its lower part too faint against the lawn beside it) still shares
+    # the face's top with the other edge: only the top edge may then join them
+    same_top = abs(ay - by) <= _TOP_EDGE_SEARCH_PX and r1 - r0 >= 0.5 * min(ah, bh)
+    if x1 - x0 < 3 or not (shares_most or same_top):
         return False
     if _contradicted(disparity[r0:r1, x0:x1], d_pair, tol_px):
         return False
@@ -623,7 +627,7 @@ def spans_one_face(
     sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
     band = _SPAN_MIN_CONTRAST_SIGMAS * spread
     # the background seen through a gap would show the span's level beside the pair too
-    if bool(sides) and all(
+    if shares_most and bool(sides) and all(
         float(np.mean(np.abs(sd.astype(np.float32) - level) <= band)) <= _SPAN_MAX_LOOKALIKE for sd in sides
     ):
         return True

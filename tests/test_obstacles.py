@@ -275,6 +275,9 @@ def test_a_face_like_the_background_beside_it_is_closed_by_its_top_edge() -> Non
     # the lawn beside the pair looks like the span, but the face's top edge runs across the span and
     # stops with it: one face
     assert spans_one_face(noisy(face), disparity, a, b, 8.0, 0.5, 3.0)
+    # ... also when one edge's strip is cut short below (its lower part as dark as the lawn beside it):
+    # the two share the face's top
+    assert spans_one_face(noisy(face), disparity, (30, 10, 5, 22), b, 8.0, 0.5, 3.0)
     # two posts with the sky and the lawn seen between them: the sky's edge lies 10 rows below their tops
     posts = scene.copy()
     posts[10:50, 30:35] = posts[10:50, 65:70] = 60.0
