@@ -157,6 +157,13 @@ class DepthConfig:
     #: absolute floors of the two texture thresholds (grey levels; 0 = the noise-derived threshold alone)
     min_texture: float = 0.0
     min_texture_far: float = 0.0
+    #: agreement between neighbours: a disparity more than this many px from every median its 5x5
+    #: neighbourhood's valid disparities can have is dropped as an isolated mismatch, where more than half
+    #: of that neighbourhood has a disparity (perception/depth.py ``disagrees_with_neighbours``). On the
+    #: real pairs of bench/real.py it drops 0.0-0.3 % of the pixels and lowers the bad share among those
+    #: given on all five; a structure thinner than SGBM's window, which it cannot resolve, goes with it;
+    #: 0 = off
+    neighbour_max_diff_px: float = 1.0
     #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
     #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
     #: a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py), and 17 m,
@@ -191,6 +198,8 @@ class DepthConfig:
         _require(self.band_overlap_px >= 0, f"band_overlap_px: must be 0 or more, got {self.band_overlap_px}")
         for name in ("texture_noise_quantile", "texture_noise_quantile_far"):
             _require(0.0 < getattr(self, name) < 1.0, f"{name}: must be between 0 and 1, got {getattr(self, name)}")
+        _require(self.neighbour_max_diff_px >= 0.0,
+                 f"neighbour_max_diff_px: must be 0 (off) or more, got {self.neighbour_max_diff_px}")
         _require(0.0 <= self.first_band_share < 1.0,
                  f"first_band_share: must be 0 (auto) or between 0 and 1, got {self.first_band_share}")
 

@@ -123,6 +123,29 @@ def texture_mask(
     return np.asarray(texture_strength(gray, window_px, rows_px) >= min_texture)
 
 
+#: the neighbourhood of ``disagrees_with_neighbours`` (OpenCV's float median filter takes 3 or 5)
+NEIGHBOURS_PX = 5
+
+
+def disagrees_with_neighbours(disp: np.ndarray, max_diff_px: float) -> np.ndarray:
+    """True where a disparity (float32, 0 = none) is more than ``max_diff_px`` from the median of the
+    valid disparities in its ``NEIGHBOURS_PX`` square, where more than half of that square is valid.
+
+    A match that its neighbours do not share is an isolated mismatch (noise, an occlusion's edge, a
+    repeated pattern): along a surface, neighbouring disparities change by a fraction of a pixel.  The
+    median of the valid values alone lies between the square's median with the missing ones counted as
+    the lowest and with them counted as the highest, so a pixel beyond both by ``max_diff_px`` is beyond
+    it (two median filters, no per-pixel sorting)."""
+    valid = disp > 0
+    low = cv2.medianBlur(disp, NEIGHBOURS_PX)
+    high_in = np.where(valid, disp, np.float32(np.finfo(np.float32).max / 4))
+    high = cv2.medianBlur(high_in.astype(np.float32), NEIGHBOURS_PX)
+    n = NEIGHBOURS_PX * NEIGHBOURS_PX
+    count = cv2.boxFilter(valid.view(np.uint8), cv2.CV_16U, (NEIGHBOURS_PX, NEIGHBOURS_PX), normalize=False)
+    off = (disp > high + max_diff_px) | (disp < low - max_diff_px)
+    return np.asarray(valid & (count > n // 2) & off)
+
+
 class StereoDepth:
     """Host stereo depth with OpenCV StereoSGBM and a confidence filter."""
 
@@ -279,6 +302,8 @@ class StereoDepth:
         keep &= textured
         disp[~keep] = 0.0
         c = self.config
+        if c.neighbour_max_diff_px > 0:
+            disp[disagrees_with_neighbours(disp, c.neighbour_max_diff_px)] = 0.0
         if c.speckle_window_px > 0:
             # the masks leave islands SGBM's own speckle filter never saw (it ran before them, on the
             # whole image): the few windows of a flat sky that noise lifts over the threshold; the same

@@ -12,7 +12,14 @@ from camera.frames import Calibration, Mount
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import DepthConfig
 from mowerd.errors import ConfigError
-from perception.depth import PointSampler, StereoDepth, band_rows, num_disparities, refine_face_disparity
+from perception.depth import (
+    PointSampler,
+    StereoDepth,
+    band_rows,
+    disagrees_with_neighbours,
+    num_disparities,
+    refine_face_disparity,
+)
 from perception.noise import noise_texture_quantile
 
 H, W = 120, 260  # SGBM leaves the first num_disparities (80) columns unknown
@@ -292,3 +299,18 @@ def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: in
     # the bands run at once, each on its own matcher (a shared StereoSGBM corrupts its buffers): repeatable
     for r in runs[1:]:
         np.testing.assert_array_equal(r.disparity_px, runs[0].disparity_px)
+
+
+def test_a_disparity_its_neighbours_do_not_share_is_dropped() -> None:
+    disp = np.zeros((40, 60), np.float32)
+    rows = np.arange(40, dtype=np.float32)[:, None]
+    disp[:, :30] = 10.0 + 0.25 * rows  # a lawn: its disparity grows a quarter pixel a row
+    disp[5:35, 30:45] = 20.0  # a face standing on it, and beyond it nothing matched
+    disp[20, 10] += 3.0  # an isolated mismatch on the lawn
+    disp[12, 38] = 17.5  # ... and on the face
+    disp[20, 52] = 8.0  # a lone match with no neighbours at all: they cannot disagree
+    drop = disagrees_with_neighbours(disp, 1.0)
+    # (the face's edges stay: beside the lawn and beside the empty columns, most of their valid
+    # neighbours are the face's)
+    assert set(map(tuple, np.argwhere(drop))) == {(20, 10), (12, 38)}
+    assert not disagrees_with_neighbours(disp, 3.5).any()  # the mismatch is 3 px off
