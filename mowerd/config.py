@@ -125,6 +125,11 @@ class DepthConfig:
     #: pad the pair on the left before SGBM so the leftmost num_disparities columns get depth too
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)
     pad_left: bool = True
+    #: SGBM's pre-filter clips the images' horizontal gradient to +-this (OpenCV's preFilterCap, 1-63;
+    #: OpenCV's own default is 15). 31 passed 16 of 21 real pairs against plain SGBM (63: 15, 15: 15; the
+    #: 16 never tuned on of bench/real.py's extra set among them), but on the field scenes' tuning seeds it
+    #: missed 4 more boxes and put one 1.5 m too wide (bench/field.py): 63 stays, a knob to revisit
+    prefilter_cap: int = 63
     #: SGBM matching window; 5 px matches grass texture reliably and blurs object edges by only ~2 px
     block_size_px: int = 5
     #: SGBM smoothness penalties per pixel of the window (P = k * channels * block^2; 8 and 32 are OpenCV's advice)
@@ -198,6 +203,7 @@ class DepthConfig:
         _require(self.band_overlap_px >= 0, f"band_overlap_px: must be 0 or more, got {self.band_overlap_px}")
         for name in ("texture_noise_quantile", "texture_noise_quantile_far"):
             _require(0.0 < getattr(self, name) < 1.0, f"{name}: must be between 0 and 1, got {getattr(self, name)}")
+        _require(1 <= self.prefilter_cap <= 63, f"prefilter_cap: must be 1 to 63, got {self.prefilter_cap}")
         _require(self.neighbour_max_diff_px >= 0.0,
                  f"neighbour_max_diff_px: must be 0 (off) or more, got {self.neighbour_max_diff_px}")
         _require(0.0 <= self.first_band_share < 1.0,

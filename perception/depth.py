@@ -184,7 +184,7 @@ class StereoDepth:
                 P1=c.smoothness_p1 * area,
                 P2=c.smoothness_p2 * area,
                 disp12MaxDiff=c.lr_max_diff_px,
-                preFilterCap=63,
+                preFilterCap=c.prefilter_cap,
                 uniquenessRatio=c.uniqueness_ratio_pct,
                 speckleWindowSize=c.speckle_window_px,
                 speckleRange=c.speckle_range_px,
