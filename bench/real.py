@@ -10,8 +10,9 @@ prints, per pair, beside plain OpenCV SGBM with the same disparity range:
 
 The pairs are the Middlebury scenes bundled in ``tests/data/real_stereo`` (provenance there), the
 Middlebury 2014 "Motorcycle" pair that scikit-image ships (never looked at while tuning) and, with
-``--shared DIR``, those of the shared development set (``DIR/real-stereo``) not bundled;
-none of them was rendered here.  The pass/fail line asks, on every pair, for a density at least
+``--shared DIR``, those of the shared development set (``DIR/real-stereo``) not bundled, and with
+``--pairs DIR`` every pair in a folder of DIR (``left.png``, ``right.png`` and ``gt.pfm`` in pixels, or
+``gt.png`` with its scale in ``gt_scale.txt``: ``folder_pairs``); none of them was rendered here.  The pass/fail line asks, on every pair, for a density at least
 plain SGBM's and a bad-among-given share at most SGBM's.
 """
 
@@ -29,6 +30,7 @@ from bench import script
 from camera.frames import Calibration, Mount, StereoFrame
 from mowerd.config import Config
 from mowerd.config_loader import load_config
+from mowerd.errors import ConfigError
 from perception.pipeline import Perception
 
 BUNDLED = Path(__file__).resolve().parents[1] / "tests" / "data" / "real_stereo"
@@ -70,7 +72,7 @@ class Scores:
 def _read(path: Path, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
     img = cv2.imread(str(path), flags)
     if img is None:
-        raise FileNotFoundError(f"{path}: not a readable image")
+        raise ConfigError(f"{path}: not a readable image")
     return img
 
 
@@ -78,6 +80,48 @@ def _pair(name: str, left: Path, right: Path, truth: Path, scale: float) -> Real
     gt = _read(truth, cv2.IMREAD_GRAYSCALE).astype(np.float32) / np.float32(scale)
     gt[gt <= 0] = np.nan
     return RealPair(name, _read(left), _read(right), gt)
+
+
+def read_pfm(path: Path) -> np.ndarray:
+    """A one-channel PFM image (Middlebury 2014's ground truth: disparities in pixels, inf unknown) as
+    float32, top row first (PFM stores the bottom row first; a negative scale means little-endian)."""
+    try:
+        raw = path.read_bytes()
+        kind, size, scale, data = raw.split(b"\n", 3)
+        w, h = (int(v) for v in size.split())
+        little = float(scale) < 0
+    except (OSError, ValueError) as exc:
+        raise ConfigError(f"{path}: not a readable PFM image ({exc})") from exc
+    if kind.strip() != b"Pf" or len(data) < w * h * 4:
+        raise ConfigError(f"{path}: not a one-channel PFM image of {w}x{h}")
+    img = np.frombuffer(data[: w * h * 4], dtype="<f4" if little else ">f4").reshape(h, w)
+    return np.ascontiguousarray(img[::-1], dtype=np.float32)
+
+
+#: ``--pairs DIR``: a pair's folder holds these images and either ``gt.pfm`` (pixels) or ``gt.png`` with
+#: ``gt_scale.txt`` (a PNG value over the scale is pixels; 0 unknown)
+PAIR_LEFT, PAIR_RIGHT, PAIR_PFM, PAIR_PNG, PAIR_SCALE = "left.png", "right.png", "gt.pfm", "gt.png", "gt_scale.txt"
+
+
+def folder_pairs(root: Path) -> list[RealPair]:
+    """Every sub-folder of ``root`` that holds a pair in the ``PAIR_*`` layout, by name."""
+    if not root.is_dir():
+        raise ConfigError(f"--pairs {root}: not a folder")
+    pairs = []
+    for d in sorted(p for p in root.iterdir() if (p / PAIR_LEFT).is_file()):
+        if (d / PAIR_PFM).is_file():
+            gt = read_pfm(d / PAIR_PFM)
+            gt[~np.isfinite(gt) | (gt <= 0)] = np.nan
+            pairs.append(RealPair(d.name, _read(d / PAIR_LEFT), _read(d / PAIR_RIGHT), gt))
+            continue
+        try:
+            scale = float((d / PAIR_SCALE).read_text().split()[0])
+        except (OSError, ValueError, IndexError) as exc:
+            raise ConfigError(f"{d / PAIR_SCALE}: the ground truth's scale is missing or not a number") from exc
+        pairs.append(_pair(d.name, d / PAIR_LEFT, d / PAIR_RIGHT, d / PAIR_PNG, scale))
+    if not pairs:
+        raise ConfigError(f"--pairs {root}: no folder with {PAIR_LEFT}, {PAIR_RIGHT} and a ground truth")
+    return pairs
 
 
 def bundled_pairs() -> list[RealPair]:
@@ -151,9 +195,12 @@ def main(args: argparse.Namespace | None = None) -> int:
     sets = [("bundled (tests/data/real_stereo)", bundled_pairs()), ("scikit-image (never tuned on)", [motorcycle_pair()])]
     if shared:
         sets.append((f"shared ({shared}/real-stereo)", shared_pairs(Path(shared))))
+    more = getattr(args, "pairs", None)
+    if more:
+        sets.append((f"--pairs {more}", folder_pairs(Path(more))))
     print("Depth on real photographs with ground truth: mowerd (production defaults) vs plain OpenCV SGBM,")
     print("same disparity range; bad = off by > 3 px and > 5 % (KITTI D1); missing counts as bad in the last two")
-    print(f"{'set':<36} {'pair':<8} {'density':>8} {'SGBM':>6} {'bad|given':>10} {'SGBM':>6} {'bad+miss':>9} {'SGBM':>6}  ok")
+    print(f"{'set':<36} {'pair':<10} {'density':>8} {'SGBM':>6} {'bad|given':>10} {'SGBM':>6} {'bad+miss':>9} {'SGBM':>6}  ok")
     failures = 0
     ratios = []
     for label, pairs in sets:
@@ -162,7 +209,7 @@ def main(args: argparse.Namespace | None = None) -> int:
             ok = ours.density >= ref.density and ours.bad_given <= ref.bad_given
             failures += not ok
             ratios.append(ours.bad_or_missing / ref.bad_or_missing)
-            print(f"{label:<36} {pair.name:<8} {100 * ours.density:7.1f}% {100 * ref.density:5.1f}% "
+            print(f"{label:<36} {pair.name:<10} {100 * ours.density:7.1f}% {100 * ref.density:5.1f}% "
                   f"{100 * ours.bad_given:9.2f}% {100 * ref.bad_given:5.2f}% {100 * ours.bad_or_missing:8.1f}% "
                   f"{100 * ref.bad_or_missing:5.1f}%  {'yes' if ok else 'NO'}")
     print(f"bad + missing, mowerd / SGBM: median {float(np.median(ratios)):.2f} (moonshot: 0.5)")

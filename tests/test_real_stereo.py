@@ -7,9 +7,22 @@ disparities (KITTI's D1: off by more than 3 px and 5 %), with the production def
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import cv2
+import numpy as np
 import pytest
 
-from bench.real import BUNDLED_SCALES, bundled_pairs, motorcycle_pair, mowerd_disparity, plain_sgbm, scores
+from bench.real import (
+    BUNDLED_SCALES,
+    bundled_pairs,
+    folder_pairs,
+    motorcycle_pair,
+    mowerd_disparity,
+    plain_sgbm,
+    scores,
+)
+from mowerd.errors import ConfigError
 
 PAIRS = {p.name: p for p in bundled_pairs()}
 
@@ -33,3 +46,43 @@ def test_a_real_pair_never_tuned_on_is_denser_with_fewer_bad_or_missing() -> Non
     assert ours.density >= ref.density, (ours, ref)
     assert ours.bad_or_missing < ref.bad_or_missing, (ours, ref)
     assert ours.bad_given <= ref.bad_given, (ours, ref)
+
+
+def _pfm(path: Path, img: np.ndarray, little: bool) -> None:
+    """A one-channel PFM as Middlebury 2014 writes it: bottom row first."""
+    data = np.ascontiguousarray(img[::-1], dtype="<f4" if little else ">f4").tobytes()
+    path.write_bytes(f"Pf\n{img.shape[1]} {img.shape[0]}\n{-1.0 if little else 1.0}\n".encode() + data)
+
+
+@pytest.mark.parametrize("little", [True, False])
+def test_a_folder_of_pairs_is_read_with_its_ground_truth(tmp_path: Path, little: bool) -> None:
+    left = PAIRS["cones"].left
+    truth = np.full((4, 5), np.inf, np.float32)
+    truth[1:, 2:] = np.arange(9, dtype=np.float32).reshape(3, 3) + 1.0
+    for name in ("a_pfm", "b_png"):
+        (tmp_path / name).mkdir()
+        for side in ("left.png", "right.png"):
+            cv2.imwrite(str(tmp_path / name / side), left)
+    _pfm(tmp_path / "a_pfm" / "gt.pfm", truth, little)
+    cv2.imwrite(str(tmp_path / "b_png" / "gt.png"), np.array([[0, 8], [16, 40]], np.uint8))
+    (tmp_path / "b_png" / "gt_scale.txt").write_text("4\n")
+    a, b = folder_pairs(tmp_path)
+    assert (a.name, b.name) == ("a_pfm", "b_png")
+    expected = np.where(np.isfinite(truth), truth, np.nan)
+    np.testing.assert_array_equal(np.isnan(a.truth_px), np.isnan(expected))
+    np.testing.assert_array_equal(a.truth_px[1:, 2:], expected[1:, 2:])  # top row first, in pixels
+    np.testing.assert_array_equal(b.truth_px, np.array([[np.nan, 2.0], [4.0, 10.0]], np.float32))
+
+
+def test_a_bad_folder_of_pairs_is_one_line_naming_the_file(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="not a folder"):
+        folder_pairs(tmp_path / "missing")
+    with pytest.raises(ConfigError, match="no folder with"):
+        folder_pairs(tmp_path)
+    (tmp_path / "p").mkdir()
+    cv2.imwrite(str(tmp_path / "p" / "left.png"), PAIRS["cones"].left)
+    with pytest.raises(ConfigError, match="gt_scale.txt"):
+        folder_pairs(tmp_path)
+    (tmp_path / "p" / "gt.pfm").write_bytes(b"P6\n2 2\n")
+    with pytest.raises(ConfigError, match="gt.pfm"):
+        folder_pairs(tmp_path)
