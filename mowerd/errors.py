@@ -18,6 +18,10 @@ class ConfigError(MowerdError):
     """An invalid configuration value, key or file."""
 
 
+class DisparityRangeError(ConfigError):
+    """A calibration and ``depth.min_range_m`` that ask for a disparity search wider than the image."""
+
+
 class RecordingError(MowerdError):
     """A recording folder that cannot be read or written (names the file and field)."""
 

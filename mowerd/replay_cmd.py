@@ -28,13 +28,14 @@ from typing import TextIO
 import cv2
 import numpy as np
 
+from camera.calibration import CALIBRATION_FILE
 from camera.depth_units import depth_to_mm16
 from camera.frames import Calibration, StereoFrame
 from camera.replay import ReplaySource
 from camera.source import FrameSource
 from mowerd.annotate import DEFAULT_VIDEO_FPS, AnnotationWriter, Annotator, prepare_dir
 from mowerd.config import Config
-from mowerd.errors import RecordingError
+from mowerd.errors import CalibrationError, DisparityRangeError, RecordingError
 from mowerd.progress import progress
 from perception.result import FrameResult
 
@@ -139,7 +140,10 @@ def main(args: argparse.Namespace) -> int:
     annotations = annotation_writer(args, config, source.calibration, source.fps)
     from perception.pipeline import Perception  # heavy (onnxruntime): only once the input is known good
 
-    perception = Perception(config, source.calibration)
+    try:
+        perception = Perception(config, source.calibration)
+    except DisparityRangeError as exc:  # the recording's calibration asks for it
+        raise CalibrationError(f"{Path(args.recording) / CALIBRATION_FILE}: {exc}") from exc
     try:
         with source, annotations or contextlib.nullcontext():
             results = run_replay(source, perception.process_stream, sys.stdout, as_json=args.json, depth_dir=depth_dir,

@@ -31,7 +31,7 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import DepthConfig
-from mowerd.errors import ConfigError
+from mowerd.errors import ConfigError, DisparityRangeError
 from perception.geometry import depth_from_disparity, disparity_from_depth
 from perception.noise import noise_sigma, noise_texture_quantile, texture_strength
 from perception.order_stats import median
@@ -111,7 +111,14 @@ def num_disparities(calib: Calibration, min_range_m: float, downscale: int = 1) 
     rounded up to a multiple of 16."""
     if min_range_m <= 0:
         raise ConfigError(f"depth.min_range_m: must be positive, got {min_range_m}")
-    d = calib.max_disparity_px(min_range_m) / downscale
+    full = calib.max_disparity_px(min_range_m)
+    if not full <= calib.width:
+        # nothing that near is in both views at all, and SGBM would need a cost volume that many
+        # disparities deep (a baseline of 46 m asked for 8128 of them, tens of GB, on a 128 px image)
+        raise DisparityRangeError(
+            f"fx {calib.fx:g} px x baseline_m {calib.baseline_m:g} m put {full:.0f} px of disparity at "
+            f"depth.min_range_m {min_range_m:g} m, more than the image's width ({calib.width} px)")
+    d = full / downscale
     return max(16, int(math.ceil(d / 16.0)) * 16)
 
 

@@ -11,7 +11,7 @@ import pytest
 from camera.frames import Calibration, Mount
 from camera.synthetic import Box, Scene, oakd_calibration, render
 from mowerd.config import DepthConfig
-from mowerd.errors import ConfigError
+from mowerd.errors import ConfigError, DisparityRangeError
 from perception.depth import (
     PointSampler,
     StereoDepth,
@@ -36,6 +36,10 @@ def test_num_disparities_follows_the_calibration() -> None:
     assert num_disparities(_calib(), 1.0) == 48  # 33.1 -> 48
     with pytest.raises(ConfigError, match="min_range_m"):
         num_disparities(_calib(), 0.0)
+    # a search wider than the image: nothing that near is in both views, and SGBM's cost volume would
+    # be tens of GB (a fuzzed calibration.json with a 46 m baseline asked for 8128 disparities at 128 px)
+    with pytest.raises(DisparityRangeError, match=r"baseline_m 46 m put 8119 px .* width \(128 px\)"):
+        num_disparities(_calib(128, 80, fx=88.25, baseline=46.0), 0.5)
 
 
 def _band_limited_pair(

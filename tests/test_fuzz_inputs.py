@@ -258,6 +258,18 @@ def test_fuzz_toml_config(tmp_path: Path, data: st.DataObject) -> None:
     assert_clean_outcome(rc, err, str(path))
 
 
+def test_a_baseline_that_asks_for_a_search_wider_than_the_image_is_one_line(recording: Path) -> None:
+    # found by test_fuzz_calibration_json: a 46 m baseline put 8119 px of disparity at depth.min_range_m on a
+    # 128 px image, and SGBM's cost volume for it took the machine's 24 GB (the OOM killer ended the tests)
+    calib = json.loads((recording / "calibration.json").read_text())
+    calib["baseline_m"] = 46
+    (recording / "calibration.json").write_text(json.dumps(calib))
+    rc, err = run_cli(["replay", str(recording), "--log-level", "ERROR"])
+    assert rc == 2
+    assert_clean_outcome(rc, err, "calibration.json")
+    assert "more than the image's width (128 px)" in err
+
+
 # ------------------------------------------------------------------ the same through the console script
 
 
