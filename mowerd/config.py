@@ -164,11 +164,13 @@ class DepthConfig:
     min_texture_far: float = 0.0
     #: agreement between neighbours: a disparity more than this many px from every median its 5x5
     #: neighbourhood's valid disparities can have is dropped as an isolated mismatch, where more than half
-    #: of that neighbourhood has a disparity (perception/depth.py ``disagrees_with_neighbours``). On the
-    #: real pairs of bench/real.py it drops 0.0-0.3 % of the pixels and lowers the bad share among those
-    #: given on all five; a structure thinner than SGBM's window, which it cannot resolve, goes with it;
-    #: 0 = off
-    neighbour_max_diff_px: float = 1.0
+    #: of that neighbourhood has a disparity (perception/depth.py ``disagrees_with_neighbours``); 0 = off,
+    #: the default. At 1 px it lowered the bad share among the given pixels on all 21 real pairs of
+    #: bench/real.py (15 of 21 pass against plain SGBM instead of 12), but on the field scenes' tuning
+    #: frames it changed what the obstacle stage sees at a box's edge: a lone edge strip's box 1 px
+    #: narrower, a carton joined with a blob beside it (1.01 m wide for 0.5, tests/test_obstacles.py), and
+    #: 3 more boxes missed; off until the obstacle stage is measured with it
+    neighbour_max_diff_px: float = 0.0
     #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
     #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
     #: a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py), and 17 m,
