@@ -126,9 +126,10 @@ class DepthConfig:
     #: (costs ~12 % more SGBM time at 640x400; see bench/speed.py)
     pad_left: bool = True
     #: SGBM's pre-filter clips the images' horizontal gradient to +-this (OpenCV's preFilterCap, 1-63;
-    #: OpenCV's own default is 15). 31 passed 16 of 21 real pairs against plain SGBM (63: 15, 15: 15; the
-    #: 16 never tuned on of bench/real.py's extra set among them), but on the field scenes' tuning seeds it
-    #: missed 4 more boxes and put one 1.5 m too wide (bench/field.py): 63 stays, a knob to revisit
+    #: OpenCV's own default is 15). With neighbour_max_diff_px = 1, 31 passed 16 of 21 real pairs against
+    #: plain SGBM (63: 15, 15: 15; bench/real.py with 16 pairs never tuned on in --pairs), but on the field
+    #: scenes' tuning seeds it missed 4 more boxes and put one 1.5 m too wide (bench/field.py): 63 stays, a
+    #: knob to revisit
     prefilter_cap: int = 63
     #: SGBM matching window; 5 px matches grass texture reliably and blurs object edges by only ~2 px
     block_size_px: int = 5
