@@ -671,10 +671,14 @@ def top_edge_closes(
     lo, hi = max(k, tops[0] - _TOP_EDGE_SEARCH_PX), min(gray.shape[0] - k, tops[1] + _TOP_EDGE_SEARCH_PX)
     if x1 - x0 < 3 or hi <= lo:
         return False
-    g = gray.astype(np.float32)
-    # the mean of k rows above each row and of k rows below it (row sums of a k-row box filter)
-    means = cv2.boxFilter(g, -1, (1, k), anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-    step = means[lo:hi] - means[lo - k : hi - k]  # (rows, cols): below minus above, at rows lo..hi
+    side = max(_BESIDE_MIN_PX, x1 - x0)
+    c0, c1 = max(0, x - side), min(gray.shape[1], x + w + side)  # the pair and what lies beside it
+    # the mean of the k rows from each row down (k-row sums over the rows the search needs): the step at a
+    # row is the mean below it minus the mean above it
+    rows = gray[lo - k : hi + k, c0:c1].astype(np.float32)
+    means = cv2.boxFilter(rows, -1, (1, k), anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
+    step = means[k : k + hi - lo] - means[: hi - lo]  # (rows lo..hi, columns c0..c1)
+    x, x0, x1 = x - c0, x0 - c0, x1 - c0
     limit = _TOP_EDGE_SIGMAS * max(noise_sigma, 1.0) * float(np.sqrt(2.0 / k))
     span = step[:, x0:x1]
     shares = np.maximum(np.mean(span > limit, axis=1), np.mean(span < -limit, axis=1))
@@ -686,7 +690,6 @@ def top_edge_closes(
     # down (a slanted crest or wall top runs on at a neighbouring row)
     same = max(limit, 0.5 * median(np.abs(span[row])))
     near_rows = (sign * step[max(0, row - _TOP_EDGE_SLANT_PX) : row + _TOP_EDGE_SLANT_PX + 1]).max(axis=0, keepdims=True)
-    side = max(_BESIDE_MIN_PX, x1 - x0)
     for sd in beside(near_rows, (x, 0, w, 1), (0, 1), 0, side):
         if sd.shape[1] >= 3 and float(np.mean(sd > same)) > _SPAN_MAX_LOOKALIKE:
             return False
@@ -854,14 +857,11 @@ def join_fragments(
             if far <= 0 or root(a) == root(b):
                 continue
             tol = jump_px(near, depth_ratio, min_jump_px)
-            joined = near - far <= tol and (
-                _boxes_touch(box_a, box_b, gap_px)  # type: ignore[arg-type]
-                or (gray is not None
-                    and spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far), tol, noise_sigma))  # type: ignore[arg-type]
-            )
-            if not joined and gray is not None and near <= _SLANT_MAX_RATIO * far:
-                # a flat face whose two edges SGBM reads apart (a slanted face, or one edge misread in a
-                # noisy camera): its span and its top edge must say it is one face
+            within = near - far <= tol
+            joined = within and _boxes_touch(box_a, box_b, gap_px)  # type: ignore[arg-type]
+            if not joined and gray is not None and (within or near <= _SLANT_MAX_RATIO * far):
+                # the two edges of one flat face; SGBM may read them apart (a slanted face, or one edge
+                # misread in a noisy camera): what is seen between them may stand anywhere between the two
                 joined = spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far),  # type: ignore[arg-type]
                                         0.5 * (near - far) + tol, noise_sigma)
             if not joined and surface_between is not None and near <= _SLANT_MAX_RATIO * far:
