@@ -76,9 +76,14 @@ def _read(path: Path, flags: int = cv2.IMREAD_COLOR) -> np.ndarray:
     return img
 
 
+def _unknown_as_nan(truth_px: np.ndarray) -> np.ndarray:
+    """A ground truth in pixels with its unknown values (0, negative, inf) as NaN, in place."""
+    truth_px[~np.isfinite(truth_px) | (truth_px <= 0)] = np.nan
+    return truth_px
+
+
 def _pair(name: str, left: Path, right: Path, truth: Path, scale: float) -> RealPair:
-    gt = _read(truth, cv2.IMREAD_GRAYSCALE).astype(np.float32) / np.float32(scale)
-    gt[gt <= 0] = np.nan
+    gt = _unknown_as_nan(_read(truth, cv2.IMREAD_GRAYSCALE).astype(np.float32) / np.float32(scale))
     return RealPair(name, _read(left), _read(right), gt)
 
 
@@ -110,8 +115,7 @@ def folder_pairs(root: Path) -> list[RealPair]:
     pairs = []
     for d in sorted(p for p in root.iterdir() if (p / PAIR_LEFT).is_file()):
         if (d / PAIR_PFM).is_file():
-            gt = read_pfm(d / PAIR_PFM)
-            gt[~np.isfinite(gt) | (gt <= 0)] = np.nan
+            gt = _unknown_as_nan(read_pfm(d / PAIR_PFM))
             pairs.append(RealPair(d.name, _read(d / PAIR_LEFT), _read(d / PAIR_RIGHT), gt))
             continue
         try:
@@ -134,8 +138,7 @@ def motorcycle_pair() -> RealPair:
     from skimage import data
 
     left, right, disp = data.stereo_motorcycle()
-    gt = np.asarray(disp, dtype=np.float32).copy()
-    gt[~np.isfinite(gt) | (gt <= 0)] = np.nan
+    gt = _unknown_as_nan(np.asarray(disp, dtype=np.float32).copy())
     bgr = [cv2.cvtColor(np.ascontiguousarray(i), cv2.COLOR_RGB2BGR) for i in (left, right)]
     return RealPair("motorcycle", bgr[0], bgr[1], gt)
 
