@@ -145,8 +145,7 @@ def disagrees_with_neighbours(disp: np.ndarray, max_diff_px: float) -> np.ndarra
     it (two median filters, no per-pixel sorting)."""
     valid = disp > 0
     low = cv2.medianBlur(disp, NEIGHBOURS_PX)
-    high_in = np.where(valid, disp, np.float32(np.finfo(np.float32).max / 4))
-    high = cv2.medianBlur(high_in.astype(np.float32), NEIGHBOURS_PX)
+    high = cv2.medianBlur(np.where(valid, disp, np.float32(np.finfo(np.float32).max / 4)), NEIGHBOURS_PX)
     n = NEIGHBOURS_PX * NEIGHBOURS_PX
     count = cv2.boxFilter(valid.view(np.uint8), cv2.CV_16U, (NEIGHBOURS_PX, NEIGHBOURS_PX), normalize=False)
     off = (disp > high + max_diff_px) | (disp < low - max_diff_px)
