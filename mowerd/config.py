@@ -391,6 +391,14 @@ class PedestrianConfig:
     #: the image cuts it); 0.8 m is below a 3-year-old, 2.3 m above anyone: a carton-sized HOG hit is refused
     min_person_height_m: float = 0.8
     max_person_height_m: float = 2.3
+    #: a person box no obstacle confirms (its depth missing, or the obstacle not person-sized) must have a
+    #: side at least this long in metres at the farther of its median depth and its foot's ground distance
+    #: (perception/fusion.py person_extent_possible): a sitting infant is about 0.45 m tall, a crouching
+    #: adult 0.9 m, a person lying across the view 1.5 m wide. The SSD's 0.51-0.58 boxes on a dome bush
+    #: 3.7 m away (field_garden tuning seeds 11, 18) are 0.37-0.41 m at the farther distance; sides the
+    #: image cuts never refute. A person lying head-on to the camera (0.4 m across) is not stopped for:
+    #: the stereo still reports them as an obstacle
+    min_person_extent_m: float = 0.45
     #: tracking: an obstacle continues a track when its ground position is within this distance of the
     #: track's predicted position; 1.0 m covers a walking person (1.5 m/s) plus the mower (0.5 m/s) over
     #: 0.3 s and the obstacle-extent jitter of a blob that changes from whole body to legs
@@ -425,6 +433,8 @@ class PedestrianConfig:
     def __post_init__(self) -> None:
         _require(self.ssd_precision in ("int8", "float32"),
                  f"ssd_precision: must be \"int8\" or \"float32\", got {self.ssd_precision!r}")
+        _require(self.min_person_extent_m >= 0,
+                 f"min_person_extent_m: must be 0 (off) or more, got {self.min_person_extent_m}")
 
 
 @dataclass

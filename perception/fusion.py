@@ -7,11 +7,13 @@ The box must also be person-sized at the obstacle's distance (its height in
 metres, ``h_px * distance / fy``, within ``person_height_m``); a box cut by the
 top of the image (legs only) is at least that tall, so only the upper bound holds.  A person box that no obstacle
 explains (depth missing, or beyond the obstacle range) is still reported with a distance read from the depth map, so the stop
-logic can act on it.
+logic can act on it, unless its box is smaller than a person in any pose at the farthest distance the
+frame gives it (``person_extent_possible``).
 """
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -21,6 +23,8 @@ import numpy as np
 from camera.frames import Calibration
 from perception.pedestrians.base import PersonBox, box_intersection
 from perception.result import Obstacle
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -40,8 +44,8 @@ def overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float
     return box_intersection(a, b) / smaller if smaller > 0 else 0.0
 
 
-#: a box whose top is this close to the image's top edge is cut off (legs only): its height says nothing
-TOP_EDGE_PX = 3
+#: a box this close to an image edge is cut by it (at the top: legs only): its extent there says nothing
+CUT_EDGE_PX = 3
 
 
 def person_sized(box: tuple[int, int, int, int], distance_m: float, fy: float, height_m: tuple[float, float]) -> bool:
@@ -49,7 +53,7 @@ def person_sized(box: tuple[int, int, int, int], distance_m: float, fy: float, h
     (legs only) is at least as tall as what is in view: it is person-sized unless that alone is taller
     than a person (a detection over trees and sky down to an obstacle far below them)."""
     h = box[3] * distance_m / fy
-    if box[1] <= TOP_EDGE_PX:
+    if box[1] <= CUT_EDGE_PX:
         return h <= height_m[1]
     return height_m[0] <= h <= height_m[1]
 
@@ -73,23 +77,54 @@ def associate(
     ]
 
 
+def median_depth(box: tuple[int, int, int, int], depth_m: np.ndarray | None) -> float | None:
+    """Median z-depth of the valid pixels in a box; None when under 5 % of it (or 10 px) is valid."""
+    x, y, w, h = box
+    if depth_m is None or w <= 0 or h <= 0:
+        return None
+    patch = depth_m[max(0, y) : y + h, max(0, x) : x + w]
+    valid = patch[patch > 0]
+    return float(np.median(valid)) if valid.size >= max(10, patch.size // 20) else None
+
+
+def ground_distance(box: tuple[int, int, int, int], calibration: Calibration) -> float | None:
+    """Horizontal distance of a box's foot row on a flat ground (the mount's height and pitch); None when
+    the foot is at or above the horizon (no ground intersection)."""
+    mount = calibration.mount
+    foot_row = box[1] + box[3]
+    angle = math.radians(mount.pitch_deg) + math.atan2(foot_row - calibration.cy, calibration.fy)
+    if angle <= math.radians(0.5):
+        return None
+    return mount.height_m / math.tan(angle)
+
+
 def distance_from_depth(
     box: tuple[int, int, int, int], depth_m: np.ndarray | None, calibration: Calibration
 ) -> float | None:
     """Horizontal distance of a person box without an obstacle: median z-depth in the box, else its foot row
     on a flat ground (the mount's height and pitch), else None."""
+    d = median_depth(box, depth_m)
+    return d if d is not None else ground_distance(box, calibration)
+
+
+def person_extent_possible(
+    box: tuple[int, int, int, int], depth_m: np.ndarray | None, calibration: Calibration, min_extent_m: float
+) -> bool:
+    """Whether a box can hold a person in any pose (standing, crouching, sitting, lying across the view):
+    its larger side, in metres at the farther of the box's median depth and its foot's ground distance,
+    is at least ``min_extent_m``.  A box the image cuts (within ``CUT_EDGE_PX`` of an edge) may go on
+    beyond it and cannot refute; nor can a box whose distance nothing tells.  The farther distance is the
+    safe one: a box's median depth may be the background behind a person (farther, larger), and a foot
+    hidden behind something nearer sits higher in the image (farther, larger)."""
     x, y, w, h = box
-    if depth_m is not None and w > 0 and h > 0:
-        patch = depth_m[max(0, y) : y + h, max(0, x) : x + w]
-        valid = patch[patch > 0]
-        if valid.size >= max(10, patch.size // 20):
-            return float(np.median(valid))
-    mount = calibration.mount
-    foot_row = y + h
-    angle = math.radians(mount.pitch_deg) + math.atan2(foot_row - calibration.cy, calibration.fy)
-    if angle <= math.radians(0.5):  # the foot is at or above the horizon: no ground intersection
-        return None
-    return mount.height_m / math.tan(angle)
+    e = CUT_EDGE_PX
+    if x <= e or y <= e or x + w >= calibration.width - e or y + h >= calibration.height - e:
+        return True
+    candidates = [d for d in (median_depth(box, depth_m), ground_distance(box, calibration)) if d is not None]
+    if not candidates:
+        return True
+    distance = max(candidates)
+    return max(h * distance / calibration.fy, w * distance / calibration.fx) >= min_extent_m
 
 
 def fuse(
@@ -101,16 +136,21 @@ def fuse(
     score_threshold: float = 0.0,
     fused_score_threshold: float = 0.0,
     person_height_m: tuple[float, float] = (0.0, math.inf),
+    min_extent_m: float = 0.0,
 ) -> list[PersonSighting]:
     """Label the obstacles that are people (``Obstacle.pedestrian = True``) and return every sighting.
 
     A person box fused with an obstacle counts from ``fused_score_threshold``; one that no obstacle
-    confirms needs ``score_threshold``.
+    confirms needs ``score_threshold`` and a side of at least ``min_extent_m`` (``person_extent_possible``).
     """
     sightings = []
     matches = associate(persons, obstacles, min_overlap, calibration.fy, person_height_m)
     for person, idx in zip(persons, matches, strict=True):
         if person.score < (fused_score_threshold if idx else score_threshold):
+            continue
+        if not idx and not person_extent_possible(person.bbox, depth_m, calibration, min_extent_m):
+            log.debug("person box %s (score %.2f) is smaller than a person in any pose: not a person",
+                      person.bbox, person.score)
             continue
         for i in idx:
             obstacles[i].pedestrian = True

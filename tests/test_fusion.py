@@ -5,9 +5,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from people_data import person_cutouts
 
-from camera.synthetic import Billboard, Box, Scene, oakd_calibration, render
+from camera.synthetic import Billboard, Box, Scene, get_scenario, oakd_calibration, render
 from mowerd.config import Config
 from perception.fusion import distance_from_depth, fuse
 from perception.pedestrians.base import PersonBox
@@ -106,3 +107,55 @@ def test_end_to_end_no_person_no_pedestrian_no_stop() -> None:
         r = perception.process(render(_scene(False, i), CALIB, supersample=1, index=i, timestamp_ns=i * 100_000_000))
         assert len(r.obstacles) >= 2
         assert not any(o.pedestrian for o in r.obstacles) and not r.stop
+
+
+def test_a_box_no_obstacle_confirms_must_be_as_large_as_a_person_in_some_pose() -> None:
+    # fy = fx = 441 at 640x400: a 40 px box 3.7 m away is 0.34 m on each side, smaller than a sitting infant
+    depth = np.zeros((CALIB.height, CALIB.width), np.float32)
+    depth[150:190, 300:340] = 3.7
+    bush = PersonBox(300, 150, 40, 40, 0.6)
+    assert fuse([bush], [], 0.5, depth, CALIB, score_threshold=0.5, min_extent_m=0.45) == []
+    # the same box with the lawn 6 m behind it as its median depth is 0.54 m there: it may be a person
+    depth[150:190, 300:340] = 6.0
+    assert len(fuse([bush], [], 0.5, depth, CALIB, score_threshold=0.5, min_extent_m=0.45)) == 1
+    # a person lying across the view: 40 px tall but 240 px wide (2.2 m at 3.7 m)
+    depth[150:190, 200:440] = 3.7
+    lying = PersonBox(200, 150, 240, 40, 0.6)
+    assert len(fuse([lying], [], 0.5, depth, CALIB, score_threshold=0.5, min_extent_m=0.45)) == 1
+
+
+def test_a_side_the_image_cuts_or_a_distance_nothing_tells_never_refutes_a_person() -> None:
+    depth = np.full((CALIB.height, CALIB.width), 3.7, np.float32)
+    # cut by the top and by the left edge: it may go on beyond both
+    corner = PersonBox(0, 0, 40, 40, 0.6)
+    assert len(fuse([corner], [], 0.5, depth, CALIB, score_threshold=0.5, min_extent_m=0.45)) == 1
+    # cut by the bottom only: the person may go on below it (a near person's legs)
+    low = PersonBox(300, CALIB.height - 40, 40, 40, 0.6)
+    assert len(fuse([low], [], 0.5, depth, CALIB, score_threshold=0.5, min_extent_m=0.45)) == 1
+    # the same box clear of the bottom edge is 0.34 m at 3.7 m
+    clear = PersonBox(300, CALIB.height - 60, 40, 40, 0.6)
+    assert fuse([clear], [], 0.5, depth, CALIB, score_threshold=0.5, min_extent_m=0.45) == []
+    # no depth in the box and its foot above the horizon: no distance, so nothing to measure it by
+    sky = PersonBox(300, 20, 40, 40, 0.6)
+    assert len(fuse([sky], [], 0.5, None, CALIB, score_threshold=0.5, min_extent_m=0.45)) == 1
+    # no depth, its foot on the ground: the ground distance measures it
+    m = CALIB.mount
+    foot = 300
+    ground = m.height_m / math.tan(math.radians(m.pitch_deg) + math.atan2(foot - CALIB.cy, CALIB.fy))
+    small = PersonBox(300, foot - 20, 20, 20, 0.6)
+    assert 20 * ground / CALIB.fy < 0.45
+    assert fuse([small], [], 0.5, None, CALIB, score_threshold=0.5, min_extent_m=0.45) == []
+
+
+@pytest.mark.parametrize("seed,frame", [(11, 1), (18, 3)])
+def test_a_person_box_on_a_bush_stops_nothing(seed: int, frame: int) -> None:
+    # field_garden scenes of tuning seeds (bench/splits.py): the SSD put a person box (score 0.51-0.58) on a
+    # dome-shaped bush 3.7 m away, 0.33 m tall; not fused with the bush's obstacle (not person-sized there),
+    # the unfused path gave it the depth map's distance and the mower stopped. At the farther of its depth
+    # and its foot's ground distance the box is 0.37-0.41 m on its longer side: no person in any pose
+    scenario = get_scenario("field_garden")
+    calib = oakd_calibration(mount=scenario.mount_at(seed))
+    f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
+    r = Perception(Config(), calib).process(f)
+    assert not r.stop
+    assert not any(o.pedestrian for o in r.obstacles)

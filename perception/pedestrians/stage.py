@@ -35,7 +35,7 @@ import numpy as np
 
 from camera.frames import Calibration
 from mowerd.config import Config
-from perception.fusion import TOP_EDGE_PX, PersonSighting, fuse, overlap
+from perception.fusion import CUT_EDGE_PX, PersonSighting, fuse, overlap
 from perception.pedestrians import make_detector
 from perception.pedestrians.base import Box, PersonBox, PersonDetector
 from perception.result import Obstacle
@@ -131,7 +131,7 @@ class PedestrianStages:
         near_first = sorted(obstacles, key=lambda o: o.distance_m)
         return [
             o.bbox for o in near_first
-            if o.bbox[1] <= TOP_EDGE_PX
+            if o.bbox[1] <= CUT_EDGE_PX
             and pc.legs_min_width_m <= o.width_m <= pc.legs_max_width_m
             and o.distance_m <= pc.legs_max_distance_m
             and not any(
@@ -210,6 +210,7 @@ class PedestrianStages:
         self.sightings = fuse(
             boxes, ctx.obstacles, pc.fusion_min_overlap, depth, self.calibration,
             pc.score_threshold, pc.fused_score_threshold, (pc.min_person_height_m, pc.max_person_height_m),
+            pc.min_person_extent_m,
         )
 
     def stage_tracking(self, ctx: FrameContext) -> None:
