@@ -172,6 +172,16 @@ class DepthConfig:
     #: narrower, a carton joined with a blob beside it (1.01 m wide for 0.5, tests/test_obstacles.py), and
     #: 3 more boxes missed; off until the obstacle stage is measured with it
     neighbour_max_diff_px: float = 0.0
+    #: a pixel the texture veto drops is kept where its disparity is within this many px of the nearest
+    #: kept pixel's in each of the four directions: a flat area its textured borders enclose and agree
+    #: on (perception/depth.py ``enclosed_by_agreement``); 0 = off, the default. At 1 px (SGBM's own
+    #: left-right tolerance) 15 of the 21 real pairs of bench/real.py pass against plain SGBM instead of 12
+    #: (venus, tsukuba, Adirondack denser; moebius's bad share 7.50 -> 8.10 %), and the foreign renders are
+    #: unchanged; on the field scenes the counts barely move (tuning false/missed 49/26 -> 48/25, held-out
+    #: 43/48 -> 41/45) but a flat face made whole is then placed by silhouette edges read 1.4 px too near
+    #: (held-out field_faults seed 100 frame 2: 4.26 m at 5.20 m, 8.5x the paper's error; tuning ladder
+    #: seed 9 frame 4 at 7.5x): off until the edges' placement is checked against the filled face
+    enclosed_max_diff_px: float = 0.0
     #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
     #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
     #: a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py), and 17 m,
@@ -209,6 +219,8 @@ class DepthConfig:
         _require(1 <= self.prefilter_cap <= 63, f"prefilter_cap: must be 1 to 63, got {self.prefilter_cap}")
         _require(self.neighbour_max_diff_px >= 0.0,
                  f"neighbour_max_diff_px: must be 0 (off) or more, got {self.neighbour_max_diff_px}")
+        _require(self.enclosed_max_diff_px >= 0.0,
+                 f"enclosed_max_diff_px: must be 0 (off) or more, got {self.enclosed_max_diff_px}")
         _require(0.0 <= self.first_band_share < 1.0,
                  f"first_band_share: must be 0 (auto) or between 0 and 1, got {self.first_band_share}")
 

@@ -152,6 +152,37 @@ def disagrees_with_neighbours(disp: np.ndarray, max_diff_px: float) -> np.ndarra
     return np.asarray(valid & (count > n // 2) & off)
 
 
+def _nearest_before(valid: np.ndarray, disp: np.ndarray) -> np.ndarray:
+    """Per pixel, the disparity of the nearest ``valid`` pixel before it along its row (NaN if none)."""
+    h, w = valid.shape
+    idx = np.maximum.accumulate(np.where(valid, np.arange(w)[None, :], -1), axis=1)
+    prev = np.empty_like(idx)
+    prev[:, 0] = -1
+    prev[:, 1:] = idx[:, :-1]
+    near = np.take_along_axis(disp, np.maximum(prev, 0), axis=1)
+    return np.where(prev >= 0, near, np.nan)
+
+
+def enclosed_by_agreement(disp: np.ndarray, kept: np.ndarray, candidates: np.ndarray, max_diff_px: float) -> np.ndarray:
+    """True at a ``candidates`` pixel whose disparity is within ``max_diff_px`` of the nearest ``kept``
+    pixel's in each of the four directions (left, right, up, down).
+
+    A flat area the texture veto drops (a painted wall, a smooth face) is matched by SGBM from its
+    textured borders, its paths carrying their disparity across it; where the borders on all four sides
+    agree with what SGBM put inside, the inside is that surface.  A sky has nothing above it, a covered
+    lens no border at all, and an area SGBM filled with noise does not agree with its borders."""
+    out = candidates.copy()
+    for kept_t, disp_t, out_t in ((kept, disp, out), (kept.T, disp.T, out.T)):
+        for flip in (False, True):
+            k, d = (kept_t[:, ::-1], disp_t[:, ::-1]) if flip else (kept_t, disp_t)
+            near = _nearest_before(k, d)
+            if flip:
+                near = near[:, ::-1]
+            with np.errstate(invalid="ignore"):
+                out_t &= np.abs(near - disp_t) <= max_diff_px
+    return out
+
+
 class StereoDepth:
     """Host stereo depth with OpenCV StereoSGBM and a confidence filter."""
 
@@ -305,9 +336,11 @@ class StereoDepth:
             # (more than half: a count over the window, the mean's border and all)
             count = cv2.boxFilter(textured.view(np.uint8), cv2.CV_16U, (wide, wide), normalize=False)
             textured |= count > (wide * wide) // 2
+        c = self.config
+        if c.enclosed_max_diff_px > 0:
+            textured |= enclosed_by_agreement(disp, keep & textured, keep & ~textured, c.enclosed_max_diff_px)
         keep &= textured
         disp[~keep] = 0.0
-        c = self.config
         if c.neighbour_max_diff_px > 0:
             disp[disagrees_with_neighbours(disp, c.neighbour_max_diff_px)] = 0.0
         if c.speckle_window_px > 0:

@@ -17,6 +17,7 @@ from perception.depth import (
     StereoDepth,
     band_rows,
     disagrees_with_neighbours,
+    enclosed_by_agreement,
     num_disparities,
     refine_face_disparity,
 )
@@ -303,6 +304,20 @@ def test_bands_on_worker_threads_match_the_whole_image(downscale: int, bands: in
     # the bands run at once, each on its own matcher (a shared StereoSGBM corrupts its buffers): repeatable
     for r in runs[1:]:
         np.testing.assert_array_equal(r.disparity_px, runs[0].disparity_px)
+
+
+def test_a_flat_area_is_kept_where_its_borders_on_all_four_sides_agree_with_it() -> None:
+    disp = np.full((30, 40), 12.0, np.float32)
+    kept = np.ones(disp.shape, bool)
+    kept[10:20, 10:30] = False  # a flat face the veto dropped, its borders all around matched
+    kept[0:8, :] = False  # a flat sky at the top: nothing above it
+    disp[12:18, 22:28] = 14.0  # inside the face, SGBM's fill 2 px off its borders
+    found = enclosed_by_agreement(disp, kept, ~kept, 1.0)
+    face = np.zeros(disp.shape, bool)
+    face[10:20, 10:30] = True
+    face[12:18, 22:28] = False
+    assert (found == face).all()
+    assert enclosed_by_agreement(disp, kept, ~kept, 2.0)[12:18, 22:28].all()
 
 
 def test_a_disparity_its_neighbours_do_not_share_is_dropped() -> None:

@@ -65,6 +65,20 @@ def test_the_neighbours_agreement_lowers_the_bad_share_and_keeps_the_density_abo
         assert on.bad_given <= ref.bad_given, (on, ref)
 
 
+def test_enclosed_flat_areas_raise_the_density_without_more_bad_pixels() -> None:
+    # depth.enclosed_max_diff_px = 1 (off by default, see mowerd/config.py) on Wood2 (its planks' flat
+    # stretches are vetoed) and Motorcycle: denser than without it (measured 79.8 -> 81.4 and 87.6 -> 89.0 %),
+    # the bad share among the given pixels no higher (1.84 -> 1.83, 5.43 -> 5.34 %: under SGBM's 5.39)
+    config = load_config()
+    config.depth.enclosed_max_diff_px = 1.0
+    for pair in (PAIRS["wood2"], motorcycle_pair()):
+        on = scores(mowerd_disparity(pair, config), pair.truth_px)
+        off, ref = scores(mowerd_disparity(pair), pair.truth_px), scores(plain_sgbm(pair), pair.truth_px)
+        assert on.density > off.density + 0.01, (pair.name, on, off)
+        assert on.bad_given <= off.bad_given, (pair.name, on, off)
+        assert on.bad_given <= ref.bad_given, (pair.name, on, ref)
+
+
 def _pfm(path: Path, img: np.ndarray, little: bool) -> None:
     """A one-channel PFM as Middlebury 2014 writes it: bottom row first."""
     data = np.ascontiguousarray(img[::-1], dtype="<f4" if little else ">f4").tobytes()
