@@ -179,8 +179,9 @@ class DepthConfig:
     #: (venus, tsukuba, Adirondack denser; moebius's bad share 7.50 -> 8.10 %), and the foreign renders are
     #: unchanged; on the field scenes the counts barely move (tuning false/missed 49/26 -> 48/25, held-out
     #: 43/48 -> 41/45) but a flat face made whole is then placed by silhouette edges read 1.4 px too near
-    #: (held-out field_faults seed 100 frame 2: 4.26 m at 5.20 m, 8.5x the paper's error; tuning ladder
-    #: seed 9 frame 4 at 7.5x): off until the edges' placement is checked against the filled face
+    #: (held-out field_faults seed 100 frame 2: 4.26 m at 5.20 m, 8.5x the paper's error), and a 6 x 12 px
+    #: blob 6.9 m away comes out on the bearing of the 10.6 m box it had missed (tuning ladder seed 9
+    #: frame 4, 7.5x): off until the edges' placement is checked against the filled face
     enclosed_max_diff_px: float = 0.0
     #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
     #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
