@@ -174,15 +174,16 @@ class DepthConfig:
     neighbour_max_diff_px: float = 0.0
     #: a pixel the texture veto drops is kept where its disparity is within this many px of the nearest
     #: kept pixel's in each of the four directions: a flat area its textured borders enclose and agree
-    #: on (perception/depth.py ``enclosed_by_agreement``); 0 = off, the default. At 1 px (SGBM's own
-    #: left-right tolerance) 15 of the 21 real pairs of bench/real.py pass against plain SGBM instead of 12
-    #: (venus, tsukuba, Adirondack denser; moebius's bad share 7.50 -> 8.10 %), and the foreign renders are
-    #: unchanged; on the field scenes the counts barely move (tuning false/missed 49/26 -> 48/25, held-out
-    #: 43/48 -> 41/45) but a flat face made whole is then placed by silhouette edges read 1.4 px too near
-    #: (held-out field_faults seed 100 frame 2: 4.26 m at 5.20 m, 8.5x the paper's error), and a 6 x 12 px
-    #: blob 6.9 m away comes out on the bearing of the 10.6 m box it had missed (tuning ladder seed 9
-    #: frame 4, 7.5x): off until the edges' placement is checked against the filled face
-    enclosed_max_diff_px: float = 0.0
+    #: on (perception/depth.py ``enclosed_by_agreement``); 0 = off. 1 px is SGBM's own left-right
+    #: tolerance (lr_max_diff_px). Measured at 1 px against off (stop 23): 15 of the 21 real pairs of
+    #: bench/real.py pass against plain SGBM instead of 12 (Motorcycle, tsukuba, books; venus and
+    #: Adirondack denser than SGBM but still worse on bad pixels; moebius's bad share 7.50 -> 8.10 %); the
+    #: foreign renders unchanged (a height 2 cm); field held-out seeds false/missed 43/48 -> 41/45 and the
+    #: worst distance 7.3 -> 5.0x the paper's error, tuning seeds 49/26 -> 48/26 but a 6 x 12 px blob 6.9 m
+    #: away on the bearing of a 10.6 m box the frame missed (ladder seed 9 frame 4, 7.5x). 0.5 px (before the
+    #: silhouette edges defer to SGBM, perception/obstacles.py): tuning seeds 50/30; 2 px: 16 real pairs.
+    #: Costs ~2.5 ms of CPU per band of 640 x 232 px
+    enclosed_max_diff_px: float = 1.0
     #: where "far" begins, as the size of a pixel on the surface (range / fx): 19 mm is 8.4 m at 640x400
     #: (fx 441), where only a fifth of such a face is below 2.5 (2.0 everywhere gave a false obstacle on
     #: a lawn with a 2 degree pitch error and 1 cm worse heights at 5-9 m: bench/accuracy.py), and 17 m,

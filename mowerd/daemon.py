@@ -437,9 +437,13 @@ class Daemon:
         reasons = self._reasons(partial, latency)
         if reasons:
             with self._lock:
+                # the previous frame's reasons stay besides; before the first frame there is none, and
+                # the "no frame yet" unsure must not make a late first frame's stop look like another reason
+                # (the start-up grace lets a late one wait)
+                first = self._last_frame_t is None
                 self._last_frame_t = now
                 self._camera_lost = False
-                self._frame_reasons |= reasons
+                self._frame_reasons = reasons if first else self._frame_reasons | reasons
                 self._frame_degraded = True
             self._command_now(now)
         if reasons & encode.REASON_LATE:

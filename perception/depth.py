@@ -152,15 +152,33 @@ def disagrees_with_neighbours(disp: np.ndarray, max_diff_px: float) -> np.ndarra
     return np.asarray(valid & (count > n // 2) & off)
 
 
-def _nearest_before(valid: np.ndarray, disp: np.ndarray) -> np.ndarray:
-    """Per pixel, the disparity of the nearest ``valid`` pixel before it along its row (NaN if none)."""
-    h, w = valid.shape
-    idx = np.maximum.accumulate(np.where(valid, np.arange(w)[None, :], -1), axis=1)
-    prev = np.empty_like(idx)
-    prev[:, 0] = -1
-    prev[:, 1:] = idx[:, :-1]
-    near = np.take_along_axis(disp, np.maximum(prev, 0), axis=1)
-    return np.where(prev >= 0, near, np.nan)
+def _bounded_by_agreement(kept: np.ndarray, disp: np.ndarray, max_diff_px: float) -> np.ndarray:
+    """True at a pixel not ``kept`` when the kept pixels that bound its run along the row, on both sides,
+    exist and have a disparity within ``max_diff_px`` of its own (one pass over the runs, not the pixels)."""
+    h, w = kept.shape
+    padded = np.ones((h, w + 2), dtype=bool)  # a kept sentinel at both ends of every row
+    padded[:, 1:-1] = kept
+    flat = padded.ravel()
+    changes = np.flatnonzero(flat[1:] != flat[:-1]) + 1
+    starts, ends = changes[0::2], changes[1::2]  # each run of pixels not kept: [start, end) in padded terms
+    lengths = ends - starts
+    row = starts // (w + 2)
+    first = starts - row * (w + 2) - 1  # the run's first column
+    past = first + lengths  # one past its last
+    values = disp.ravel()
+    base = row * w
+    nan = np.float32(np.nan)
+    left = np.where(first > 0, values[np.maximum(base + first - 1, 0)], nan)
+    right = np.where(past < w, values[np.minimum(base + past, h * w - 1)], nan)
+    inside = ~kept.ravel()
+    own = values[inside]
+    with np.errstate(invalid="ignore"):
+        agree = (np.abs(own - np.repeat(left, lengths)) <= max_diff_px) & (
+            np.abs(own - np.repeat(right, lengths)) <= max_diff_px
+        )
+    out = np.zeros(h * w, dtype=bool)
+    out[inside] = agree
+    return out.reshape(h, w)
 
 
 def enclosed_by_agreement(disp: np.ndarray, kept: np.ndarray, candidates: np.ndarray, max_diff_px: float) -> np.ndarray:
@@ -171,16 +189,9 @@ def enclosed_by_agreement(disp: np.ndarray, kept: np.ndarray, candidates: np.nda
     textured borders, its paths carrying their disparity across it; where the borders on all four sides
     agree with what SGBM put inside, the inside is that surface.  A sky has nothing above it, a covered
     lens no border at all, and an area SGBM filled with noise does not agree with its borders."""
-    out = candidates.copy()
-    for kept_t, disp_t, out_t in ((kept, disp, out), (kept.T, disp.T, out.T)):
-        for flip in (False, True):
-            k, d = (kept_t[:, ::-1], disp_t[:, ::-1]) if flip else (kept_t, disp_t)
-            near = _nearest_before(k, d)
-            if flip:
-                near = near[:, ::-1]
-            with np.errstate(invalid="ignore"):
-                out_t &= np.abs(near - disp_t) <= max_diff_px
-    return out
+    rows = _bounded_by_agreement(kept, disp, max_diff_px)
+    columns = _bounded_by_agreement(np.ascontiguousarray(kept.T), np.ascontiguousarray(disp.T), max_diff_px).T
+    return np.asarray(candidates & rows & columns)
 
 
 class StereoDepth:

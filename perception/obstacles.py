@@ -1098,10 +1098,16 @@ class ObstacleExtractor:
         if flat_edges is not None and refined:
             # a face's disparity lies between its silhouette's edges' (its front corners, or a front and a
             # back corner seen past a side); a fit outside them, by more than the edges' own error, missed
-            # the face: the edges place it
+            # the face, and the edges place it, when SGBM's own reading sides with them: where SGBM's
+            # disparities agree with the fit instead (a face SGBM filled from its borders), two of the three
+            # readings say the edges were located on something else
             fit_d = median(d[on_face]) if on_face.any() else median(d)
             lo, hi = sorted(flat_edges.edge_disparity_px)
-            if not lo - _EDGE_TOL_PX <= fit_d <= hi + _EDGE_TOL_PX:
+
+            def within_edges(value: float) -> bool:
+                return lo - _EDGE_TOL_PX <= value <= hi + _EDGE_TOL_PX
+
+            if not within_edges(fit_d) and within_edges(sgbm_d):
                 measured = from_edges()
                 if measured is not None:
                     return measured

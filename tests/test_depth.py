@@ -209,7 +209,10 @@ def test_far_face_keeps_its_depth_with_the_far_texture_threshold(lateral_m: floa
         return dm.depth_m[face]
 
     far = face_depth(DepthConfig())
-    near_only = face_depth(DepthConfig(texture_noise_quantile_far=DepthConfig().texture_noise_quantile, texture_vote_window_px=1))
+    # (the near threshold alone: neither the vote nor the enclosed flat areas, which keep what the texture
+    # thresholds drop)
+    near_only = face_depth(DepthConfig(texture_noise_quantile_far=DepthConfig().texture_noise_quantile,
+                                       texture_vote_window_px=1, enclosed_max_diff_px=0.0))
     assert (far > 0).mean() > 0.6
     assert (near_only > 0).mean() < 0.55
     truth = frame.truth.depth_m[face]

@@ -39,14 +39,13 @@ def test_real_pair_is_denser_and_no_worse_than_plain_sgbm(name: str) -> None:
 
 def test_a_real_pair_never_tuned_on_is_denser_with_fewer_bad_or_missing() -> None:
     # Middlebury 2014 "Motorcycle" (scikit-image's copy), never tuned on: denser than plain SGBM with fewer
-    # bad-or-missing pixels; its bad share among the given ones is SGBM's to within a quarter point
-    # (measured 5.43 vs 5.39 %: a target still missed; with depth.neighbour_max_diff_px = 1, off by default,
-    # 5.37 %: see the next test)
+    # bad-or-missing pixels, and at most SGBM's bad share among the given ones (measured 5.34 vs 5.39 %
+    # since the enclosed flat areas, depth.enclosed_max_diff_px; 5.43 % before them)
     pair = motorcycle_pair()
     ours, ref = scores(mowerd_disparity(pair), pair.truth_px), scores(plain_sgbm(pair), pair.truth_px)
     assert ours.density >= ref.density, (ours, ref)
     assert ours.bad_or_missing < ref.bad_or_missing, (ours, ref)
-    assert ours.bad_given <= ref.bad_given + 0.0025, (ours, ref)
+    assert ours.bad_given <= ref.bad_given, (ours, ref)
 
 
 @pytest.mark.parametrize("name", [*sorted(BUNDLED_SCALES), "motorcycle"])
@@ -66,14 +65,14 @@ def test_the_neighbours_agreement_lowers_the_bad_share_and_keeps_the_density_abo
 
 
 def test_enclosed_flat_areas_raise_the_density_without_more_bad_pixels() -> None:
-    # depth.enclosed_max_diff_px = 1 (off by default, see mowerd/config.py) on Wood2 (its planks' flat
-    # stretches are vetoed) and Motorcycle: denser than without it (measured 79.8 -> 81.4 and 87.6 -> 89.0 %),
+    # depth.enclosed_max_diff_px (1 px, the default; mowerd/config.py) against 0 (off) on Wood2 (its planks'
+    # flat stretches are vetoed) and Motorcycle: denser with it (measured 79.8 -> 81.4 and 87.6 -> 89.0 %),
     # the bad share among the given pixels no higher (1.84 -> 1.83, 5.43 -> 5.34 %: under SGBM's 5.39)
     config = load_config()
-    config.depth.enclosed_max_diff_px = 1.0
+    config.depth.enclosed_max_diff_px = 0.0
     for pair in (PAIRS["wood2"], motorcycle_pair()):
-        on = scores(mowerd_disparity(pair, config), pair.truth_px)
-        off, ref = scores(mowerd_disparity(pair), pair.truth_px), scores(plain_sgbm(pair), pair.truth_px)
+        on, off = scores(mowerd_disparity(pair), pair.truth_px), scores(mowerd_disparity(pair, config), pair.truth_px)
+        ref = scores(plain_sgbm(pair), pair.truth_px)
         assert on.density > off.density + 0.01, (pair.name, on, off)
         assert on.bad_given <= off.bad_given, (pair.name, on, off)
         assert on.bad_given <= ref.bad_given, (pair.name, on, ref)
