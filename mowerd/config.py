@@ -131,6 +131,17 @@ class DepthConfig:
     #: scenes' tuning seeds it missed 4 more boxes and put one 1.5 m too wide (bench/field.py): 63 stays, a
     #: knob to revisit
     prefilter_cap: int = 63
+    #: ... or, when this is above 0, this many standard deviations of the frame's own noise in the
+    #: pre-filter's gradient (sqrt(12) sigma for its 3x3 Sobel; perception/noise.py estimates sigma), from
+    #: OpenCV's floor of 15 up to prefilter_cap: the cap then clips the same share of the noise in any
+    #: camera. 0 (off) is the default. At 9 sd (62 at the renderer's sigma 2; 15-34 on clean photographs,
+    #: sigma 0.3-1.1) 17 of the 21 real pairs of bench/real.py pass against plain SGBM instead of 15, but
+    #: the field scenes lose: on the third of their frames that a JPEG link compressed, the noise estimate
+    #: reads 0.3-0.5 for a sigma of 4-6 (the compression flattens the weakest patches it is taken from), the
+    #: cap falls to 15 on very noisy images, and a box 0.59 m wide was measured 2.23 m (held-out seeds:
+    #: worst size 54 -> 164 cm, false 41 -> 33, missed 45 -> 49; tuning missed 26 -> 32). A knob to turn on
+    #: once the noise estimate holds under compression
+    prefilter_cap_noise_sd: float = 0.0
     #: SGBM matching window; 5 px matches grass texture reliably and blurs object edges by only ~2 px
     block_size_px: int = 5
     #: SGBM smoothness penalties per pixel of the window (P = k * channels * block^2; 8 and 32 are OpenCV's advice)
@@ -219,6 +230,8 @@ class DepthConfig:
         for name in ("texture_noise_quantile", "texture_noise_quantile_far"):
             _require(0.0 < getattr(self, name) < 1.0, f"{name}: must be between 0 and 1, got {getattr(self, name)}")
         _require(1 <= self.prefilter_cap <= 63, f"prefilter_cap: must be 1 to 63, got {self.prefilter_cap}")
+        _require(self.prefilter_cap_noise_sd >= 0,
+                 f"prefilter_cap_noise_sd: must be 0 or more, got {self.prefilter_cap_noise_sd}")
         _require(self.neighbour_max_diff_px >= 0.0,
                  f"neighbour_max_diff_px: must be 0 (off) or more, got {self.neighbour_max_diff_px}")
         _require(self.enclosed_max_diff_px >= 0.0,

@@ -194,6 +194,23 @@ def enclosed_by_agreement(disp: np.ndarray, kept: np.ndarray, candidates: np.nda
     return np.asarray(candidates & rows & columns)
 
 
+#: SGBM's pre-filter, a 3x3 horizontal Sobel (rows weighted 1, 2, 1), multiplies white noise's sd by this
+_PREFILTER_NOISE_GAIN = math.sqrt(12.0)
+#: OpenCV's SGBM raises any preFilterCap below this to it
+_PREFILTER_CAP_FLOOR = 15
+
+
+def prefilter_cap(config: DepthConfig, sigma: float) -> int:
+    """SGBM's pre-filter cap for a frame whose noise is ``sigma`` grey levels: ``prefilter_cap_noise_sd``
+    sd of that noise in the pre-filter's gradient, between OpenCV's floor and ``prefilter_cap``; the cap
+    bounds what one strong edge weighs in a window's cost, and so clips the same share of the noise in
+    a noisy outdoor frame and in a clean photograph (``prefilter_cap`` itself when the setting is 0)."""
+    if config.prefilter_cap_noise_sd <= 0 or not math.isfinite(sigma):
+        return config.prefilter_cap
+    cap = round(config.prefilter_cap_noise_sd * _PREFILTER_NOISE_GAIN * sigma)
+    return int(min(config.prefilter_cap, max(_PREFILTER_CAP_FLOOR, cap)))
+
+
 class StereoDepth:
     """Host stereo depth with OpenCV StereoSGBM and a confidence filter."""
 
@@ -241,21 +258,24 @@ class StereoDepth:
             self._matchers[key] = m
         return m
 
-    def raw_disparity(self, left_gray: np.ndarray, right_gray: np.ndarray) -> np.ndarray:
-        """SGBM alone: float32 disparity in pixels, negative where SGBM found no match.
+    def raw_disparity(self, left_gray: np.ndarray, right_gray: np.ndarray, cap: int | None = None) -> np.ndarray:
+        """SGBM alone: float32 disparity in pixels, negative where SGBM found no match; ``cap``: the
+        pre-filter's cap for this pair (``prefilter_cap``; None: ``depth.prefilter_cap``).
 
         With ``depth.pad_left`` both images get ``num_disparities`` black columns on the left first:
         OpenCV leaves the leftmost ``num_disparities`` columns (80 px, 12 % of the view at 640x400)
         without any disparity, although everything there farther than ``fx B / x`` is visible in
         both views; the black band cannot match textured pixels, so nearer points stay unknown.
         """
+        matcher = self.matcher()
+        matcher.setPreFilterCap(self.config.prefilter_cap if cap is None else cap)
         if not self.config.pad_left:
-            d16 = self.matcher().compute(left_gray, right_gray)
+            d16 = matcher.compute(left_gray, right_gray)
             return d16.astype(np.float32) * np.float32(1.0 / 16.0)
         pad = self.num_disparities
         lp = cv2.copyMakeBorder(left_gray, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
         rp = cv2.copyMakeBorder(right_gray, 0, 0, pad, 0, cv2.BORDER_CONSTANT, value=0)
-        disp = self.matcher().compute(lp, rp)[:, pad:].astype(np.float32) * np.float32(1.0 / 16.0)
+        disp = matcher.compute(lp, rp)[:, pad:].astype(np.float32) * np.float32(1.0 / 16.0)
         # a match whose window reaches into the black band is no match, nor one within a further window
         # of it: SGBM's left-to-right path enters the image from the band, and its aggregated costs take
         # a window's width to settle (on Middlebury Cones the bad share of the band's pixels fell from
@@ -334,9 +354,10 @@ class StereoDepth:
         """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and
         texture masks; ``sigma`` is the image noise the texture must stand out from, awaited after SGBM)."""
         (a, b), (k0, k1) = band.match, band.keep
-        disp = self.raw_disparity(left[a:b], right[a:b])
+        noise = sigma.result()
+        disp = self.raw_disparity(left[a:b], right[a:b], prefilter_cap(self.config, noise))
         keep = disp >= self.min_disparity_px / self.downscale
-        textured = texture_mask(left[a:b], self.texture_threshold(disp, sigma.result()), self.config.block_size_px)
+        textured = texture_mask(left[a:b], self.texture_threshold(disp, noise), self.config.block_size_px)
         wide = self.config.texture_vote_window_px
         if wide > 1:
             # a weak window is still trusted where most windows around it are textured: faint real
