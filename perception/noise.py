@@ -13,6 +13,10 @@ covariance, corrected for the bias of a sample covariance's smallest eigenvalue,
 variance.  Natural texture has little energy in its weakest principal
 direction (a checkerboard at the pixel pitch), white noise has the same in every direction, so the
 smallest eigenvalue is the noise even where there is no flat area in the frame.
+
+A block codec (a JPEG link, MJPEG) defeats that: it flattens the weakest patches, and a frame with
+sigma 5 reads 0.3-0.5 there.  Where the frame shows the codec's 8x8 grid, the steps across its
+flattened blocks' boundaries give the error instead (``block_codec_sigma``), and the larger counts.
 """
 
 from __future__ import annotations
@@ -34,6 +38,15 @@ MAX_PATCHES = 6000
 SELECTION_ROUNDS = 3
 #: the noise of an 8-bit image is never below its quantisation's (a uniform error of +-0.5 grey levels)
 QUANTISATION_SIGMA = 1.0 / math.sqrt(12.0)
+#: the block side of JPEG's (and MJPEG's) transform
+BLOCK_PX = 8
+#: a frame shows a block codec's grid when, along the flat stretches of its rows (the steps on either side
+#: of a column both at most _FLAT_STEP), the mean step across one column phase (mod 8) is this many times
+#: the median phase's, and the same down its columns: the field scenes' JPEG frames measure 1.4-10 each
+#: way, uncompressed frames and the real photographs of bench/real.py at most 1.2 (one, Aloe, 2.4 and 1.8:
+#: its copy was compressed once)
+BLOCK_STEP_RATIO = 1.3
+_FLAT_STEP = 1
 #: side of the white-noise image the texture quantiles are measured on (147k windows)
 _NOISE_IMAGE_PX = 384
 
@@ -64,9 +77,53 @@ def _box_sums(steps: np.ndarray, rows: np.ndarray, cols: np.ndarray, height: int
     return np.asarray(s[r + height, c + width] - s[r, c + width] - s[r + height, c] + s[r, c], dtype=np.float64)
 
 
+def _block_steps(g: np.ndarray) -> tuple[float, float]:
+    """(how many times the median phase's, mean step) of the column phase (mod ``BLOCK_PX``) whose mean
+    step across flat stretches of the rows is the largest (every other row)."""
+    steps = cv2.absdiff(g[::2, 1:], g[::2, :-1])
+    w = steps.shape[1]
+    means = np.zeros(BLOCK_PX)
+    for phase in range(BLOCK_PX):
+        at = np.arange(phase + BLOCK_PX, w - BLOCK_PX, BLOCK_PX)
+        flat = (steps[:, at - 1] <= _FLAT_STEP) & (steps[:, at + 1] <= _FLAT_STEP)
+        if flat.sum() >= 2 * PATCH_PX * PATCH_PX:
+            means[phase] = float(steps[:, at][flat].mean())
+    strongest = float(means.max())
+    return strongest / max(float(np.median(means)), 1e-3), strongest
+
+
+def block_codec_sigma(gray: np.ndarray) -> float | None:
+    """The sd of the error a block codec (JPEG, MJPEG) left in the frame; None when it shows no blocks.
+
+    A codec flattens the blocks it quantises hardest, which are the weakest patches the noise estimate is
+    taken from (a frame with noise sigma 5 reads 0.3-0.5 there after JPEG at quality 35-75), while the two
+    views' errors still differ where SGBM matches.  Between two flattened blocks the error shows as the
+    step across their boundary, the difference of two independent errors: for Gaussian ones its mean is
+    ``2 sigma / sqrt(pi)``.  Only a grid in both directions counts (``BLOCK_STEP_RATIO``).
+    """
+    g = np.asarray(gray)
+    if g.ndim != 2 or min(g.shape) < 4 * BLOCK_PX:
+        return None
+    if g.dtype != np.uint8:
+        g = np.clip(g, 0, 255).astype(np.uint8)
+    across, step = _block_steps(g)
+    down, _ = _block_steps(np.ascontiguousarray(g.T))
+    if across < BLOCK_STEP_RATIO or down < BLOCK_STEP_RATIO:
+        return None
+    return step * math.sqrt(math.pi) / 2.0
+
+
 def noise_sigma(gray: np.ndarray) -> float:
     """The standard deviation (grey levels) of the frame's additive noise, at least the 8-bit
-    quantisation's."""
+    quantisation's, and at least a block codec's error where the frame shows its grid
+    (``block_codec_sigma``)."""
+    liu = weak_patch_sigma(gray)
+    blocks = block_codec_sigma(gray)
+    return liu if blocks is None else max(liu, blocks)
+
+
+def weak_patch_sigma(gray: np.ndarray) -> float:
+    """The noise sd from the weakest patches' covariance (the module's docstring)."""
     g = np.asarray(gray)
     if g.dtype != np.uint8:
         g = g.astype(np.float32)

@@ -8,7 +8,14 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.noise import QUANTISATION_SIGMA, noise_sigma, noise_texture_quantile, texture_strength
+from perception.noise import (
+    QUANTISATION_SIGMA,
+    block_codec_sigma,
+    noise_sigma,
+    noise_texture_quantile,
+    texture_strength,
+    weak_patch_sigma,
+)
 
 DATA = Path(__file__).parent / "data" / "real_stereo"
 
@@ -70,3 +77,34 @@ def test_patch_strengths_from_integral_images_are_the_patches_own(name: str) -> 
         got = (_box_sums(cv2.absdiff(gray[:, 1:], gray[:, :-1]), rows, cols, 7, 6)
                + _box_sums(cv2.absdiff(gray[1:], gray[:-1]), rows, cols, 6, 7)).ravel()
         np.testing.assert_array_equal(got, _strength_per_patch(gray, stride))
+
+
+def _jpeg(img: np.ndarray, quality: int) -> np.ndarray:
+    ok, buf = cv2.imencode(".jpg", np.clip(img, 0, 255).astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    assert ok
+    return cv2.imdecode(buf, cv2.IMREAD_GRAYSCALE)
+
+
+@pytest.mark.parametrize("name", ["cones", "wood2"])
+@pytest.mark.parametrize("quality", [40, 75])
+def test_a_jpeg_frames_noise_is_read_from_its_blocks(name: str, quality: int) -> None:
+    # JPEG flattens the weakest patches the covariance estimate is taken from: a photograph with noise
+    # sigma 4 reads far lower there after compression; the blocks' boundary steps give back the order of
+    # the error the two views' matching faces (the field scenes' JPEG frames: 0.5-1.1 times the sensor's sigma)
+    sigma = 4.0
+    noisy = _real(name).astype(np.float32) + np.random.default_rng(2).normal(0.0, sigma, _real(name).shape).astype(np.float32)
+    frame = _jpeg(noisy, quality)
+    assert weak_patch_sigma(frame) < 0.6 * sigma
+    assert block_codec_sigma(frame) is not None
+    assert 0.5 * sigma <= noise_sigma(frame) <= 1.5 * sigma
+
+
+def test_frames_without_a_block_codec_show_no_blocks() -> None:
+    # the bundled real photographs (PNG) and the independent renderer's frames: no grid, the estimate as it was
+    frames = [_real(name) for name in ("cones", "cloth3", "wood2")]
+    frames += [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted((DATA.parent / "foreign_renders").glob("*/left/*.png"))]
+    assert len(frames) > 10
+    for frame in frames:
+        assert block_codec_sigma(frame) is None
+    noisy = _real("cones").astype(np.float32) + np.random.default_rng(3).normal(0.0, 3.0, _real("cones").shape).astype(np.float32)
+    assert block_codec_sigma(np.clip(noisy, 0, 255).astype(np.uint8)) is None
