@@ -128,20 +128,18 @@ class DepthConfig:
     #: SGBM's pre-filter clips the images' horizontal gradient to +-this (OpenCV's preFilterCap, 1-63;
     #: OpenCV's own default is 15). With neighbour_max_diff_px = 1, 31 passed 16 of 21 real pairs against
     #: plain SGBM (63: 15, 15: 15; bench/real.py with 16 pairs never tuned on in --pairs), but on the field
-    #: scenes' tuning seeds it missed 4 more boxes and put one 1.5 m too wide (bench/field.py): 63 stays, a
-    #: knob to revisit
+    #: scenes' tuning seeds it missed 4 more boxes and put one 1.5 m too wide (bench/field.py): 63 stays as
+    #: the upper bound of the cap taken from the frame's noise
     prefilter_cap: int = 63
-    #: ... or, when this is above 0, this many standard deviations of the frame's own noise in the
-    #: pre-filter's gradient (sqrt(12) sigma for its 3x3 Sobel; perception/noise.py estimates sigma), from
-    #: OpenCV's floor of 15 up to prefilter_cap: the cap then clips the same share of the noise in any
-    #: camera. 0 (off) is the default. At 9 sd (62 at the renderer's sigma 2; 15-34 on clean photographs,
-    #: sigma 0.3-1.1) 17 of the 21 real pairs of bench/real.py pass against plain SGBM instead of 15, but
-    #: the field scenes lose: on the third of their frames that a JPEG link compressed, the noise estimate
-    #: reads 0.3-0.5 for a sigma of 4-6 (the compression flattens the weakest patches it is taken from), the
-    #: cap falls to 15 on very noisy images, and a box 0.59 m wide was measured 2.23 m (held-out seeds:
-    #: worst size 54 -> 164 cm, false 41 -> 33, missed 45 -> 49; tuning missed 26 -> 32). A knob to turn on
-    #: once the noise estimate holds under compression
-    prefilter_cap_noise_sd: float = 0.0
+    #: ... at the most: the cap is this many standard deviations of the frame's own noise in the
+    #: pre-filter's gradient (sqrt(12) sigma for its 3x3 Sobel; perception/noise.py estimates sigma), and
+    #: no lower than OpenCV's floor of 15, so it clips the same share of the noise in any camera; 0 =
+    #: prefilter_cap in every frame. 9 sd is 62 at the renderer's sigma 2 that 63 was chosen on; a clean
+    #: photograph (sigma 0.3-1.1) gets 15-34. Measured against 0 (bench/real.py, bench/field.py): 17 of the
+    #: 21 real pairs pass against plain SGBM instead of 15; field held-out false / missed 32 / 34 -> 30 / 35,
+    #: tuning 40 / 20 -> 39 / 21. Before the noise estimate read a block codec's grid (block_codec_sigma) the
+    #: compressed frames got a cap of 15 at sigma 4-6, and a box 0.59 m wide was measured 2.23 m
+    prefilter_cap_noise_sd: float = 9.0
     #: SGBM matching window; 5 px matches grass texture reliably and blurs object edges by only ~2 px
     block_size_px: int = 5
     #: SGBM smoothness penalties per pixel of the window (P = k * channels * block^2; 8 and 32 are OpenCV's advice)

@@ -121,19 +121,22 @@ def test_a_bad_folder_of_pairs_is_one_line_naming_the_file(tmp_path: Path) -> No
 
 
 def test_a_cap_from_the_frames_noise_clips_a_clean_photograph_lower_and_lowers_its_bad_share() -> None:
-    # depth.prefilter_cap_noise_sd (off by default, see mowerd/config.py): 9 sd of the frame's noise in the
+    # depth.prefilter_cap_noise_sd (9, the default, see mowerd/config.py): 9 sd of the frame's noise in the
     # pre-filter's gradient is OpenCV's floor of 15 to 34 on these clean photographs (sigma 0.3-1.1) and
-    # 62 at the renderer's sigma 2 (63, prefilter_cap, from 2.03); on the three bundled pairs it lowers the bad share among the
-    # given pixels (measured Cones 3.82 -> 3.70, Cloth3 1.30 -> 1.24, Wood2 1.83 -> 1.67 %)
+    # 62 at the renderer's sigma 2 (63, prefilter_cap, from 2.03); on the three bundled pairs it lowers the
+    # bad share among the given pixels against the fixed cap of 63 (measured Cones 3.82 -> 3.70, Cloth3
+    # 1.30 -> 1.24, Wood2 1.83 -> 1.67 %)
     config = load_config()
-    config.depth.prefilter_cap_noise_sd = 9.0
+    assert config.depth.prefilter_cap_noise_sd == 9.0
     assert prefilter_cap(config.depth, 2.0) == 62
     assert prefilter_cap(config.depth, 5.0) == config.depth.prefilter_cap == 63
-    assert prefilter_cap(load_config().depth, 0.5) == 63  # off: the fixed cap
+    fixed = load_config()
+    fixed.depth.prefilter_cap_noise_sd = 0.0
+    assert prefilter_cap(fixed.depth, 0.5) == 63
     for name in sorted(BUNDLED_SCALES):
         pair = PAIRS[name]
         grey = cv2.cvtColor(pair.left, cv2.COLOR_BGR2GRAY) if pair.left.ndim == 3 else pair.left
         assert 15 <= prefilter_cap(config.depth, noise_sigma(grey)) <= 34, name
-        on, off = scores(mowerd_disparity(pair, config), pair.truth_px), scores(mowerd_disparity(pair), pair.truth_px)
+        on, off = scores(mowerd_disparity(pair), pair.truth_px), scores(mowerd_disparity(pair, fixed), pair.truth_px)
         assert on.bad_given < off.bad_given, (name, on, off)
         assert on.density >= scores(plain_sgbm(pair), pair.truth_px).density, (name, on)
