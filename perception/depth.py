@@ -324,7 +324,7 @@ class StereoDepth:
         rows = band_rows(left_gray.shape[0], bands, self.config.band_overlap_px, self.band_tail_px, first_share)
         sigma: Future[float] = Future()
         others = [pool.submit(self._band, left_gray, right_gray, band, sigma) for band in rows[1:]] if pool else []
-        try:  # after the bands are handed out: the workers begin SGBM meanwhile
+        try:  # after the bands are handed out: a worker that picks its band up meanwhile waits for it (the cap)
             sigma.set_result(noise_sigma(left_gray))
         except Exception as exc:
             sigma.set_exception(exc)  # the workers' bands fail with it rather than wait
@@ -352,7 +352,8 @@ class StereoDepth:
 
     def _band(self, left: np.ndarray, right: np.ndarray, band: Band, sigma: Future[float]) -> np.ndarray:
         """The trusted disparity of rows ``band.keep`` (SGBM over ``band.match``, then the range and
-        texture masks; ``sigma`` is the image noise the texture must stand out from, awaited after SGBM)."""
+        texture masks; ``sigma`` is the image noise the texture must stand out from, which also sets SGBM's
+        pre-filter cap, so a worker's band waits for it: ~2.5 ms, the estimate's time on the perception thread)."""
         (a, b), (k0, k1) = band.match, band.keep
         noise = sigma.result()
         disp = self.raw_disparity(left[a:b], right[a:b], prefilter_cap(self.config, noise))
