@@ -205,7 +205,7 @@ def prefilter_cap(config: DepthConfig, sigma: float) -> int:
     sd of that noise in the pre-filter's gradient, between OpenCV's floor and ``prefilter_cap``; the cap
     bounds what one strong edge weighs in a window's cost, and so clips the same share of the noise in
     a noisy outdoor frame and in a clean photograph (``prefilter_cap`` itself when the setting is 0)."""
-    if config.prefilter_cap_noise_sd <= 0 or not math.isfinite(sigma):
+    if config.prefilter_cap_noise_sd <= 0:
         return config.prefilter_cap
     cap = round(config.prefilter_cap_noise_sd * _PREFILTER_NOISE_GAIN * sigma)
     return int(min(config.prefilter_cap, max(_PREFILTER_CAP_FLOOR, cap)))

@@ -92,7 +92,8 @@ def test_a_jpeg_frames_noise_is_read_from_its_blocks(name: str, quality: int) ->
     # sigma 4 reads far lower there after compression; the blocks' boundary steps give back the order of
     # the error the two views' matching faces (the field scenes' JPEG frames: 0.5-1.1 times the sensor's sigma)
     sigma = 4.0
-    noisy = _real(name).astype(np.float32) + np.random.default_rng(2).normal(0.0, sigma, _real(name).shape).astype(np.float32)
+    clean = _real(name).astype(np.float32)
+    noisy = clean + np.random.default_rng(2).normal(0.0, sigma, clean.shape).astype(np.float32)
     frame = _jpeg(noisy, quality)
     assert weak_patch_sigma(frame) < 0.6 * sigma
     assert block_codec_sigma(frame) is not None
@@ -106,5 +107,6 @@ def test_frames_without_a_block_codec_show_no_blocks() -> None:
     assert len(frames) > 10
     for frame in frames:
         assert block_codec_sigma(frame) is None
-    noisy = _real("cones").astype(np.float32) + np.random.default_rng(3).normal(0.0, 3.0, _real("cones").shape).astype(np.float32)
+    clean = frames[0].astype(np.float32)
+    noisy = clean + np.random.default_rng(3).normal(0.0, 3.0, clean.shape).astype(np.float32)
     assert block_codec_sigma(np.clip(noisy, 0, 255).astype(np.uint8)) is None
