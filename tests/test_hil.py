@@ -171,9 +171,14 @@ def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_sto
     person_passing: Path, modem: NullModem
 ) -> None:
     """OBSTACLE_DISTANCE and DISTANCE_SENSOR need the frame's obstacles, not the person detector: they are
-    on the wire before the stop command that the same frame's pedestrian sends (the SSD's result), and
-    that command leaves ahead of the frame's remaining telemetry, its classified MOWER_OBSTACLE messages
-    (not at the status ticker's next tick, when they would already be on the wire)."""
+    queued while the SSD still runs, and the stop command that the same frame's pedestrian sends (the
+    SSD's result) leaves ahead of the frame's remaining telemetry, its classified MOWER_OBSTACLE messages
+    (not at the status ticker's next tick, when they would already be on the wire).
+
+    Whether the sectors are on the wire before that command is a race, and the design lets the command
+    win it: the command takes the priority lane, so when the link's writer has not yet written the
+    sectors (a loaded machine; CI once showed it) the command overtakes them.  So the order asserted for
+    the stop frame is the one the queue guarantees; the sectors' head start is judged over many frames."""
     # a longer start-up grace than the default 3 s: the test is about the order of one frame's messages, and
     # on a loaded CI machine the first frame once took longer, so the start-up's own unsure-stop command
     # (reasons 0x02, 0 frames) came first and was taken for the frame's
@@ -207,7 +212,8 @@ def test_obstacle_distance_leaves_before_the_person_detector_is_done_and_the_sto
                    and m.obstacle_class == encode.CLASS_PEDESTRIAN]
     assert pedestrians, "the stop frame reports its pedestrian"
     window = kinds[max(0, sectors_at - 3) : max(classified_at) + 2]
-    assert sectors_at < sensor_at < command_at < min(classified_at), window
+    assert sectors_at < sensor_at < min(classified_at), window
+    assert command_at < min(classified_at), window
     # the sectors are on the wire while the SSD still runs: a frame's OBSTACLE_DISTANCE arrives in an earlier
     # read than its classified MOWER_OBSTACLE messages.  Over many frames, not one: on a loaded machine the
     # reading thread is sometimes not scheduled for the SSD's ~10-25 ms and takes both in one read (CI once did).
