@@ -181,6 +181,17 @@ class DepthConfig:
     #: narrower, a carton joined with a blob beside it (1.01 m wide for 0.5, tests/test_obstacles.py), and
     #: 3 more boxes missed; off until the obstacle stage is measured with it
     neighbour_max_diff_px: float = 0.0
+    #: the right view's order: a disparity whose point lands, in the right image, more than this many px
+    #: beyond where a pixel to its right lands is behind that one (occluded in the right view) and dropped
+    #: (perception/depth.py ``out_of_order_in_right_view``); 0 = off. 1 px is SGBM's own left-right
+    #: tolerance (lr_max_diff_px). Measured at 1 px against off (stop 25): the bad share among the given
+    #: pixels lower on all 21 real pairs of bench/real.py (18 pass against plain SGBM instead of 17:
+    #: laundry), the density 0.1-1.7 points lower and bad + missing up to 1.5 points higher (most of
+    #: what it drops is an occluded strip SGBM filled with the background's disparity, right by the
+    #: ground truth but seen by one camera only); field false / missed held-out 30 / 35 -> 26 / 30,
+    #: tuning 39 / 21 -> 40 / 21, seeds 30-59 (in neither split) 43 / 46 -> 43 / 47; the foreign renders
+    #: unchanged. ~1 ms of CPU per band of 640 x 232 px
+    occlusion_tol_px: float = 1.0
     #: a pixel the texture veto drops is kept where its disparity is within this many px of the nearest
     #: kept pixel's in each of the four directions: a flat area its textured borders enclose and agree
     #: on (perception/depth.py ``enclosed_by_agreement``); 0 = off. 1 px is SGBM's own left-right
@@ -230,6 +241,8 @@ class DepthConfig:
         _require(1 <= self.prefilter_cap <= 63, f"prefilter_cap: must be 1 to 63, got {self.prefilter_cap}")
         _require(self.prefilter_cap_noise_sd >= 0,
                  f"prefilter_cap_noise_sd: must be 0 or more, got {self.prefilter_cap_noise_sd}")
+        _require(self.occlusion_tol_px >= 0.0,
+                 f"occlusion_tol_px: must be 0 (off) or more, got {self.occlusion_tol_px}")
         _require(self.neighbour_max_diff_px >= 0.0,
                  f"neighbour_max_diff_px: must be 0 (off) or more, got {self.neighbour_max_diff_px}")
         _require(self.enclosed_max_diff_px >= 0.0,

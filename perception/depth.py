@@ -152,6 +152,32 @@ def disagrees_with_neighbours(disp: np.ndarray, max_diff_px: float) -> np.ndarra
     return np.asarray(valid & (count > n // 2) & off)
 
 
+def out_of_order_in_right_view(disp: np.ndarray, tol_px: float) -> np.ndarray:
+    """True where a disparity (float32, 0 = none) breaks the order the right view must keep: a pixel
+    further right along the row lands, in the right image, more than ``tol_px`` left of where this one
+    lands.
+
+    A left pixel at column ``x`` with disparity ``d`` is seen at ``x - d`` in the right image. Along a
+    row, the points both cameras see keep their order (the ordering constraint of dynamic-programming
+    stereo); a pixel whose right-view position lies beyond that of a pixel to its right is, for an
+    object at least as wide as its lead in disparity, behind that object in the right view (occluded
+    there), so no match of it can be right: the strip left of a near object's edge taken for the
+    background behind it, or a pixel whose true match lies off the right image's edge, matched at a
+    disparity it does not have. Of the two, the farther one (this one) is dropped and the nearer one
+    stays whatever it is: an obstacle is never removed here. Beside an object narrower than its lead
+    (a post, a leg) the right camera does see some of the background left of it, in the other order:
+    those background pixels go too. One pass: a running minimum from the right of ``x - d``."""
+    h, w = disp.shape
+    valid = disp > 0
+    cols = np.arange(w, dtype=np.float32)[None, :]
+    lands = np.where(valid, cols - disp, np.float32(np.inf))
+    # the least right-view position of the pixels right of each one
+    beyond = np.minimum.accumulate(lands[:, :0:-1], axis=1)[:, ::-1]
+    out = np.zeros_like(valid)
+    out[:, :-1] = valid[:, :-1] & (beyond < lands[:, :-1] - np.float32(tol_px))
+    return out
+
+
 def _bounded_by_agreement(kept: np.ndarray, disp: np.ndarray, max_diff_px: float) -> np.ndarray:
     """True at a pixel not ``kept`` when the kept pixels that bound its run along the row, on both sides,
     exist and have a disparity within ``max_diff_px`` of its own (one pass over the runs, not the pixels)."""
@@ -374,6 +400,8 @@ class StereoDepth:
             textured |= enclosed_by_agreement(disp, keep & textured, keep & ~textured, c.enclosed_max_diff_px)
         keep &= textured
         disp[~keep] = 0.0
+        if c.occlusion_tol_px > 0:
+            disp[out_of_order_in_right_view(disp, c.occlusion_tol_px)] = 0.0
         if c.neighbour_max_diff_px > 0:
             disp[disagrees_with_neighbours(disp, c.neighbour_max_diff_px)] = 0.0
         if c.speckle_window_px > 0:

@@ -19,6 +19,7 @@ from perception.depth import (
     disagrees_with_neighbours,
     enclosed_by_agreement,
     num_disparities,
+    out_of_order_in_right_view,
     refine_face_disparity,
 )
 from perception.noise import noise_texture_quantile
@@ -321,6 +322,26 @@ def test_a_flat_area_is_kept_where_its_borders_on_all_four_sides_agree_with_it()
     face[12:18, 22:28] = False
     assert (found == face).all()
     assert enclosed_by_agreement(disp, kept, ~kept, 2.0)[12:18, 22:28].all()
+
+
+def test_a_point_behind_a_nearer_one_in_the_right_view_is_dropped_and_the_nearer_one_stays() -> None:
+    disp = np.zeros((4, 80), np.float32)
+    disp[:, :] = 6.0  # a wall far away
+    disp[:, 40:50] = 16.0  # a box in front of it, 10 px wide (as wide as its lead in disparity)
+    disp[1, 10:14] = 0.0  # a few pixels with no match
+    disp[2, 70] = 6.0 + 0.9  # the wall's disparity wobbling by less than the tolerance
+    out = out_of_order_in_right_view(disp, 1.0)
+    # in the right view the box covers columns 24-33, where the wall's columns 30-39 would land: they
+    # are occluded there (32-39 beyond the tolerance of 1 px); the box and everything else stays
+    expected = np.zeros_like(out)
+    expected[:, 32:40] = True
+    assert (out == expected).all(), np.argwhere(out != expected)
+    assert not out_of_order_in_right_view(disp[:, :40], 1.0).any()  # the wall alone keeps its order
+    assert not out_of_order_in_right_view(disp, 10.5).any()  # a tolerance beyond the box's lead
+    # a post 4 px wide with the same lead: the right camera sees the wall's columns 34-39 beside it (at
+    # 28-33, past the post's 24-27), but in the other order, and they go as well: background only
+    disp[:, 44:50] = 6.0
+    assert (out_of_order_in_right_view(disp, 1.0) == expected).all()
 
 
 def test_a_disparity_its_neighbours_do_not_share_is_dropped() -> None:
