@@ -148,6 +148,9 @@ class Measured:
     #: a flat face measured from its silhouette edges (``perception.silhouette_edges``): its columns
     #: give the width
     edges: EdgeFace | None = None
+    #: how far inside the blob's outline ``on_face`` begins (px): the refined face is the blob's eroded
+    #: interior, so its lowest points lie this far above the blob's foot
+    on_face_inset_px: int = 0
 
 
 @dataclass
@@ -902,6 +905,8 @@ class ObstacleExtractor:
         self._open_rows = cv2.getStructuringElement(cv2.MORPH_RECT, (1, depth.block_size_px))
         k = depth.block_size_px + _FACE_ERODE_EXTRA_PX
         self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * k + 1, 2 * k + 1))
+        #: the refined face's inset from the blob's outline (the erosion's reach)
+        self._face_inset_px = k
 
     def mask(self, depth: DepthMap, plane: GroundPlane, height_error_m: Callable[[float], float] | None = None) -> np.ndarray:
         m = obstacle_mask(depth, plane, self.calib, self.ground_config, self.config, height_error_m)
@@ -1114,7 +1119,7 @@ class ObstacleExtractor:
             # the edges' columns, at the fitted face's disparity
             flat_edges = replace(flat_edges, disparity_px=fit_d)
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
-                        edges=flat_edges)
+                        edges=flat_edges, on_face_inset_px=self._face_inset_px if plane_d is not None else 0)
 
     def _flat(self, views: FrameViews, box: tuple[int, int, int, int]) -> bool:
         """Is the middle of the blob's box (its central half each way: the face, whatever the mask's
@@ -1331,14 +1336,16 @@ class ObstacleExtractor:
                   box, float(e_ground.mean()), float(e_own.mean()))
         return True
 
-    def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float) -> bool:
+    def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float, inset_px: int = 0) -> bool:
         """Are the blob's lowest points above the height band by more than this frame's height error at
-        its range (``ground.resolve_sigmas`` sd, plus half of SGBM's window, which blurs a foot)?  A face
-        standing on the lawn reaches down to the band; without a height error (unknown) nothing hovers."""
+        its range (``ground.resolve_sigmas`` sd, plus half of SGBM's window, which blurs a foot, and the
+        ``inset_px`` the points were taken inside the blob's outline: the refined face is its eroded
+        interior)?  A face standing on the lawn reaches down to the band; without a height error (unknown)
+        nothing hovers."""
         if views.height_error_m is None:
             return False
         g = self.ground_config
-        foot_m = 0.5 * self.depth_config.block_size_px * distance_m / self.calib.fy
+        foot_m = (0.5 * self.depth_config.block_size_px + inset_px) * distance_m / self.calib.fy
         return bottom_m - g.min_height_m > g.resolve_sigmas * views.height_error_m(distance_m) + foot_m
 
     def _cost_curves(
@@ -1396,7 +1403,8 @@ class ObstacleExtractor:
         # the face's model (never the disagreeing rest: a stray SGBM match there would set the distance);
         # without a face model, SGBM's per-pixel disparities are noise about the blob's reading (a low
         # percentile of them is their noise, 10-23 % too near on lone edge strips): their median
-        face = pts.on_face if pts.on_face.sum() >= c.min_pixels else pts.consistent
+        on_face = pts.on_face.sum() >= c.min_pixels
+        face = pts.on_face if on_face else pts.consistent
         if face.sum() < c.min_pixels:
             return None
         (distance,) = percentiles(dist[face], [c.distance_percentile if pts.coherent and pts.refined else 50.0])
@@ -1416,7 +1424,7 @@ class ObstacleExtractor:
         # stand is a mismatch when its texture repeats (another reading matches as well: a fence or a wall
         # at the horizon matched a period too near), and suspect, needing a second sighting, when a
         # farther reading fits its grey levels as well as its own
-        hovers = self._hovers(views, distance, float(bottom))
+        hovers = self._hovers(views, distance, float(bottom), pts.on_face_inset_px if on_face else 0)
         if hovers and distinct < _DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
             return None

@@ -114,6 +114,27 @@ def test_a_backdrop_matched_too_near_needs_more_evidence(family: str, seed: int,
     assert Perception(Config(), calib).process(f).obstacles == []
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_ladder", 34, 0), ("field_garden", 55, 5)])
+def test_a_box_standing_on_the_lawn_does_not_hover_and_is_reported_in_its_first_frame(
+    family: str, seed: int, frame: int
+) -> None:
+    # field scenes of seeds in neither split (found when the right view's order was checked on seeds 30-59):
+    # a box 2.7 m ahead on a quiet camera (sigma 0.8-3.8), in the resolved range. Its refined face is the
+    # blob's interior eroded by 7 px, so the face's lowest points were 9.7 cm above the ground, over the
+    # 8.9 cm its height error and SGBM's window allow at 2.7 m: it "hovered", a farther disparity matched it
+    # as well, its confidence was halved and it waited for a second sighting. The erosion's depth is allowed
+    # for now (ObstacleExtractor._hovers): reported at once, at full confidence
+    scenario = get_scenario(family)
+    calib = oakd_calibration(mount=scenario.mount_at(seed))
+    f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
+    assert f.truth is not None
+    (truth,) = f.truth.obstacles
+    assert 2.6 < truth.distance_m < 2.8
+    found = match(Perception(Config(), calib).process(f).obstacles, truth)
+    assert found is not None and found.confidence > 0.9
+    assert abs(found.distance_m - truth.distance_m) < 0.05
+
+
 @pytest.mark.parametrize("family,seed,frame", [("field_faults", 17, 1), ("field_empty", 13, 1), ("field_empty", 25, 2)])
 def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py): a picket fence or a lattice panel 14-19 m behind the lawn
