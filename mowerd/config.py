@@ -190,7 +190,7 @@ class DepthConfig:
     #: what it drops is an occluded strip SGBM filled with the background's disparity, right by the
     #: ground truth but seen by one camera only); field false / missed held-out 30 / 35 -> 26 / 30,
     #: tuning 39 / 21 -> 40 / 21, seeds 30-59 (in neither split) 43 / 46 -> 43 / 47; the foreign renders
-    #: unchanged. ~1 ms of CPU per band of 640 x 232 px
+    #: unchanged. ~1.2 ms of CPU per band of 640 x 232 px
     occlusion_tol_px: float = 1.0
     #: a pixel the texture veto drops is kept where its disparity is within this many px of the nearest
     #: kept pixel's in each of the four directions: a flat area its textured borders enclose and agree
