@@ -167,9 +167,8 @@ def out_of_order_in_right_view(disp: np.ndarray, tol_px: float) -> np.ndarray:
     stays whatever it is: an obstacle is never removed here. Beside an object narrower than its lead
     (a post, a leg) the right camera does see some of the background left of it, in the other order:
     those background pixels go too. One pass: a running minimum from the right of ``x - d``."""
-    h, w = disp.shape
     valid = disp > 0
-    cols = np.arange(w, dtype=np.float32)[None, :]
+    cols = np.arange(disp.shape[1], dtype=np.float32)[None, :]
     lands = np.where(valid, cols - disp, np.float32(np.inf))
     # the least right-view position of the pixels right of each one
     beyond = np.minimum.accumulate(lands[:, :0:-1], axis=1)[:, ::-1]
