@@ -93,6 +93,18 @@ class CostCurve:
         typical = float(median(self.cost))
         return float(self.cost[self._own()]) / typical if typical > 0 else 1.0
 
+    def farther_match(self, max_px: float) -> float:
+        """How close the best reading at most ``max_px`` and at least ``OTHER_MIN_PX`` farther than the
+        blob's own comes to it, on ``distinctness``'s scale (its error above the own reading's, as a share
+        of the own reading's margin over a typical disparity: 0 = as good, < 0 = better); inf when there
+        is no such reading or nothing supports the own one."""
+        i = self._own()
+        margin = float(median(self.cost)) - float(self.cost[i])
+        farther = self.disparity_px <= min(max_px, float(self.disparity_px[i]) - OTHER_MIN_PX)
+        if margin <= 0.0 or not farther.any():
+            return np.inf
+        return (float(self.cost[farther].min()) - float(self.cost[i])) / margin
+
     def farther_as_good(self) -> bool:
         """Does a disparity at least ``OTHER_MIN_PX`` smaller (farther) match at least as well as the
         blob's own reading?"""

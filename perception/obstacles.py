@@ -322,6 +322,26 @@ def contact_gap(
     return gy + top, cols[gc] + x, ground[gy, gc]
 
 
+def foot_disparity(
+    sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration, blur_rows: float,
+    band_m: float,
+) -> float:
+    """The disparity at which a blob would stand on the ground where its foot is in the image: at its
+    lowest-reaching columns (the 90th percentile of its columns' lowest rows' ground disparity; a
+    column whose foot has no depth ends higher), ``blur_rows`` below them (SGBM's window blurs a foot
+    up by half its width), with its lowest points the height band ``band_m`` above the ground (a point
+    on the ray to ground at disparity g, at disparity d, is ``h (1 - g / d)`` above it, h the camera's
+    height).  0 where the foot is at or above the horizon."""
+    x, y, w, h = box
+    cols = np.flatnonzero(sub.any(axis=0))
+    if cols.size == 0:
+        return 0.0
+    bottom = y + h - 1 - np.argmax(sub[::-1, cols], axis=0)
+    ground = ground_disparity((x + cols).astype(np.float64), bottom + 0.5 + blur_rows, plane, calib, 0.0)
+    (g,) = percentiles(ground, [90.0])
+    return float(g) / max(1.0 - band_m / plane.offset_m, 1e-3)
+
+
 @dataclass(frozen=True)
 class Contact:
     """A blob's median disparity and its ``contact_gap`` at it (rows, columns, the ground's disparity)."""
@@ -1336,6 +1356,29 @@ class ObstacleExtractor:
                   box, float(e_ground.mean()), float(e_own.mean()))
         return True
 
+    def _stands_farther(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], curve: CostCurve
+    ) -> bool:
+        """Does the blob's foot stand on the ground at a farther reading than its own, one the images match
+        about as well?  Where its lowest columns meet the ground (``foot_disparity``) lies more than a
+        depth jump (the cuts' ``jump_px``) farther than its own reading, and a reading at most that far
+        and ``OTHER_MIN_PX`` farther than its own is within ``_DISTINCT_MIN`` of its match
+        (``CostCurve.farther_match``), the blob is a farther thing matched a texture period too near (a
+        picket fence or a hedge at the horizon): its own reading puts it in the air, the farther one on
+        its foot.  At any range: the test is on the images and the blob's place in them, not on the
+        frame's height error, which beyond the range the frame resolves lets any blob stand."""
+        c, own = self.config, curve.own_px()
+        blur = self.depth_config.block_size_px // 2 + 1
+        foot = foot_disparity(sub, box, views.plane, self.calib, blur, self.ground_config.min_height_m)
+        if own - foot <= jump_px(own, c.split_disparity_ratio, c.split_min_jump_px):
+            return False
+        closeness = curve.farther_match(foot)
+        if closeness >= _DISTINCT_MIN:
+            return False
+        log.debug("blob at %s stands at %.2f px by its foot, %.2f by its match, and the images match there "
+                  "as well (%.2f)", box, foot, own, closeness)
+        return True
+
     def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float, inset_px: int = 0) -> bool:
         """Are the blob's lowest points above the height band by more than this frame's height error at
         its range (``ground.resolve_sigmas`` sd, plus half of SGBM's window, which blurs a foot, and the
@@ -1412,6 +1455,8 @@ class ObstacleExtractor:
             return None
         contact = self._contact(views, sub, box)
         if self._floats(views, box, contact):
+            return None
+        if curves is not None and self._stands_farther(views, sub, box, curves[0]):
             return None
 
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes

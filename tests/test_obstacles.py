@@ -15,6 +15,8 @@ from perception.geometry import GroundPlane, back_project
 from perception.obstacles import (
     discontinuities,
     far_side_of_jumps,
+    foot_disparity,
+    ground_disparity,
     obstacle_mask,
     span_matches_pair,
     spans_one_face,
@@ -150,6 +152,46 @@ def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: 
     found = Perception(Config(), calib).process(f).obstacles
     false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
     assert [o for o in false if o.distance_m < 5.0] == []
+
+
+def test_the_foot_disparity_is_where_a_blob_would_stand_with_its_lowest_points_in_the_height_band() -> None:
+    # a blob whose lowest rows end on the ground row of 4 m (level camera 0.4 m up): with no blur allowed
+    # its foot is the ground's disparity there, raised by the band (a point 5 cm up on that ray stands at
+    # h / (h - 0.05) of the ground's disparity); a few columns reaching 6 rows lower (the 90th percentile
+    # of the columns) set it, a column that ends higher does not
+    calib = oakd_calibration(mount=Mount(0.4, 0.0, 0.0))
+    plane = GroundPlane.from_mount(calib.mount)
+    fb = calib.fx * calib.baseline_m
+    row = calib.cy + calib.fy * 0.4 / 4.0
+    sub = np.zeros((80, 40), dtype=bool)
+    y0 = int(round(row)) - 79
+    sub[:, :] = True
+    sub[60:, :10] = False  # a column whose foot has no depth ends 20 rows higher
+    box = (300, y0, 40, 80)
+    g = float(ground_disparity(np.array([320.0]), np.array([y0 + 79 + 0.5]), plane, calib, 0.0)[0])
+    assert g == pytest.approx(fb / 4.0, rel=0.02)
+    assert foot_disparity(sub, box, plane, calib, 0.0, 0.05) == pytest.approx(g * 0.4 / 0.35, rel=0.01)
+    deeper = np.vstack([sub, np.zeros((6, 40), dtype=bool)])
+    deeper[80:, 32:] = True  # a fifth of the columns reach 6 rows lower
+    lower = float(ground_disparity(np.array([320.0]), np.array([y0 + 85 + 0.5]), plane, calib, 0.0)[0])
+    assert foot_disparity(deeper, (300, y0, 40, 86), plane, calib, 0.0, 0.05) == pytest.approx(lower * 0.4 / 0.35, rel=0.02)
+    # above the horizon there is no ground to stand on
+    assert foot_disparity(sub, (300, 20, 40, 80), plane, calib, 0.0, 0.05) == 0.0
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_empty", 13, 3), ("field_empty", 47, 4), ("field_ladder", 38, 3)])
+def test_a_blob_whose_foot_stands_at_a_farther_reading_the_images_match_as_well_is_no_obstacle(
+    family: str, seed: int, frame: int
+) -> None:
+    # field scenes, of a tuning seed (13, bench/splits.py) and of seeds in neither split (47, 38): a hedge or
+    # a picket fence behind the lawn matched a period too near, 9.2-11.9 m away, beyond the range the frame
+    # resolves (3.8-6 m), where the frame's height error lets any blob "stand"; but the blob's lowest columns
+    # meet the ground at a disparity 1.4-2.3 px farther than its reading, and a reading there matches within
+    # a seventh of its own margin (ObstacleExtractor._stands_farther): no obstacle (each was reported in
+    # its first frame before)
+    f, found = _field_frame(family, seed, frame)
+    false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
+    assert false == []
 
 
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
