@@ -1357,19 +1357,25 @@ class ObstacleExtractor:
         return True
 
     def _stands_farther(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], curve: CostCurve
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], curve: CostCurve,
+        distance_m: float,
     ) -> bool:
         """Does the blob's foot stand on the ground at a farther reading than its own, one the images match
-        about as well?  Where its lowest columns meet the ground (``foot_disparity``) lies more than a
-        depth jump (the cuts' ``jump_px``) farther than its own reading, and a reading at most that far
-        and ``OTHER_MIN_PX`` farther than its own is within ``_DISTINCT_MIN`` of its match
+        about as well?  Where its lowest columns meet the ground (``foot_disparity``, its lowest points as
+        high above the ground as the obstacle mask's floor at ``distance_m``: the band, or
+        ``mask_floor_sigmas`` of the frame's height error where that is higher) lies more than a depth
+        jump (the cuts' ``jump_px``) farther than its own reading, and a reading at most that far and
+        ``OTHER_MIN_PX`` farther than its own is within ``_DISTINCT_MIN`` of its match
         (``CostCurve.farther_match``), the blob is a farther thing matched a texture period too near (a
         picket fence or a hedge at the horizon): its own reading puts it in the air, the farther one on
-        its foot.  At any range: the test is on the images and the blob's place in them, not on the
-        frame's height error, which beyond the range the frame resolves lets any blob stand."""
-        c, own = self.config, curve.own_px()
+        its foot.  At any range: the test is on the images and the blob's place in them, where the
+        hover test's height error at a range beyond the one the frame resolves lets any blob stand."""
+        c, g, own = self.config, self.ground_config, curve.own_px()
         blur = self.depth_config.block_size_px // 2 + 1
-        foot = foot_disparity(sub, box, views.plane, self.calib, blur, self.ground_config.min_height_m)
+        floor = g.min_height_m
+        if views.height_error_m is not None:
+            floor = max(floor, g.mask_floor_sigmas * views.height_error_m(distance_m))
+        foot = foot_disparity(sub, box, views.plane, self.calib, blur, floor)
         if own - foot <= jump_px(own, c.split_disparity_ratio, c.split_min_jump_px):
             return False
         closeness = curve.farther_match(foot)
@@ -1456,7 +1462,7 @@ class ObstacleExtractor:
         contact = self._contact(views, sub, box)
         if self._floats(views, box, contact):
             return None
-        if curves is not None and self._stands_farther(views, sub, box, curves[0]):
+        if curves is not None and self._stands_farther(views, sub, box, curves[0], distance):
             return None
 
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
