@@ -41,6 +41,10 @@ def test_a_surface_with_its_own_texture_has_one_distinct_minimum_at_its_disparit
     assert abs(curve.disparity_px[np.argmin(curve.cost)] - _DISP) <= 0.25
     assert curve.distinctness() > 0.6
     assert not curve.farther_as_good()
+    # no farther reading comes near the own one, wherever the foot would put it; the own reading's valley
+    # (within OTHER_MIN_PX of it) is no other reading
+    assert curve.farther_match(_DISP - 0.5) > 0.6
+    assert curve.farther_match(_DISP / 2) > 0.6
 
 
 def test_a_periodic_texture_is_ambiguous_a_period_away() -> None:
@@ -52,6 +56,10 @@ def test_a_periodic_texture_is_ambiguous_a_period_away() -> None:
     curve = blob_cost_curve(_u8(left, rng, 2.0), _u8(right, rng, 2.0), ys, xs, _DISP, 2 * _DISP + 4)
     assert curve.distinctness() < 0.3
     assert curve.farther_as_good()
+    # a period farther matches as well (7 px, and again at 2); readings from 0 to 1 px lie between two
+    # periods' minima
+    assert curve.farther_match(_DISP - period + 0.5) < 0.3
+    assert curve.farther_match(1.0) > 0.6
 
 
 def test_a_blob_of_independent_noise_has_no_support_at_any_disparity() -> None:
