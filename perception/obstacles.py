@@ -82,7 +82,8 @@ _CURVE_MAX_PIXELS = 600
 #: a hovering blob whose best other reading is nearer its own than this share of its own reading's
 #: margin over a typical disparity repeats its texture (``CostCurve.distinctness``; a ratio of the
 #: blob's own costs: on the field tuning seeds 10-29 no box fell below 0.55, 2 % of them below 0.61,
-#: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4)
+#: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4); the
+#: foot test's bound too (``_stands_farther``: how near a reading where the blob's foot stands may come)
 _DISTINCT_MIN = 0.4
 #: the matching evidence for one reading over another: its mean error is at most this share of the
 #: other's (a fifth better; an effect size, not a fit).  Used three ways:
