@@ -295,6 +295,14 @@ def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Ca
     return np.maximum(calib.fx * calib.baseline_m / z, floor_px)
 
 
+def column_bottoms(sub: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """The columns of ``sub`` (in ``box``) that hold any of it, as indices into ``sub``, and its lowest
+    row in each, in image rows."""
+    x, y, w, h = box
+    cols = np.flatnonzero(sub.any(axis=0))
+    return cols, y + h - 1 - np.argmax(sub[::-1, cols], axis=0)
+
+
 def contact_gap(
     sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration, obstacle_px: float,
     image_rows: int,
@@ -308,12 +316,11 @@ def contact_gap(
     view shows the ground *behind* it.  Per column of ``sub`` (in ``box``), the pixels from one row
     below its lowest one down to its contact row: (rows, columns, the ground's disparity there).
     """
-    x, y, w, h = box
-    cols = np.flatnonzero(sub.any(axis=0))
+    x = box[0]
+    cols, bottom = column_bottoms(sub, box)
     if cols.size == 0:
         empty = np.zeros(0, dtype=np.intp)
         return empty, empty, np.zeros(0)
-    bottom = y + h - 1 - np.argmax(sub[::-1, cols], axis=0)  # lowest row of the blob in each column
     top = int(bottom.min()) + 2  # no gap begins higher
     rows = np.arange(top, image_rows, dtype=np.float64)
     u = (x + cols).astype(np.float64)
@@ -333,12 +340,10 @@ def foot_disparity(
     up by half its width), with its lowest points the height band ``band_m`` above the ground (a point
     on the ray to ground at disparity g, at disparity d, is ``h (1 - g / d)`` above it, h the camera's
     height).  0 where the foot is at or above the horizon."""
-    x, y, w, h = box
-    cols = np.flatnonzero(sub.any(axis=0))
+    cols, bottom = column_bottoms(sub, box)
     if cols.size == 0:
         return 0.0
-    bottom = y + h - 1 - np.argmax(sub[::-1, cols], axis=0)
-    ground = ground_disparity((x + cols).astype(np.float64), bottom + 0.5 + blur_rows, plane, calib, 0.0)
+    ground = ground_disparity((box[0] + cols).astype(np.float64), bottom + 0.5 + blur_rows, plane, calib, 0.0)
     (g,) = percentiles(ground, [90.0])
     return float(g) / max(1.0 - band_m / plane.offset_m, 1e-3)
 
