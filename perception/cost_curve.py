@@ -54,13 +54,18 @@ class CostCurve:
         near = np.abs(self.disparity_px - self.sgbm_px) <= OWN_REACH_PX
         return int(np.flatnonzero(near)[np.argmin(self.cost[near])])
 
+    def _own_margin(self) -> tuple[int, float]:
+        """The own reading's candidate and how much better it matches than a typical disparity (the
+        curve's median): the scale of ``distinctness`` and ``farther_match``."""
+        i = self._own()
+        return i, float(median(self.cost)) - float(self.cost[i])
+
     def distinctness(self) -> float:
         """How far the best other reading stays from the blob's own, as a share of how much better the
         own reading matches than a typical disparity (the curve's median): 1 = no other minimum better
         than typical, 0 = another as good (a periodic texture), < 0 = another better; -inf when the own
         reading is no better than typical (nothing in the images supports it)."""
-        i = self._own()
-        margin = float(median(self.cost)) - float(self.cost[i])
+        i, margin = self._own_margin()
         if margin <= 0.0:
             return -np.inf
         c = self.cost
@@ -98,8 +103,7 @@ class CostCurve:
         blob's own comes to it, on ``distinctness``'s scale (its error above the own reading's, as a share
         of the own reading's margin over a typical disparity: 0 = as good, < 0 = better); inf when there
         is no such reading or nothing supports the own one."""
-        i = self._own()
-        margin = float(median(self.cost)) - float(self.cost[i])
+        i, margin = self._own_margin()
         farther = self.disparity_px <= min(max_px, float(self.disparity_px[i]) - OTHER_MIN_PX)
         if margin <= 0.0 or not farther.any():
             return np.inf
