@@ -109,6 +109,12 @@ class CostCurve:
             return np.inf
         return (float(self.cost[farther].min()) - float(self.cost[i])) / margin
 
+    def centred_at(self, reading_px: float) -> CostCurve:
+        """An offset curve (``offset_cost_curve``: its hypothesis at 0) on the disparity axis of a
+        reading ``reading_px`` that the hypothesis holds (a slanted blob's median): each candidate
+        is that reading moved by the candidate's offset."""
+        return CostCurve(self.disparity_px + (reading_px - self.sgbm_px), self.cost, reading_px)
+
     def farther_as_good(self) -> bool:
         """Does a disparity at least ``OTHER_MIN_PX`` smaller (farther) match at least as well as the
         blob's own reading?"""
@@ -196,15 +202,16 @@ def pixel_costs(
 
 def offset_cost_curve(
     left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, disparity_px: np.ndarray,
-    max_nearer_px: float,
+    max_nearer_px: float, normalised: bool = True,
 ) -> CostCurve:
-    """The normalised cost curve of pixels whose readings differ from pixel to pixel (a slanted face):
-    the mean error at each pixel's own ``disparity_px`` plus a common offset, from the offset that
-    reaches disparity 0 at the smallest reading up to ``max_nearer_px`` nearer.  Its ``disparity_px``
-    axis is the offset (so the hypothesis itself is at 0: ``CostCurve.sgbm_px`` = 0)."""
+    """The cost curve of pixels whose readings differ from pixel to pixel (a slanted face): the mean
+    error at each pixel's own ``disparity_px`` plus a common offset, from the offset that reaches
+    disparity 0 at the smallest reading up to ``max_nearer_px`` nearer.  Its ``disparity_px`` axis is
+    the offset (so the hypothesis itself is at 0: ``CostCurve.sgbm_px`` = 0; ``CostCurve.centred_at``
+    puts it on a disparity axis).  ``normalised`` as for ``blob_cost_curve``."""
     d = np.maximum(np.asarray(disparity_px, dtype=np.float64), 0.0)
     reach = int(np.ceil(float(d.max()) + max_nearer_px)) + 1
-    ref, rb, py, px = _views(left, right, ys, xs, reach, normalised=True)
+    ref, rb, py, px = _views(left, right, ys, xs, reach, normalised)
     offsets = np.arange(-np.floor(float(d.min()) / STEP_PX) * STEP_PX, max_nearer_px + 1e-9, STEP_PX)
     cost = np.array([float(np.abs(ref - _sample(rb, py, px - d - o)).mean()) for o in offsets])
     return CostCurve(offsets, cost, 0.0)

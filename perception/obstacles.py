@@ -79,6 +79,8 @@ _EDGE_TOL_PX = 0.25
 #: the whole cost curve is taken over at most this many of a blob's pixels (evenly spread): the mean
 #: error of a few hundred 3x3 windows is steady to a few hundredths of a grey level
 _CURVE_MAX_PIXELS = 600
+#: a slanted blob's readings are its SGBM readings' means over this window (px; about 1000 readings)
+_SLANT_WINDOW_PX = 31
 #: a hovering blob whose best other reading is nearer its own than this share of its own reading's
 #: margin over a typical disparity repeats its texture (``CostCurve.distinctness``; a ratio of the
 #: blob's own costs: on the field tuning seeds 10-29 no box fell below 0.55, 2 % of them below 0.61,
@@ -152,6 +154,9 @@ class Measured:
     #: how far inside the blob's outline ``on_face`` begins (px): the refined face is the blob's eroded
     #: interior, so its lowest points lie this far above the blob's foot
     on_face_inset_px: int = 0
+    #: a slanted blob's points, at its readings' local means (``slant_field``): no noise of single
+    #: readings, so their nearest is the blob's
+    smoothed: bool = False
 
 
 @dataclass
@@ -301,6 +306,28 @@ def column_bottoms(sub: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.
     x, y, w, h = box
     cols = np.flatnonzero(sub.any(axis=0))
     return cols, y + h - 1 - np.argmax(sub[::-1, cols], axis=0)
+
+
+def slant_field(dsub: np.ndarray, ok: np.ndarray) -> np.ndarray | None:
+    """A blob's readings where no one disparity holds it (a wall along the path, a car seen at an angle):
+    over the crop ``dsub``, the mean of the blob's SGBM readings (``ok``) within ``_SLANT_WINDOW_PX``,
+    where those means span more than a cost curve's own reading reaches on either side of their median
+    (``OWN_REACH_PX``, 5 to 95 % of the blob's pixels); None for a blob that one disparity holds (a face
+    across the view), and for one less than two windows wide (its means are then those of its halves,
+    which on a noisy camera differ by SGBM's errors, not by a slant).  The window holds hundreds of
+    readings, so no pixel's own (SGBM's choice, with its noise) weighs in what it is tested or measured
+    at."""
+    if dsub.shape[1] < 2 * _SLANT_WINDOW_PX:
+        return None
+    k = (_SLANT_WINDOW_PX, _SLANT_WINDOW_PX)
+    total = cv2.boxFilter(np.where(ok, dsub, 0.0).astype(np.float32), -1, k, normalize=False,
+                          borderType=cv2.BORDER_CONSTANT)
+    count = cv2.boxFilter(ok.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    field = total / np.maximum(count, np.float32(1.0))
+    lo, hi = percentiles(field[ok].astype(np.float64), (5.0, 95.0))
+    if hi - lo <= 2.0 * OWN_REACH_PX:
+        return None
+    return field
 
 
 def contact_gap(
@@ -1040,13 +1067,16 @@ class ObstacleExtractor:
         return pieces
 
     def _face_points(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_shift_px: float = 0.0
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_shift_px: float = 0.0,
+        slant: np.ndarray | None = None,
     ) -> Measured | None:
         """The blob's points: on its refined face where a face model fits, placed by its silhouette edges
         where none fits or the fit misses them; where no face model could be fitted at all and no edges
         place it, SGBM's own moved by ``own_shift_px`` (the blob's cost curve: where the images match it
         best against SGBM's median reading); where a model fits but explains too little of the blob
-        (incoherent: a smear, a mixture), SGBM's own as they are."""
+        (incoherent: a smear, a mixture), SGBM's own as they are.  A slanted blob (``slant``, its
+        ``slant_field``) that no face model explains (a wall along the path, a car seen at an angle) has
+        its points at those readings, moved by ``own_shift_px``."""
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]
@@ -1056,6 +1086,15 @@ class ObstacleExtractor:
         d = disp[vy, vx].astype(np.float64)
         u = (vx + x).astype(np.float64)
         v = (vy + y).astype(np.float64)
+        def along_slant() -> Measured | None:
+            # a slanted blob that no face model explains: at its readings' local means, moved to where the
+            # images match them best (the blob's cost curve was taken at them)
+            if slant is None:
+                return None
+            every = np.ones(d.shape, dtype=bool)
+            at = np.maximum(slant[vy, vx].astype(np.float64) + own_shift_px, 1e-3)
+            return Measured(*self._ground_points(plane, u, v, at), False, every, every, None, smoothed=True)
+
         refined = False
         on_face = np.ones(d.shape, dtype=bool)
         consistent = np.ones(d.shape, dtype=bool)
@@ -1111,7 +1150,7 @@ class ObstacleExtractor:
                 # no face model explains most of the blob: its depth is incoherent (a smear, a
                 # mixture); its silhouette edges may still place it, else the SGBM disparities stand as
                 # they are, and the distance is their median
-                measured = from_edges()
+                measured = along_slant() or from_edges()
                 if measured is not None:
                     return measured
                 everywhere = np.ones(d.shape, dtype=bool)
@@ -1120,7 +1159,7 @@ class ObstacleExtractor:
             d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
         if not refined:
-            measured = from_edges()
+            measured = along_slant() or from_edges()
             if measured is not None:
                 return measured
             # no face model and no edges: SGBM's disparities, at the reading the images match best (SGBM's
@@ -1404,12 +1443,12 @@ class ObstacleExtractor:
         return bottom_m - g.min_height_m > g.resolve_sigmas * views.height_error_m(distance_m) + foot_m
 
     def _cost_curves(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], slant: np.ndarray | None
     ) -> tuple[CostCurve, CostCurve] | None:
         """The blob's matching cost at every disparity (``perception.cost_curve``), over its core
         (without SGBM's fattening into the background): contrast-normalised from 0 to twice its own
-        disparity, and on the grey levels from 0 to its own; None without the right view or enough
-        pixels."""
+        disparity, and on the grey levels from 0 to its own; a slanted blob's (``slant_field``, over its
+        crop) at its readings moved by a common offset.  None without the right view or enough pixels."""
         left, right = views.left_gray, views.right_gray
         if left is None or right is None:
             return None
@@ -1430,20 +1469,30 @@ class ObstacleExtractor:
         ys, xs = vy + y, vx + x
         few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
         # nearer readings up to twice the disparity (half the distance), a few pixels at the least
-        whole = blob_cost_curve(left, right, ys[few], xs[few], d_o, max(2.0 * d_o + 4.0, d_o + 8.0))
-        return whole, blob_cost_curve(left, right, ys, xs, d_o, d_o + 0.5, normalised=False)
+        top = max(2.0 * d_o + 4.0, d_o + 8.0)
+        if slant is None:
+            whole = blob_cost_curve(left, right, ys[few], xs[few], d_o, top)
+            return whole, blob_cost_curve(left, right, ys, xs, d_o, d_o + 0.5, normalised=False)
+        # a slanted blob (a wall along the path, a car seen at an angle): no one disparity holds all of
+        # it, so the candidates are its readings (``slant_field``) moved by a common offset
+        at = slant[vy, vx]
+        whole = offset_cost_curve(left, right, ys[few], xs[few], at[few], top - d_o).centred_at(d_o)
+        return whole, offset_cost_curve(left, right, ys, xs, at, 0.5, normalised=False).centred_at(d_o)
 
     def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
         c = self.config
         # matching evidence first (before the costlier face fit): the cost curve says whether the images
         # support SGBM's reading (perception/cost_curve.py); a blob whose reading nothing supports, or
         # another reading matches better, is a mismatch (a flat sky's noise or compression blocks)
-        curves = self._cost_curves(views, sub, box)
+        x, y, w, h = box
+        dsub = views.depth.disparity_px[y : y + h, x : x + w]
+        slant = slant_field(dsub, sub & (dsub > 0))
+        curves = self._cost_curves(views, sub, box, slant)
         distinct = 1.0 if curves is None else curves[0].distinctness()
         if distinct < 0.0:
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
             return None
-        pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px)
+        pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px, slant)
         if pts is None:
             return None
         if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, pts.edges):
@@ -1462,7 +1511,8 @@ class ObstacleExtractor:
         face = pts.on_face if on_face else pts.consistent
         if face.sum() < c.min_pixels:
             return None
-        (distance,) = percentiles(dist[face], [c.distance_percentile if pts.coherent and pts.refined else 50.0])
+        nearest = pts.coherent and (pts.refined or pts.smoothed)
+        (distance,) = percentiles(dist[face], [c.distance_percentile if nearest else 50.0])
         if distance > c.max_distance_m:
             return None
         contact = self._contact(views, sub, box)

@@ -13,6 +13,7 @@ from mowerd.config import Config
 from perception.depth import StereoDepth
 from perception.geometry import GroundPlane, back_project
 from perception.obstacles import (
+    slant_field,
     discontinuities,
     far_side_of_jumps,
     foot_disparity,
@@ -49,6 +50,49 @@ def test_paper_box_distance_size_and_bearing(distance: float, lateral: float) ->
     assert ob.bearing_min_deg < t.bearing_deg < ob.bearing_max_deg
     assert 0.0 < ob.confidence <= 1.0
     assert len(res.obstacles) == 1
+
+
+@pytest.mark.parametrize("texture", ["hedge", "cardboard"])
+def test_a_wall_along_the_path_is_an_obstacle_at_its_nearest_point(texture: str) -> None:
+    # a wall 1 m tall beside the path (1 m to the right, 2 m ahead, 8 m long), seen along its side: its
+    # disparity falls across the view, so no one reading matches all of it; at its median reading the
+    # images matched no better than elsewhere, and the wall was dropped as a mismatch (so were a parked
+    # car and a noise barrier on real KITTI street photographs); its readings' local means (slant_field)
+    # are what the images match
+    wall = Box(6.0, 1.0, 0.2, 8.0, 1.0, texture=texture, name="wall")
+    truths, res = _run((wall,), seed=3, mount=Mount(0.35, 8.0, 0.0))
+    t = truths[0]
+    found = [ob for ob in res.obstacles if ob.bearing_min_deg - 6.0 < t.bearing_deg and ob.bearing_deg > 5.0]
+    assert len(found) == 1, res.obstacles
+    ob = found[0]
+    # its near end: within the paper's error on the far side (the safe side is nearer: SGBM's window
+    # fattens the end against the lawn behind it)
+    assert -0.08 < (ob.distance_m - t.distance_m) / t.distance_m < 0.02
+    assert abs(ob.height_m - t.height_m) < 0.06
+    assert ob.confidence >= 0.9
+
+
+_SLANT_HALF = 16  # half of obstacles._SLANT_WINDOW_PX (31) and a pixel
+
+
+def test_the_slant_field_is_a_slanted_blobs_readings_without_their_noise() -> None:
+    rng = np.random.default_rng(4)
+    h, w = 60, 200
+    ramp = np.tile(np.linspace(40.0, 12.0, w), (h, 1))  # a wall along the path: 40 px near, 12 px far
+    noisy = (ramp + rng.normal(0.0, 0.4, (h, w))).astype(np.float32)
+    ok = np.ones((h, w), dtype=bool)
+    ok[:, 90:95] = False  # a few columns without a reading
+    field = slant_field(noisy, ok)
+    assert field is not None
+    inner = (slice(20, 40), slice(40, 160))  # a window inside the blob: the local means follow the ramp
+    away = np.abs(np.arange(40, 160) - 92) > _SLANT_HALF
+    assert np.abs(field[inner][:, away] - ramp[inner][:, away]).max() < 0.1
+    # beside the columns without a reading the window's mean leans to the side that has them
+    assert np.abs(field[inner] - ramp[inner]).max() < 0.5
+    # a face across the view (one reading and its noise) and a blob narrower than two windows are not slanted
+    flat = (25.0 + rng.normal(0.0, 0.4, (h, w))).astype(np.float32)
+    assert slant_field(flat, ok) is None
+    assert slant_field(noisy[:, :50], ok[:, :50]) is None
 
 
 def test_twenty_centimetre_stone_and_trash_can_are_found() -> None:
