@@ -213,5 +213,7 @@ def offset_cost_curve(
     reach = int(np.ceil(float(d.max()) + max_nearer_px)) + 1
     ref, rb, py, px = _views(left, right, ys, xs, reach, normalised)
     offsets = np.arange(-np.floor(float(d.min()) / STEP_PX) * STEP_PX, max_nearer_px + 1e-9, STEP_PX)
-    cost = np.array([float(np.abs(ref - _sample(rb, py, px - d - o)).mean()) for o in offsets])
-    return CostCurve(offsets, cost, 0.0)
+    # every offset at once: one row of sample columns per offset
+    at = (px - d)[None, :] - offsets[:, None]
+    err = np.abs(ref[None, :] - _sample(rb, np.broadcast_to(py, at.shape), at))
+    return CostCurve(offsets, err.mean(axis=1, dtype=np.float32).astype(np.float64), 0.0)
