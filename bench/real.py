@@ -83,7 +83,11 @@ def _unknown_as_nan(truth_px: np.ndarray) -> np.ndarray:
 
 
 def _pair(name: str, left: Path, right: Path, truth: Path, scale: float) -> RealPair:
-    gt = _unknown_as_nan(_read(truth, cv2.IMREAD_GRAYSCALE).astype(np.float32) / np.float32(scale))
+    # as stored: Middlebury's 8-bit, KITTI's 16-bit (disparity x 256) ground truths
+    raw = _read(truth, cv2.IMREAD_UNCHANGED)
+    if raw.ndim == 3:
+        raw = raw[:, :, 0]
+    gt = _unknown_as_nan(raw.astype(np.float32) / np.float32(scale))
     return RealPair(name, _read(left), _read(right), gt)
 
 
