@@ -15,6 +15,7 @@ BENCHMARKS: dict[str, str] = {
     "pedestrians": "bench.pedestrians",
     "link": "bench.link",
     "real": "bench.real",
+    "street": "bench.street",
     "foreign": "bench.foreign",
     "mount": "bench.mount",
     "soak": "bench.soak",

@@ -120,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="field: also report the recordings with a truth.json in DIR (not in the verdict)")
     p.add_argument("--pairs", metavar="DIR",
                    help="real: also every stereo pair in a folder of DIR (left.png, right.png, gt.pfm or gt.png "
-                        "with gt_scale.txt)")
+                        "with gt_scale.txt); street: the pairs (gt.png, gt_scale.txt and calibration.json)")
     p.add_argument("--plots", metavar="DIR", help="where accuracy and speed save their plots (default var/bench)")
     p.add_argument("--depth", choices=["host", "device"], default="host",
                    help="field: the depth the perception runs on: host SGBM, or the OAK's (emulated StereoDepth)")

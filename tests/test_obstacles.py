@@ -13,12 +13,12 @@ from mowerd.config import Config
 from perception.depth import StereoDepth
 from perception.geometry import GroundPlane, back_project
 from perception.obstacles import (
-    slant_field,
     discontinuities,
     far_side_of_jumps,
     foot_disparity,
     ground_disparity,
     obstacle_mask,
+    slant_field,
     span_matches_pair,
     spans_one_face,
 )
