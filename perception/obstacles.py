@@ -1321,10 +1321,13 @@ class ObstacleExtractor:
         gy, gx, gd = contact_gap(sub, box, views.plane, self.calib, d_o, views.depth.disparity_px.shape[0])
         return Contact(d_o, gy, gx, gd)
 
-    def _floats(self, views: FrameViews, box: tuple[int, int, int, int], contact: Contact | None) -> bool:
+    def _floats(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], contact: Contact | None,
+        distance_m: float,
+    ) -> bool:
         """Does the blob float above the ground seen behind it (``ground_visible_below`` of its
-        ``contact``)?  Then its disparity contradicts its place in the image and it is no obstacle (a
-        mismatch)."""
+        ``contact``), with no strip of it standing (``_stands_somewhere``)?  Then its disparity
+        contradicts its place in the image and it is no obstacle (a mismatch)."""
         if contact is None:
             return False
         c = self.config
@@ -1336,9 +1339,39 @@ class ObstacleExtractor:
             and known >= c.floating_min_seen_fraction * gap
             and behind >= c.floating_behind_fraction * known
         )
+        if floats and self._stands_somewhere(views, sub, box, d_o, tol, distance_m):
+            return False
         if floats:
             log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
         return floats
+
+    def _stands_somewhere(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], d_o: float, tol_px: float,
+        distance_m: float,
+    ) -> bool:
+        """Does some strip of the blob's columns (as wide as SGBM's window) stand on the ground at the
+        blob's reading: its ``foot_disparity`` (its lowest points at the obstacle mask's floor at that
+        range, ``_mask_floor_m``) within a depth jump (``tol_px``) of ``d_o``?  A thing wider above than at
+        its foot (a pole under a traffic light, a trunk under a canopy) shows the ground behind below its
+        wider part only; a mismatch floats over all of its columns."""
+        k = max(1, self.depth_config.block_size_px)
+        blur = self.depth_config.block_size_px // 2 + 1
+        floor = self._mask_floor_m(views, distance_m)
+        x, y, w, h = box
+        for c0 in range(0, w, k):
+            part = sub[:, c0 : c0 + k]
+            if part.any() and foot_disparity(part, (x + c0, y, part.shape[1], h), views.plane, self.calib, blur,
+                                             floor) >= d_o - tol_px:
+                return True
+        return False
+
+    def _mask_floor_m(self, views: FrameViews, distance_m: float) -> float:
+        """How high above the ground the obstacle mask begins at ``distance_m``: the height band, or
+        ``mask_floor_sigmas`` of the frame's height error where that is higher (``obstacle_mask``)."""
+        g = self.ground_config
+        if views.height_error_m is None:
+            return g.min_height_m
+        return max(g.min_height_m, g.mask_floor_sigmas * views.height_error_m(distance_m))
 
     def _edges_support(self, views: FrameViews, edges: EdgeFace | None) -> bool:
         """Do the images prefer a flat face's reading at its silhouette edges (``CostCurve.support`` of
@@ -1415,12 +1448,9 @@ class ObstacleExtractor:
         picket fence or a hedge at the horizon): its own reading puts it in the air, the farther one on
         its foot.  At any range: the test is on the images and the blob's place in them, where the
         hover test's height error at a range beyond the one the frame resolves lets any blob stand."""
-        c, g, own = self.config, self.ground_config, curve.own_px()
+        c, own = self.config, curve.own_px()
         blur = self.depth_config.block_size_px // 2 + 1
-        floor = g.min_height_m
-        if views.height_error_m is not None:
-            floor = max(floor, g.mask_floor_sigmas * views.height_error_m(distance_m))
-        foot = foot_disparity(sub, box, views.plane, self.calib, blur, floor)
+        foot = foot_disparity(sub, box, views.plane, self.calib, blur, self._mask_floor_m(views, distance_m))
         if own - foot <= jump_px(own, c.split_disparity_ratio, c.split_min_jump_px):
             return False
         closeness = curve.farther_match(foot)
@@ -1516,7 +1546,7 @@ class ObstacleExtractor:
         if distance > c.max_distance_m:
             return None
         contact = self._contact(views, sub, box)
-        if self._floats(views, box, contact):
+        if self._floats(views, sub, box, contact, distance):
             return None
         if curves is not None and self._stands_farther(views, sub, box, curves[0], distance):
             return None

@@ -10,9 +10,10 @@ from bench.accuracy import match
 from camera.frames import Mount
 from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
-from perception.depth import StereoDepth
+from perception.depth import DepthMap, StereoDepth
 from perception.geometry import GroundPlane, back_project
 from perception.obstacles import (
+    ObstacleExtractor,
     discontinuities,
     far_side_of_jumps,
     foot_disparity,
@@ -221,6 +222,37 @@ def test_the_foot_disparity_is_where_a_blob_would_stand_with_its_lowest_points_i
     assert foot_disparity(deeper, (300, y0, 40, 86), plane, calib, 0.0, 0.05) == pytest.approx(lower * 0.4 / 0.35, rel=0.02)
     # above the horizon there is no ground to stand on
     assert foot_disparity(sub, (300, 20, 40, 80), plane, calib, 0.0, 0.05) == 0.0
+
+
+def _depth_with(calib, plane, distance_m: float, parts: list[tuple[int, int, float, float]]):  # type: ignore[no-untyped-def]
+    """A depth map of the flat ground with a fronto-parallel face ``distance_m`` ahead made of ``parts``
+    (column range, heights above the ground from .. to, metres)."""
+    h, w = calib.height, calib.width
+    vv, uu = np.mgrid[0:h, 0:w].astype(np.float64)
+    disp = ground_disparity(uu, vv, plane, calib, 0.0)
+    disp[~np.isfinite(disp)] = 0.0
+    d_o = calib.fx * calib.baseline_m / distance_m
+    contact = calib.cy + calib.fy * calib.mount.height_m / distance_m  # level camera: the row of its foot
+    for x0, x1, lo, hi in parts:
+        top, bottom = int(contact - calib.fy * hi / distance_m), int(contact - calib.fy * lo / distance_m)
+        disp[top:bottom, x0:x1] = d_o
+    disp = disp.astype(np.float32)
+    z = np.where(disp > 0, calib.fx * calib.baseline_m / np.maximum(disp, 1e-6), 0.0).astype(np.float32)
+    return DepthMap(disp, z)
+
+
+def test_a_thing_wider_above_than_at_its_foot_stands_where_a_floating_one_does_not() -> None:
+    # a post under a traffic light or a sign (KITTI 2015 frame 46: a pole 7.2 m away under its lights was
+    # dropped): the ground behind shows below the wide head, but the post's columns reach down to where
+    # the ground is at the thing's own reading; the same head with no post floats, a mismatch
+    calib = oakd_calibration(mount=Mount(0.4, 0.0, 0.0))
+    plane = GroundPlane.from_mount(calib.mount)
+    cfg = Config()
+    extractor = ObstacleExtractor(cfg.obstacles, cfg.ground, cfg.depth, calib)
+    post, head = (316, 326, 0.0, 1.2), (260, 380, 1.2, 1.7)
+    standing = extractor.extract(_depth_with(calib, plane, 4.0, [post, head]), plane)
+    assert len(standing) == 1 and standing[0].distance_m == pytest.approx(4.0, rel=0.03)
+    assert extractor.extract(_depth_with(calib, plane, 4.0, [head]), plane) == []
 
 
 @pytest.mark.parametrize("family,seed,frame", [("field_empty", 13, 3), ("field_empty", 47, 4), ("field_ladder", 38, 3)])
