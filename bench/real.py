@@ -82,13 +82,17 @@ def _unknown_as_nan(truth_px: np.ndarray) -> np.ndarray:
     return truth_px
 
 
-def _pair(name: str, left: Path, right: Path, truth: Path, scale: float) -> RealPair:
-    # as stored: Middlebury's 8-bit, KITTI's 16-bit (disparity x 256) ground truths
-    raw = _read(truth, cv2.IMREAD_UNCHANGED)
+def read_truth(path: Path, scale: float) -> np.ndarray:
+    """A ground-truth disparity image in pixels (value / ``scale``), NaN where unknown: as stored,
+    Middlebury's 8-bit and KITTI's 16-bit (disparity x 256) ones."""
+    raw = _read(path, cv2.IMREAD_UNCHANGED)
     if raw.ndim == 3:
         raw = raw[:, :, 0]
-    gt = _unknown_as_nan(raw.astype(np.float32) / np.float32(scale))
-    return RealPair(name, _read(left), _read(right), gt)
+    return _unknown_as_nan(raw.astype(np.float32) / np.float32(scale))
+
+
+def _pair(name: str, left: Path, right: Path, truth: Path, scale: float) -> RealPair:
+    return RealPair(name, _read(left), _read(right), read_truth(truth, scale))
 
 
 def read_pfm(path: Path) -> np.ndarray:

@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from bench import script
-from bench.real import PAIR_LEFT, PAIR_PNG, PAIR_RIGHT, PAIR_SCALE, _read, _unknown_as_nan
+from bench.real import PAIR_LEFT, PAIR_PNG, PAIR_RIGHT, PAIR_SCALE, _read, read_truth
 from camera.calibration import load_calibration
 from camera.frames import StereoFrame
 from mowerd.config_loader import load_config
@@ -82,8 +82,7 @@ def street_pairs(root: Path) -> list[StreetPair]:
             scale = float((d / PAIR_SCALE).read_text().split()[0])
         except (OSError, ValueError, IndexError) as exc:
             raise ConfigError(f"{d / PAIR_SCALE}: the ground truth's scale is missing or not a number") from exc
-        raw = _read(d / PAIR_PNG, cv2.IMREAD_UNCHANGED)
-        gt = _unknown_as_nan((raw[:, :, 0] if raw.ndim == 3 else raw).astype(np.float32) / np.float32(scale))
+        gt = read_truth(d / PAIR_PNG, scale)
         pairs.append(StreetPair(d.name, _read(d / PAIR_LEFT, cv2.IMREAD_GRAYSCALE),
                                 _read(d / PAIR_RIGHT, cv2.IMREAD_GRAYSCALE), gt, d / CALIBRATION))
     if not pairs:

@@ -1086,6 +1086,7 @@ class ObstacleExtractor:
         d = disp[vy, vx].astype(np.float64)
         u = (vx + x).astype(np.float64)
         v = (vy + y).astype(np.float64)
+
         def along_slant() -> Measured | None:
             # a slanted blob that no face model explains: at its readings' local means, moved to where the
             # images match them best (the blob's cost curve was taken at them)
