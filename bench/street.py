@@ -133,8 +133,8 @@ def road_heights(points: np.ndarray, cy: float, seed: int = 0) -> np.ndarray:
     return np.asarray(a * points[..., 0] + b * points[..., 2] + c - points[..., 1])
 
 
-def things(points: np.ndarray, height: np.ndarray, max_m: float, fx: float, cx: float) -> list[Thing]:
-    ground = np.hypot(points[..., 0], points[..., 2])
+def things(ground: np.ndarray, height: np.ndarray, max_m: float, fx: float, cx: float) -> list[Thing]:
+    """The truth's things (``ground``: each truth point's distance on the ground, ``height`` above the road)."""
     tall = np.nan_to_num(height, nan=-1.0) > THING_HEIGHT_M
     tall &= np.nan_to_num(ground, nan=np.inf) < max_m
     closed = cv2.morphologyEx(tall.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((7, 7), np.uint8))
@@ -150,14 +150,13 @@ def things(points: np.ndarray, height: np.ndarray, max_m: float, fx: float, cx: 
     return found
 
 
-def verdict(ob: Obstacle, points: np.ndarray, height: np.ndarray, band_m: float) -> str:
+def verdict(ob: Obstacle, ground: np.ndarray, height: np.ndarray, band_m: float) -> str:
     inside = np.zeros(height.shape, dtype=np.uint8)
     if ob.hull_px is not None and len(ob.hull_px) >= 3:
         cv2.fillConvexPoly(inside, np.asarray(ob.hull_px, dtype=np.int32).reshape(-1, 2), 1)
     else:
         x, y, w, h = ob.bbox
         inside[y : y + h, x : x + w] = 1
-    ground = np.hypot(points[..., 0], points[..., 2])
     near = (inside > 0) & np.isfinite(ground)
     near &= np.abs(np.nan_to_num(ground, nan=np.inf) - ob.distance_m) < NEAR_SHARE * ob.distance_m + NEAR_MARGIN_M
     if near.sum() < MIN_TRUTH_PX:
@@ -184,9 +183,10 @@ def run_pair(pair: StreetPair) -> tuple[list[tuple[Obstacle, str]], list[tuple[T
         perception.close()
     points = truth_points(pair.truth_px, calib.fx, calib.baseline_m, calib.cx, calib.cy)
     height = road_heights(points, calib.cy)
-    reported = [(ob, verdict(ob, points, height, config.ground.min_height_m)) for ob in result.obstacles]
+    ground = np.hypot(points[..., 0], points[..., 2])
+    reported = [(ob, verdict(ob, ground, height, config.ground.min_height_m)) for ob in result.obstacles]
     matched: list[tuple[Thing, Obstacle | None]] = []
-    for thing in things(points, height, config.obstacles.max_distance_m, calib.fx, calib.cx):
+    for thing in things(ground, height, config.obstacles.max_distance_m, calib.fx, calib.cx):
         hits = [ob for ob, _ in reported if _matches(ob, thing)]
         matched.append((thing, min(hits, key=lambda o: abs(o.distance_m - thing.nearest_m)) if hits else None))
     return reported, matched

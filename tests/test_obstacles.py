@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench.accuracy import match
-from camera.frames import Mount
+from camera.frames import Calibration, Mount
 from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
 from perception.depth import DepthMap, StereoDepth
@@ -224,7 +224,9 @@ def test_the_foot_disparity_is_where_a_blob_would_stand_with_its_lowest_points_i
     assert foot_disparity(sub, (300, 20, 40, 80), plane, calib, 0.0, 0.05) == 0.0
 
 
-def _depth_with(calib, plane, distance_m: float, parts: list[tuple[int, int, float, float]]):  # type: ignore[no-untyped-def]
+def _depth_with(
+    calib: Calibration, plane: GroundPlane, distance_m: float, parts: list[tuple[int, int, float, float]]
+) -> DepthMap:
     """A depth map of the flat ground with a fronto-parallel face ``distance_m`` ahead made of ``parts``
     (column range, heights above the ground from .. to, metres)."""
     h, w = calib.height, calib.width
