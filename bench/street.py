@@ -37,7 +37,7 @@ import numpy as np
 from bench import script
 from bench.real import PAIR_LEFT, PAIR_PNG, PAIR_RIGHT, PAIR_SCALE, _read, read_truth
 from camera.calibration import load_calibration
-from camera.frames import StereoFrame
+from camera.frames import Calibration, StereoFrame
 from mowerd.config_loader import load_config
 from mowerd.errors import ConfigError
 from perception.pipeline import Perception
@@ -60,7 +60,7 @@ class StreetPair:
     left: np.ndarray
     right: np.ndarray
     truth_px: np.ndarray  # float32, NaN unknown
-    calibration_path: Path
+    calibration: Calibration
 
 
 @dataclass
@@ -82,9 +82,12 @@ def street_pairs(root: Path) -> list[StreetPair]:
             scale = float((d / PAIR_SCALE).read_text().split()[0])
         except (OSError, ValueError, IndexError) as exc:
             raise ConfigError(f"{d / PAIR_SCALE}: the ground truth's scale is missing or not a number") from exc
-        gt = read_truth(d / PAIR_PNG, scale)
-        pairs.append(StreetPair(d.name, _read(d / PAIR_LEFT, cv2.IMREAD_GRAYSCALE),
-                                _read(d / PAIR_RIGHT, cv2.IMREAD_GRAYSCALE), gt, d / CALIBRATION))
+        left = _read(d / PAIR_LEFT, cv2.IMREAD_GRAYSCALE)
+        calib = load_calibration(d / CALIBRATION)
+        if (calib.width, calib.height) != (left.shape[1], left.shape[0]):
+            raise ConfigError(f"{d / CALIBRATION}: image_size is not the pair's {left.shape[1]}x{left.shape[0]}")
+        pairs.append(StreetPair(d.name, left, _read(d / PAIR_RIGHT, cv2.IMREAD_GRAYSCALE),
+                                read_truth(d / PAIR_PNG, scale), calib))
     if not pairs:
         raise ConfigError(f"--pairs {root}: no folder with {PAIR_LEFT}, {PAIR_RIGHT}, {PAIR_PNG} and {CALIBRATION}")
     return pairs
@@ -171,9 +174,7 @@ def _matches(ob: Obstacle, thing: Thing) -> bool:
 
 
 def run_pair(pair: StreetPair) -> tuple[list[tuple[Obstacle, str]], list[tuple[Thing, Obstacle | None]]]:
-    calib = load_calibration(pair.calibration_path)
-    if (calib.width, calib.height) != (pair.left.shape[1], pair.left.shape[0]):
-        raise ConfigError(f"{pair.calibration_path}: image_size is not the pair's {pair.left.shape[1]}x{pair.left.shape[0]}")
+    calib = pair.calibration
     largest = float(np.nanmax(pair.truth_px)) * 1.15 + 2.0
     config = load_config(None, {"depth.min_range_m": calib.fx * calib.baseline_m / largest})
     perception = Perception(config, calib)
@@ -197,6 +198,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     if not more:
         raise ConfigError("bench street: needs --pairs DIR (folders with left.png, right.png, gt.png, gt_scale.txt "
                           "and calibration.json)")
+    pairs = street_pairs(Path(more))  # every folder checked before the table begins
     base = load_config(None)
     print("Obstacles on real street photographs: reported obstacles checked against the ground-truth disparity")
     print(f"(confirmed: most truth points in its hull stand > {100 * base.ground.min_height_m:.0f} cm above the road fitted "
@@ -204,7 +206,7 @@ def main(args: argparse.Namespace | None = None) -> int:
     print(f"{'pair':<18} {'reported':>8} {'confirmed':>9} {'false':>5} {'unknown':>7} {'things':>6} {'found':>5}  "
           "distance error of the found (reported / nearest truth, m)")
     totals = np.zeros(6, dtype=int)
-    for pair in street_pairs(Path(more)):
+    for pair in pairs:
         reported, matched = run_pair(pair)
         kinds = [k for _, k in reported]
         row = [len(reported), kinds.count("confirmed"), kinds.count("false"), kinds.count("unknown"), len(matched),
