@@ -116,21 +116,30 @@ def read_pfm(path: Path) -> np.ndarray:
 PAIR_LEFT, PAIR_RIGHT, PAIR_PFM, PAIR_PNG, PAIR_SCALE = "left.png", "right.png", "gt.pfm", "gt.png", "gt_scale.txt"
 
 
-def folder_pairs(root: Path) -> list[RealPair]:
-    """Every sub-folder of ``root`` that holds a pair in the ``PAIR_*`` layout, by name."""
+def pair_folders(root: Path) -> list[Path]:
+    """The sub-folders of ``root`` that hold a ``PAIR_LEFT``, by name."""
     if not root.is_dir():
         raise ConfigError(f"--pairs {root}: not a folder")
+    return sorted(p for p in root.iterdir() if (p / PAIR_LEFT).is_file())
+
+
+def folder_truth(folder: Path) -> np.ndarray:
+    """A pair folder's ground truth in pixels: ``PAIR_PFM``, or ``PAIR_PNG`` with its scale in ``PAIR_SCALE``."""
+    if (folder / PAIR_PFM).is_file():
+        return _unknown_as_nan(read_pfm(folder / PAIR_PFM))
+    try:
+        scale = float((folder / PAIR_SCALE).read_text().split()[0])
+    except (OSError, ValueError, IndexError) as exc:
+        raise ConfigError(f"{folder / PAIR_SCALE}: the ground truth's scale is missing or not a number") from exc
+    return read_truth(folder / PAIR_PNG, scale)
+
+
+def folder_pairs(root: Path) -> list[RealPair]:
+    """Every sub-folder of ``root`` that holds a pair in the ``PAIR_*`` layout, by name."""
     pairs = []
-    for d in sorted(p for p in root.iterdir() if (p / PAIR_LEFT).is_file()):
-        if (d / PAIR_PFM).is_file():
-            gt = _unknown_as_nan(read_pfm(d / PAIR_PFM))
-            pairs.append(RealPair(d.name, _read(d / PAIR_LEFT), _read(d / PAIR_RIGHT), gt))
-            continue
-        try:
-            scale = float((d / PAIR_SCALE).read_text().split()[0])
-        except (OSError, ValueError, IndexError) as exc:
-            raise ConfigError(f"{d / PAIR_SCALE}: the ground truth's scale is missing or not a number") from exc
-        pairs.append(_pair(d.name, d / PAIR_LEFT, d / PAIR_RIGHT, d / PAIR_PNG, scale))
+    for d in pair_folders(root):
+        truth = folder_truth(d)  # a bad truth file is named before the images are read
+        pairs.append(RealPair(d.name, _read(d / PAIR_LEFT), _read(d / PAIR_RIGHT), truth))
     if not pairs:
         raise ConfigError(f"--pairs {root}: no folder with {PAIR_LEFT}, {PAIR_RIGHT} and a ground truth")
     return pairs

@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from bench import script
-from bench.real import PAIR_LEFT, PAIR_PNG, PAIR_RIGHT, PAIR_SCALE, _read, read_truth
+from bench.real import PAIR_LEFT, PAIR_PNG, PAIR_RIGHT, _read, folder_truth, pair_folders
 from camera.calibration import load_calibration
 from camera.frames import Calibration, StereoFrame
 from mowerd.config_loader import load_config
@@ -72,22 +72,17 @@ class Thing:
 
 
 def street_pairs(root: Path) -> list[StreetPair]:
-    if not root.is_dir():
-        raise ConfigError(f"--pairs {root}: not a folder")
     pairs = []
-    for d in sorted(p for p in root.iterdir() if (p / PAIR_LEFT).is_file()):
+    for d in pair_folders(root):
         if not (d / CALIBRATION).is_file():
             raise ConfigError(f"{d / CALIBRATION}: missing (the street bench needs the camera and its mount)")
-        try:
-            scale = float((d / PAIR_SCALE).read_text().split()[0])
-        except (OSError, ValueError, IndexError) as exc:
-            raise ConfigError(f"{d / PAIR_SCALE}: the ground truth's scale is missing or not a number") from exc
+        truth = folder_truth(d)
         left = _read(d / PAIR_LEFT, cv2.IMREAD_GRAYSCALE)
         calib = load_calibration(d / CALIBRATION)
         if (calib.width, calib.height) != (left.shape[1], left.shape[0]):
             raise ConfigError(f"{d / CALIBRATION}: image_size is not the pair's {left.shape[1]}x{left.shape[0]}")
         pairs.append(StreetPair(d.name, left, _read(d / PAIR_RIGHT, cv2.IMREAD_GRAYSCALE),
-                                read_truth(d / PAIR_PNG, scale), calib))
+                                truth, calib))
     if not pairs:
         raise ConfigError(f"--pairs {root}: no folder with {PAIR_LEFT}, {PAIR_RIGHT}, {PAIR_PNG} and {CALIBRATION}")
     return pairs
