@@ -157,6 +157,11 @@ class Measured:
     #: a slanted blob's points, at its readings' local means (``slant_field``): no noise of single
     #: readings, so their nearest is the blob's
     smoothed: bool = False
+    #: for a refined face: each point's image column, the disparity it is placed at, and SGBM's own
+    #: reading of it (``ObstacleExtractor._inner_edge_readings``)
+    columns_px: np.ndarray | None = None
+    disparity_px: np.ndarray | None = None
+    sgbm_px: np.ndarray | None = None
 
 
 @dataclass
@@ -298,6 +303,19 @@ def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Ca
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(down < 0, -plane.offset_m / down, np.inf)
     return np.maximum(calib.fx * calib.baseline_m / z, floor_px)
+
+
+def inner_edge_at_own_depth(lo_m: float, hi_m: float, placed_px: float, seen_px: float) -> tuple[float, float]:
+    """A face's extent across (``lo_m`` < ``hi_m``, right of the heading, both on one side of it,
+    placed at disparity ``placed_px``) with its inner edge, the one nearer the heading, at that edge's own
+    reading ``seen_px`` where that is farther.  A thing wholly to one side of the heading shows the camera
+    its side that faces the heading, behind its front face: the silhouette's inner edge is that side's far
+    end, and at the front face's depth it lies nearer the heading than it is (a box 1 m to the left at
+    3.6 m: 7 cm).  A reading nearer than the face's moves nothing: a side is never nearer than the front."""
+    if not 0.0 < seen_px < placed_px or lo_m * hi_m <= 0.0:
+        return lo_m, hi_m
+    scale = placed_px / seen_px
+    return (lo_m, hi_m * scale) if hi_m < 0.0 else (lo_m * scale, hi_m)
 
 
 def column_bottoms(sub: np.ndarray, box: tuple[int, int, int, int]) -> tuple[np.ndarray, np.ndarray]:
@@ -1097,6 +1115,7 @@ class ObstacleExtractor:
             return Measured(*self._ground_points(plane, u, v, at), False, every, every, None, smoothed=True)
 
         refined = False
+        sgbm_own = d
         on_face = np.ones(d.shape, dtype=bool)
         consistent = np.ones(d.shape, dtype=bool)
         # (pixels beyond the crop are background: erode with a zero border)
@@ -1157,6 +1176,7 @@ class ObstacleExtractor:
                 everywhere = np.ones(d.shape, dtype=bool)
                 return Measured(*self._ground_points(plane, u, v, d), False, everywhere, everywhere, None, coherent=False)
             on_face = inner[vy, vx] & consistent
+            sgbm_own = d
             d = np.where(consistent & (plane_d > 0), plane_d, d)
             refined = True
         if not refined:
@@ -1185,7 +1205,34 @@ class ObstacleExtractor:
             # the edges' columns, at the fitted face's disparity
             flat_edges = replace(flat_edges, disparity_px=fit_d)
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
-                        edges=flat_edges, on_face_inset_px=self._face_inset_px if plane_d is not None else 0)
+                        edges=flat_edges, on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
+                        columns_px=u if refined else None, disparity_px=d if refined else None,
+                        sgbm_px=sgbm_own if refined else None)
+
+    def _inner_edge_readings(self, pts: Measured, right: bool) -> tuple[float, float] | None:
+        """(the disparity the face's inner edge is placed at, that edge's own reading) for
+        ``inner_edge_at_own_depth``; ``right``: the inner edge is the face's right one.  A flat face's
+        edges were each measured (``EdgeFace.edge_disparity_px``); a refined face's inner edge is the
+        ``block_size_px`` columns on that side that agree with the face model, inside SGBM's smear beyond
+        the edge, as SGBM reads them: its sub-pixel bias on the front face (one fraction of a pixel: a box
+        5 m away, 0.26 px nearer than the face model) does not carry over to a side whose readings span
+        a pixel, so the reading is not moved by it (moved, that box came out 6 cm too narrow).  None
+        without either."""
+        if pts.edges is not None:
+            return pts.edges.disparity_px, pts.edges.edge_disparity_px[1 if right else 0]
+        u, d, own = pts.columns_px, pts.disparity_px, pts.sgbm_px
+        face = pts.consistent
+        if u is None or d is None or own is None or not face.any():
+            return None
+        # SGBM's window smears the face into the background beyond it: the columns within half a window
+        # of the edge read a mixture, the window's width inside them the edge
+        k = self.depth_config.block_size_px
+        fat = k // 2 + 1
+        inward = u[face].max() - u if right else u - u[face].min()
+        at_edge = face & (inward >= fat) & (inward < fat + k)
+        if not at_edge.any():
+            return None
+        return median(d[at_edge]), median(own[at_edge])
 
     def _flat(self, views: FrameViews, box: tuple[int, int, int, int]) -> bool:
         """Is the middle of the blob's box (its central half each way: the face, whatever the mask's
@@ -1589,6 +1636,10 @@ class ObstacleExtractor:
             ext_height = pts.height_m[sel]
             lo, hi = percentiles(pts.right_m[sel], [p, 100.0 - p])
             fat_px = views.mask_fat_px
+        if lo * hi > 0.0:
+            readings = self._inner_edge_readings(pts, right=hi < 0.0)
+            if readings is not None:
+                lo, hi = inner_edge_at_own_depth(lo, hi, *readings)
         # percentiles of a uniform spread cut p % off each side; the outermost pixel centres lie half
         # a pixel inside the edges, and the mask is fattened by fat_px on each side
         pixel_m = z_med / self.calib.fx

@@ -18,6 +18,7 @@ from perception.obstacles import (
     far_side_of_jumps,
     foot_disparity,
     ground_disparity,
+    inner_edge_at_own_depth,
     obstacle_mask,
     slant_field,
     span_matches_pair,
@@ -51,6 +52,31 @@ def test_paper_box_distance_size_and_bearing(distance: float, lateral: float) ->
     assert ob.bearing_min_deg < t.bearing_deg < ob.bearing_max_deg
     assert 0.0 < ob.confidence <= 1.0
     assert len(res.obstacles) == 1
+
+
+@pytest.mark.parametrize("texture", ["cardboard", "brick", "flat"])
+@pytest.mark.parametrize("distance,lateral", [(3.5, -1.0), (3.5, 1.0), (5.0, -1.3)])
+def test_a_box_off_to_one_side_is_as_wide_as_its_front_face(texture: str, distance: float, lateral: float) -> None:
+    # 15-16 degrees off the heading the camera sees the box's side that faces the heading, 0.4 m deep behind
+    # its front face; measured at the front face's depth that side's far end lies nearer the heading than
+    # it is, and the box came out 5-9 cm too wide (on the field scenes' tuning seeds, the width error's
+    # median grew from +1 cm within 4 degrees of the heading to +6 cm beyond 10)
+    tex = _flat(90) if texture == "flat" else texture
+    truths, res = _run((Box.at_distance(distance, lateral, 0.589, 0.4, 0.558, texture=tex),), seed=3)
+    ob = match(res.obstacles, truths[0])
+    assert ob is not None and len(res.obstacles) == 1
+    assert abs(ob.width_m - 0.589) < 0.03
+    assert ob.lateral_m == pytest.approx(lateral, rel=0.04)  # the paper's distance error at most
+
+
+def test_only_the_inner_edge_of_a_thing_to_one_side_moves_to_its_own_depth() -> None:
+    # left of the heading the inner edge is the right one; a reading 10 % farther puts it 10 % farther out
+    assert inner_edge_at_own_depth(-1.6, -0.9, 6.6, 6.0) == (-1.6, pytest.approx(-0.99))
+    assert inner_edge_at_own_depth(0.9, 1.6, 6.6, 6.0) == (pytest.approx(0.99), 1.6)
+    # a reading nearer than the face's moves nothing (a side is never nearer than the front), nor does
+    # anything move on a thing across the heading, whose sides the camera cannot see
+    assert inner_edge_at_own_depth(-1.6, -0.9, 6.6, 7.0) == (-1.6, -0.9)
+    assert inner_edge_at_own_depth(-0.3, 0.3, 6.6, 6.0) == (-0.3, 0.3)
 
 
 @pytest.mark.parametrize("texture", ["hedge", "cardboard"])
