@@ -21,10 +21,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from camera.frames import Calibration
+from perception.geometry import GroundPlane
 from perception.pedestrians.base import PersonBox, box_intersection
 from perception.result import Obstacle
 
 log = logging.getLogger(__name__)
+
+#: a foot row less than this below the ground's horizon meets no ground the frame can place (rad)
+_MIN_DEPRESSION_RAD = math.radians(0.5)
 
 
 @dataclass(frozen=True)
@@ -33,8 +37,9 @@ class PersonSighting:
 
     box: PersonBox
     obstacle_indices: tuple[int, ...]
-    #: horizontal distance; from the fused obstacles, else from the depth map, else flat-ground geometry;
-    #: None when nothing tells (the stop logic treats that as within range)
+    #: horizontal distance; from the fused obstacles, else from the depth map, else from where its foot
+    #: meets the ground (inf where its foot is at or above the horizon); None when nothing tells (the stop
+    #: logic treats that as within range)
     distance_m: float | None
 
 
@@ -87,42 +92,53 @@ def median_depth(box: tuple[int, int, int, int], depth_m: np.ndarray | None) -> 
     return float(np.median(valid)) if valid.size >= max(10, patch.size // 20) else None
 
 
-def ground_distance(box: tuple[int, int, int, int], calibration: Calibration) -> float | None:
-    """Horizontal distance of a box's foot row on a flat ground (the mount's height and pitch); None when
-    the foot is at or above the horizon (no ground intersection)."""
-    mount = calibration.mount
-    foot_row = box[1] + box[3]
-    angle = math.radians(mount.pitch_deg) + math.atan2(foot_row - calibration.cy, calibration.fy)
-    if angle <= math.radians(0.5):
-        return None
-    return mount.height_m / math.tan(angle)
+def ground_distance(
+    box: tuple[int, int, int, int], calibration: Calibration, plane: GroundPlane | None = None
+) -> float:
+    """Forward distance of where a box's foot row (at its middle column) meets the ground: the frame's
+    fitted ``plane``, else a flat ground at the mount's height and pitch.  ``inf`` when the foot is at or
+    above that ground's horizon (within 0.5 deg): no point of the ground is seen there, so a person whose
+    foot it is stands farther than any of it, or on something above it that the stereo sees (and then
+    their box has depth of its own)."""
+    foot_row = float(box[1] + box[3])
+    if plane is None:
+        mount = calibration.mount
+        angle = math.radians(mount.pitch_deg) + math.atan2(foot_row - calibration.cy, calibration.fy)
+        return mount.height_m / math.tan(angle) if angle > _MIN_DEPRESSION_RAD else math.inf
+    ray = np.array([(box[0] + 0.5 * box[2] - calibration.cx) / calibration.fx,
+                    (foot_row - calibration.cy) / calibration.fy, 1.0])
+    down = -float(plane.normal @ ray)  # the ray's drop towards the ground per unit of z
+    if down <= math.sin(_MIN_DEPRESSION_RAD) * float(np.linalg.norm(ray)):
+        return math.inf
+    forward, _, _ = plane.ground_coordinates(ray * (plane.offset_m / down))
+    return float(forward)
 
 
 def distance_from_depth(
-    box: tuple[int, int, int, int], depth_m: np.ndarray | None, calibration: Calibration
-) -> float | None:
-    """Horizontal distance of a person box without an obstacle: median z-depth in the box, else its foot row
-    on a flat ground (the mount's height and pitch), else None."""
+    box: tuple[int, int, int, int], depth_m: np.ndarray | None, calibration: Calibration,
+    plane: GroundPlane | None = None,
+) -> float:
+    """Horizontal distance of a person box without an obstacle: median z-depth in the box, else where its
+    foot meets the ground (``ground_distance``)."""
     d = median_depth(box, depth_m)
-    return d if d is not None else ground_distance(box, calibration)
+    return d if d is not None else ground_distance(box, calibration, plane)
 
 
 def person_extent_possible(
-    box: tuple[int, int, int, int], depth_m: np.ndarray | None, calibration: Calibration, min_extent_m: float
+    box: tuple[int, int, int, int], depth_m: np.ndarray | None, calibration: Calibration, min_extent_m: float,
+    plane: GroundPlane | None = None,
 ) -> bool:
     """Whether a box can hold a person in any pose (standing, crouching, sitting, lying across the view):
     its larger side, in metres at the farther of the box's median depth and its foot's ground distance,
     is at least ``min_extent_m``.  A box the image cuts (within ``CUT_EDGE_PX`` of an edge) may go on
-    beyond it and cannot refute; nor can a box whose distance nothing tells.  The farther distance is the
+    beyond it and cannot refute; nor can a box whose foot is above the horizon.  The farther distance is the
     safe one: a box's median depth may be the background behind a person (farther, larger), and a foot
     hidden behind something nearer sits higher in the image (farther, larger)."""
     x, y, w, h = box
     e = CUT_EDGE_PX
     if x <= e or y <= e or x + w >= calibration.width - e or y + h >= calibration.height - e:
         return True
-    candidates = [d for d in (median_depth(box, depth_m), ground_distance(box, calibration)) if d is not None]
-    if not candidates:
-        return True
+    candidates = [d for d in (median_depth(box, depth_m), ground_distance(box, calibration, plane)) if d is not None]
     distance = max(candidates)
     return max(h * distance / calibration.fy, w * distance / calibration.fx) >= min_extent_m
 
@@ -137,6 +153,7 @@ def fuse(
     fused_score_threshold: float = 0.0,
     person_height_m: tuple[float, float] = (0.0, math.inf),
     min_extent_m: float = 0.0,
+    plane: GroundPlane | None = None,
 ) -> list[PersonSighting]:
     """Label the obstacles that are people (``Obstacle.pedestrian = True``) and return every sighting.
 
@@ -148,7 +165,7 @@ def fuse(
     for person, idx in zip(persons, matches, strict=True):
         if person.score < (fused_score_threshold if idx else score_threshold):
             continue
-        if not idx and not person_extent_possible(person.bbox, depth_m, calibration, min_extent_m):
+        if not idx and not person_extent_possible(person.bbox, depth_m, calibration, min_extent_m, plane):
             log.debug("person box %s (score %.2f) is smaller than a person in any pose: not a person",
                       person.bbox, person.score)
             continue
@@ -157,6 +174,6 @@ def fuse(
         if idx:
             dist: float | None = min(obstacles[i].distance_m for i in idx)
         else:
-            dist = distance_from_depth(person.bbox, depth_m, calibration)
+            dist = distance_from_depth(person.bbox, depth_m, calibration, plane)
         sightings.append(PersonSighting(person, idx, dist))
     return sightings

@@ -8,12 +8,15 @@ import numpy as np
 import pytest
 from people_data import person_cutouts
 
+from camera.frames import Mount
 from camera.synthetic import Billboard, Box, Scene, get_scenario, oakd_calibration, render
 from mowerd.config import Config
 from perception.fusion import distance_from_depth, fuse
+from perception.geometry import GroundPlane
 from perception.pedestrians.base import PersonBox
 from perception.pipeline import Perception
 from perception.result import Obstacle
+from perception.stop_decision import StopDecision
 
 CALIB = oakd_calibration(640, 400)
 
@@ -72,8 +75,30 @@ def test_an_unfused_person_gets_a_distance_from_depth_or_ground_geometry() -> No
     foot = 250
     expected = m.height_m / math.tan(math.radians(m.pitch_deg) + math.atan2(foot - CALIB.cy, CALIB.fy))
     assert distance_from_depth(box, None, CALIB) == expected
-    # feet above the horizon: no ground intersection -> unknown (the stop logic treats it as near)
-    assert distance_from_depth((50, 0, 40, 60), None, CALIB) is None
+    # the same ground as a fitted plane: the same distance (the foot's forward distance on it)
+    flat = GroundPlane.from_mount(m)
+    assert distance_from_depth(box, None, CALIB, flat) == pytest.approx(expected, rel=1e-6)
+    # feet above the horizon: the foot meets no ground the frame sees, so whoever stands there is farther
+    # than any of it (the trees of a held-out terrain frame, beyond the depth range, with an SSD box over
+    # them cut by the image's top, stopped the mower); on the lawn rising ahead of the mower, the fitted
+    # ground's horizon is higher and the same foot meets it
+    above = (50, 0, 40, 130)
+    assert CALIB.cy - CALIB.fy * math.tan(math.radians(m.pitch_deg)) > 130
+    assert distance_from_depth(above, None, CALIB) == math.inf
+    assert distance_from_depth(above, None, CALIB, flat) == math.inf
+    rising = GroundPlane.from_mount(Mount(m.height_m, m.pitch_deg + 8.0, 0.0))  # the lawn 8 deg up: more ground in view
+    assert 0.0 < distance_from_depth(above, None, CALIB, rising) < math.inf
+
+
+def test_a_person_box_whose_foot_is_above_the_horizon_is_no_stop() -> None:
+    # no obstacle, no depth, its foot above the horizon: a sighting beyond every ground point, no stop
+    sightings = fuse([PersonBox(44, 0, 349, 114, 0.7)], [], 0.5, None, CALIB, score_threshold=0.5)
+    assert [s.distance_m for s in sightings] == [math.inf]
+    assert not StopDecision(Config().stop).update(0, [s.distance_m for s in sightings])
+    # the same box standing on the ground (its foot 100 rows lower) stops the mower in that frame
+    standing = fuse([PersonBox(44, 0, 349, 214, 0.7)], [], 0.5, None, CALIB, score_threshold=0.5)
+    assert standing[0].distance_m is not None and standing[0].distance_m < Config().stop.stop_distance_m
+    assert StopDecision(Config().stop).update(0, [s.distance_m for s in standing])
 
 
 def _scene(with_person: bool, seed: int) -> Scene:

@@ -87,9 +87,13 @@ def test_stop_command_overtakes_queued_telemetry(tmp_path: Path) -> None:
             for _ in range(300):
                 conn.send(hb)
             conn.send_priority("command", codec.mav.command_long_encode(1, 1, 176, 0, 1, 4, 0, 0, 0, 0, 0))
+            # what the link had written when the command was queued (the paced link lets ~nothing out of
+            # the 300 at once; a loaded machine is slower to queue them, and some leave meanwhile)
+            written = conn.stats.sent_messages
+            assert written < 200, "the telemetry was written before the command could overtake it"
             assert wait_until(lambda: "COMMAND_LONG" in peer.types())
-            # at most the packet being written when the command was queued goes before it
-            assert peer.types().index("COMMAND_LONG") <= 1
+            # besides those, at most the packet being written when the command was queued goes before it
+            assert peer.types().index("COMMAND_LONG") <= written + 1
             assert wait_until(lambda: len(peer.msgs) == 301)
         peer.close()
 

@@ -210,7 +210,7 @@ class PedestrianStages:
         self.sightings = fuse(
             boxes, ctx.obstacles, pc.fusion_min_overlap, depth, self.calibration,
             pc.score_threshold, pc.fused_score_threshold, (pc.min_person_height_m, pc.max_person_height_m),
-            pc.min_person_extent_m,
+            pc.min_person_extent_m, ctx.ground.plane if ctx.ground is not None else None,
         )
 
     def stage_tracking(self, ctx: FrameContext) -> None:
