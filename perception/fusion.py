@@ -51,6 +51,9 @@ def overlap(a: tuple[int, int, int, int], b: tuple[int, int, int, int]) -> float
 
 #: a box this close to an image edge is cut by it (at the top: legs only): its extent there says nothing
 CUT_EDGE_PX = 3
+#: a person box's foot may lie this share of its height below the ground where it stands: a detector's box
+#: is loose by a tenth of it or so
+FOOT_SLACK = 0.2
 
 
 def person_sized(box: tuple[int, int, int, int], distance_m: float, fy: float, height_m: tuple[float, float]) -> bool:
@@ -63,20 +66,36 @@ def person_sized(box: tuple[int, int, int, int], distance_m: float, fy: float, h
     return height_m[0] <= h <= height_m[1]
 
 
+def stands_at(box: tuple[int, int, int, int], distance_m: float, calibration: Calibration, plane: GroundPlane) -> bool:
+    """Whether a box could be a person standing ``distance_m`` away: its foot row at that distance lies
+    no more than ``FOOT_SLACK`` of the box's own height below the ground.  A person stands where the
+    obstacle they are fused with stands; a box reaching far below that (onto the lawn in front of it)
+    frames something else (a tree's crown and trunk with a box at its foot and the lawn before it)."""
+    x, y, w, h = box
+    ray = np.array([(x + 0.5 * w - calibration.cx) / calibration.fx, (y + h - calibration.cy) / calibration.fy, 1.0])
+    foot_height_m = float(plane.normal @ (ray * distance_m)) + plane.offset_m
+    return foot_height_m >= -FOOT_SLACK * h * distance_m / calibration.fy
+
+
 def associate(
     persons: Sequence[PersonBox],
     obstacles: Sequence[Obstacle],
     min_overlap: float,
     fy: float | None = None,
     person_height_m: tuple[float, float] = (0.0, math.inf),
+    calibration: Calibration | None = None,
+    plane: GroundPlane | None = None,
 ) -> list[tuple[int, ...]]:
     """For each person box, the indices of the obstacles it overlaps by at least ``min_overlap``
-    (and at whose distance it is person-sized, when ``fy`` is given)."""
+    (and at whose distance it is person-sized, when ``fy`` is given, and stands, ``stands_at``, when a
+    ``calibration`` is given: on ``plane``, else on the mount's flat ground)."""
+    ground = plane if plane is not None or calibration is None else GroundPlane.from_mount(calibration.mount)
     return [
         tuple(
             i for i, o in enumerate(obstacles)
             if overlap(p.bbox, o.bbox) >= min_overlap
             and (fy is None or person_sized(p.bbox, o.distance_m, fy, person_height_m))
+            and (calibration is None or ground is None or stands_at(p.bbox, o.distance_m, calibration, ground))
         )
         for p in persons
     ]
@@ -161,7 +180,7 @@ def fuse(
     confirms needs ``score_threshold`` and a side of at least ``min_extent_m`` (``person_extent_possible``).
     """
     sightings = []
-    matches = associate(persons, obstacles, min_overlap, calibration.fy, person_height_m)
+    matches = associate(persons, obstacles, min_overlap, calibration.fy, person_height_m, calibration, plane)
     for person, idx in zip(persons, matches, strict=True):
         if person.score < (fused_score_threshold if idx else score_threshold):
             continue

@@ -26,17 +26,53 @@ def obstacle(bbox: tuple[int, int, int, int], distance_m: float) -> Obstacle:
                     confidence=1.0)
 
 
+def _foot_row(distance_m: float) -> int:
+    """The image row of the flat ground ``distance_m`` ahead under CALIB's mount (35 cm, 8 deg down)."""
+    m = CALIB.mount
+    return round(CALIB.cy + CALIB.fy * math.tan(math.atan2(m.height_m, distance_m) - math.radians(m.pitch_deg)))
+
+
 def test_the_person_obstacle_is_labelled_not_the_carton_beside_it() -> None:
-    person, carton = obstacle((300, 100, 50, 150), 4.0), obstacle((340, 200, 80, 60), 3.8)
-    sightings = fuse([PersonBox(295, 95, 60, 160, 0.9)], [person, carton], 0.5, None, CALIB)
+    # (the boxes stand on the ground at their distances: 4 m ahead is row 176, 3.8 m row 178)
+    person, carton = obstacle((300, 40, 50, 137), 4.0), obstacle((340, 120, 80, 59), 3.8)
+    assert (_foot_row(4.0), _foot_row(3.8)) == (176, 178)
+    sightings = fuse([PersonBox(295, 35, 60, 145, 0.9)], [person, carton], 0.5, None, CALIB)
     assert person.pedestrian and not carton.pedestrian
     assert sightings[0].obstacle_indices == (0,) and sightings[0].distance_m == 4.0
 
 
 def test_a_person_merged_with_a_hedge_labels_the_merged_obstacle() -> None:
-    merged = obstacle((200, 60, 300, 220), 3.0)  # much larger than the person box, which lies inside it
-    fuse([PersonBox(300, 80, 60, 180, 0.8)], [merged], 0.5, None, CALIB)
+    merged = obstacle((200, 60, 300, 130), 3.0)  # much larger than the person box, which lies inside it
+    assert _foot_row(3.0) == 189
+    fuse([PersonBox(300, 40, 60, 150, 0.8)], [merged], 0.5, None, CALIB)
     assert merged.pedestrian
+
+
+def test_a_person_stands_where_the_obstacle_it_is_fused_with_stands() -> None:
+    # a tuning ladder frame (field_ladder seed 6 frame 0): a weak SSD box (0.34) over a tree's crown and
+    # trunk, the paper's box 2.72 m away at its foot, and the lawn in front of the box down to the image's
+    # bottom row 363, 1 m below the ground at 2.72 m: fused with the box, it stopped the mower for 5 frames
+    box = obstacle((331, 109, 130, 86), 2.72)
+    assert _foot_row(2.72) == 194
+    fuse([PersonBox(291, 2, 109, 361, 0.34)], [box], 0.5, None, CALIB, fused_score_threshold=0.15,
+         person_height_m=(0.8, 2.3))
+    assert not box.pedestrian
+    # the same box down to the obstacle's foot, or below it by under a fifth of its height (a detector's slack)
+    for bottom in (194, 194 + round(0.2 * 192)):
+        box.pedestrian = False
+        fuse([PersonBox(291, 2, 109, bottom - 2, 0.34)], [box], 0.5, None, CALIB, fused_score_threshold=0.15,
+             person_height_m=(0.8, 2.3))
+        assert box.pedestrian
+
+
+def test_no_person_is_seen_in_a_tree_standing_behind_a_box() -> None:
+    scenario = get_scenario("field_ladder")
+    calib = oakd_calibration(mount=scenario.mount_at(6))
+    f = render(scenario.scene_at(0, 10.0, 6), calib, 2)
+    r = Perception(Config(), calib).process(f)
+    assert not r.stop
+    assert not any(o.pedestrian for o in r.obstacles)
+    assert any(o.distance_m == pytest.approx(2.74, rel=0.05) for o in r.obstacles)  # the box itself is found
 
 
 def test_a_box_of_the_wrong_size_for_its_distance_is_not_a_person() -> None:
@@ -56,8 +92,9 @@ def test_a_box_of_the_wrong_size_for_its_distance_is_not_a_person() -> None:
 
 
 def test_a_weak_box_counts_only_where_the_stereo_confirms_it() -> None:
-    o = obstacle((300, 100, 50, 150), 6.0)
-    weak_on_obstacle = PersonBox(298, 98, 54, 154, 0.35)
+    o = obstacle((300, 60, 50, 104), 6.0)
+    assert _foot_row(6.0) == 164
+    weak_on_obstacle = PersonBox(298, 58, 54, 108, 0.35)
     weak_alone = PersonBox(50, 100, 40, 100, 0.35)
     sightings = fuse([weak_on_obstacle, weak_alone], [o], 0.5, None, CALIB, score_threshold=0.5,
                      fused_score_threshold=0.3)
