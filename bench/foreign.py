@@ -14,17 +14,22 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import shutil
+import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 
 from bench import script
 from camera.replay import ReplaySource
+from camera.sensor_model import CAMERA_FAULTS, StereoFaults, draw_faults
 from mowerd.config import Config
 from mowerd.config_loader import load_config
+from mowerd.errors import ConfigError, RecordingError
 from perception.pipeline import Perception
 from perception.result import Obstacle
 
@@ -128,9 +133,91 @@ def recordings(shared: str | None) -> list[Path]:
     return found
 
 
+#: the seed of ``--faults``' k-th drawn camera (``camera.sensor_model.draw_faults``): fixed, so a rerun
+#: after a perception change sees the same cameras
+FAULT_SEED_BASE = 1000
+
+
+def fault_conditions(count: int) -> list[tuple[str, StereoFaults]]:
+    """``--faults N``: the fixed rig of ``camera.sensor_model.CAMERA_FAULTS`` and ``N`` cameras drawn
+    from ``draw_faults`` (gains, vignetting, defocus, motion blur, noise 0.5-6 DN, gamma, JPEG)."""
+    drawn = [(f"drawn {k}", draw_faults(np.random.default_rng(FAULT_SEED_BASE + k))) for k in range(count)]
+    return [("rig", CAMERA_FAULTS), *drawn]
+
+
+def describe(faults: StereoFaults) -> str:
+    """One line of what a camera does to the light."""
+    left, right = faults.left, faults.right
+    return (f"noise {faults.noise_sigma_dn:.1f} DN, right/left gain {right.gain / left.gain:.2f}, defocus "
+            f"{left.defocus_px:.1f}/{right.defocus_px:.1f} px, motion {faults.motion_blur_px:.1f} px, gamma "
+            f"{faults.gamma:.2f}, JPEG {faults.jpeg_quality or '-'}")
+
+
+def faulted_copy(folder: Path, faults: StereoFaults, out: Path, seed: int) -> Path:
+    """``folder``'s recording seen through ``faults``: each view's 8-bit images taken as the light the
+    camera receives (the renderer's own noise stays in them); calibration and truth copied."""
+    out.mkdir(parents=True)
+    for name in ("calibration.json", "truth.json"):
+        shutil.copy(folder / name, out / name)
+    rng = np.random.default_rng(seed)
+    for side in ("left", "right"):
+        (out / side).mkdir()
+    for png in sorted((folder / "left").glob("*.png")):
+        for view, side in enumerate(("left", "right")):
+            img = cv2.imread(str(folder / side / png.name), cv2.IMREAD_UNCHANGED)
+            if img is None:
+                raise RecordingError(f"{folder / side / png.name}: not a readable image")
+            cv2.imwrite(str(out / side / png.name), faults.apply(img.astype(np.float32), view, rng))
+    return out
+
+
+def summary(ev: Evaluation) -> tuple[int, int, int, float, float, int, int, int]:
+    """(found, truths, within the paper's error, median and max x paper, sizes within 6 cm, false, false
+    on the frames with nothing in view)."""
+    found = [m for m in ev.matches if m.found is not None]
+    x = [m.x_paper for m in found]
+    sizes = sum(max(abs(m.found.width_m - m.truth["width_m"]), abs(m.found.height_m - m.truth["height_m"]))
+                <= PAPER_SIZE_ERROR_M for m in found if m.found is not None)
+    return (len(found), len(ev.matches), sum(v <= 1.0 for v in x), float(np.median(x)) if x else float("nan"),
+            max(x, default=float("nan")), sizes, len(ev.false), ev.false_on_empty)
+
+
+def print_fault_table(folders: Sequence[Path], count: int) -> None:
+    """The recordings through each of ``fault_conditions(count)``: one row per camera, and all of them."""
+    print(f"\nThe same recordings through camera faults (camera.sensor_model, {count} drawn cameras, seeds "
+          f"{FAULT_SEED_BASE}-{FAULT_SEED_BASE + count - 1}, and the fixed rig)")
+    print(f"{'camera':<9} {'found':>9} {'within paper':>12} {'x paper med':>11} {'max':>6} {'size <= 6 cm':>12} "
+          f"{'false (on empty)':>16}  what the camera does")
+    total = Evaluation()
+    with tempfile.TemporaryDirectory(prefix="mowerd-foreign-faults-") as tmp:
+        for k, (label, faults) in enumerate(fault_conditions(count)):
+            ev = Evaluation()
+            for j, folder in enumerate(folders):
+                copy = faulted_copy(folder, faults, Path(tmp) / f"{k}" / folder.name, FAULT_SEED_BASE + 100 * k + j)
+                evaluate(copy, into=ev)
+            total.matches += ev.matches
+            total.false += ev.false
+            total.frames += ev.frames
+            total.empty_frames += ev.empty_frames
+            total.false_on_empty += ev.false_on_empty
+            print(f"{label:<9} {_row(ev)}  {describe(faults)}")
+    print(f"{'all':<9} {_row(total)}")
+    print(f"(frames {total.frames}, of them with nothing in view {total.empty_frames})")
+
+
+def _row(ev: Evaluation) -> str:
+    n, t, within, med, worst, sizes, false, on_empty = summary(ev)
+    return (f"{n:>4} / {t:<4} {within:>12} {med:>11.2f} {worst:>6.2f} {sizes:>12} "
+            f"{f'{false} ({on_empty})':>16}")
+
+
 def main(args: argparse.Namespace | None = None) -> int:
+    count = getattr(args, "faults", None)
+    if count is not None and count < 0:
+        raise ConfigError(f"bench foreign: --faults must be 0 or more, got {count}")
     ev = Evaluation()
-    for folder in recordings(getattr(args, "shared", None)):
+    folders = recordings(getattr(args, "shared", None))
+    for folder in folders:
         evaluate(folder, into=ev)
     print("Obstacles on an independent renderer's lawns (production defaults), matched by bearing within 6 deg")
     print(f"{'recording':<10} {'frame':>5} {'true m':>7} {'got m':>7} {'err %':>7} {'x paper':>7} {'w err cm':>8} "
@@ -157,6 +244,8 @@ def main(args: argparse.Namespace | None = None) -> int:
           f"{len(sizes)} (max {100 * max(sizes, default=float('nan')):.1f} cm)")
     print(f"false obstacles: {len(ev.false)} in {ev.frames} frames ({ev.false_on_empty} on {ev.empty_frames} "
           "frames with nothing in view)")
+    if count is not None:
+        print_fault_table(folders, count)
     return 0
 
 

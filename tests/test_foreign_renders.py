@@ -6,11 +6,17 @@ renderer, with the production defaults (the SSD, tracking and the evidence gate,
 
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
+import cv2
+import numpy as np
 import pytest
 
-from bench.foreign import BUNDLED, PAPER_SIZE_ERROR_M, Evaluation, evaluate
+from bench.foreign import BUNDLED, PAPER_SIZE_ERROR_M, Evaluation, evaluate, faulted_copy
+from bench.foreign import main as foreign_main
+from camera.replay import ReplaySource
+from camera.sensor_model import CAMERA_FAULTS
 from mowerd.config import GroundConfig
 
 
@@ -68,3 +74,48 @@ def test_the_box_at_10_m_is_placed_and_sized_by_its_silhouette_edges(evaluations
     assert len(far) == 1 and far[0].found is not None
     assert far[0].x_paper <= 1.0
     assert abs(far[0].found.width_m - far[0].truth["width_m"]) <= PAPER_SIZE_ERROR_M
+
+
+@pytest.fixture(scope="module")
+def through_the_rig(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Evaluation]:
+    out = tmp_path_factory.mktemp("rig")
+    return {name: evaluate(faulted_copy(BUNDLED / name, CAMERA_FAULTS, out / name, seed=i))
+            for i, name in enumerate(("ladder", "lawn", "terrain"))}
+
+
+def test_a_faulted_copy_is_the_recording_through_the_camera(tmp_path: Path) -> None:
+    copy = faulted_copy(BUNDLED / "terrain", CAMERA_FAULTS, tmp_path / "terrain", seed=0)
+    assert (copy / "truth.json").read_bytes() == (BUNDLED / "terrain" / "truth.json").read_bytes()
+    src = ReplaySource(str(copy))
+    src.validate(full=True)
+    centre = (slice(160, 240), slice(280, 360))  # where the vignetting leaves the light as it is
+    for side, gain in (("left", 1.0), ("right", 1.12)):
+        original = cv2.imread(str(BUNDLED / "terrain" / side / "000004.png"), cv2.IMREAD_UNCHANGED)
+        faulted = cv2.imread(str(copy / side / "000004.png"), cv2.IMREAD_UNCHANGED)
+        assert faulted.shape == original.shape and faulted.dtype == np.uint8
+        # the camera's gain is in it (the right one's +12 %), and the image is not the original
+        ratio = float(faulted[centre].mean()) / float(original[centre].mean())
+        assert ratio == pytest.approx(gain, abs=0.03), side
+        assert np.abs(faulted.astype(int) - original).mean() > 1.0
+
+
+def test_through_the_fixed_rig_no_lawn_gets_an_obstacle_and_near_boxes_hold(
+    through_the_rig: dict[str, Evaluation],
+) -> None:
+    # the camera faults the issue names (right gain +12 %, different vignetting, soft lenses, noise 4 DN)
+    # over the independent renderer's frames: what bench foreign --faults prints for every camera
+    assert through_the_rig["lawn"].false == []
+    near = [m for ev in through_the_rig.values() for m in ev.matches if m.truth["distance_m"] <= 4.0]
+    assert len(near) == 2
+    for m in near:
+        assert m.found is not None and m.x_paper <= 1.0, (m.truth, m.found)
+        assert abs(m.found.width_m - m.truth["width_m"]) <= PAPER_SIZE_ERROR_M
+
+
+def test_bench_foreign_with_faults_prints_a_row_per_camera(capsys: pytest.CaptureFixture[str]) -> None:
+    assert foreign_main(argparse.Namespace(faults=0, shared=None)) == 0
+    lines = capsys.readouterr().out.splitlines()
+    header = next(i for i, line in enumerate(lines) if line.startswith("camera"))
+    end = next(i for i, line in enumerate(lines) if line.startswith("(frames"))
+    assert [line.split()[0] for line in lines[header + 1 : end]] == ["rig", "all"]
+    assert lines[end] == "(frames 15, of them with nothing in view 7)"
