@@ -1204,6 +1204,15 @@ class ObstacleExtractor:
                     return measured
             # the edges' columns, at the fitted face's disparity
             flat_edges = replace(flat_edges, disparity_px=fit_d)
+        elif refined and silhouette is None and left_gray is not None and right_gray is not None:
+            # the photometric silhouette could not tell the face from what is behind it (a weak or blurred
+            # texture against lawn aliased to noise at the horizon): its width would be the mask's, which
+            # holds SGBM's smear along the horizon (tens of cm beside a box 8 m away); its silhouette
+            # edges, located about the fitted face's disparity and agreeing with it, give its columns
+            fit_d = median(d[on_face]) if on_face.any() else median(d)
+            found = flat_face_edges(left_gray, right_gray, box, fit_d, depth.noise_sigma)
+            if found is not None:
+                flat_edges = replace(found, disparity_px=fit_d)
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
                         edges=flat_edges, on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
                         columns_px=u if refined else None, disparity_px=d if refined else None,
@@ -1624,7 +1633,8 @@ class ObstacleExtractor:
             _, edge_right, _ = self._ground_points(views.plane, np.array([e.left_px, e.right_px]), mid_row,
                                                    np.full(2, e.disparity_px))
             lo, hi = float(edge_right[0]), float(edge_right[1])
-            ext_height = pts.height_m
+            # the heights from the points that agree with the face model (all of a face placed by its edges)
+            ext_height = pts.height_m[pts.consistent] if pts.consistent.sum() >= c.min_pixels else pts.height_m
             fat_px: float = views.mask_fat_px
         elif pts.silhouette is not None:
             right_edge_pts, left_edge_pts, ext_height = pts.silhouette

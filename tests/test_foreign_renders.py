@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.foreign import BUNDLED, PAPER_SIZE_ERROR_M, Evaluation, evaluate, faulted_copy
+from bench.foreign import BUNDLED, PAPER_SIZE_ERROR_M, Evaluation, evaluate, fault_conditions, faulted_copy
 from bench.foreign import main as foreign_main
 from camera.replay import ReplaySource
 from camera.sensor_model import CAMERA_FAULTS
@@ -119,3 +119,19 @@ def test_bench_foreign_with_faults_prints_a_row_per_camera(capsys: pytest.Captur
     end = next(i for i, line in enumerate(lines) if line.startswith("(frames"))
     assert [line.split()[0] for line in lines[header + 1 : end]] == ["rig", "all"]
     assert lines[end] == "(frames 15, of them with nothing in view 7)"
+
+
+def test_through_camera_faults_the_far_box_is_as_wide_as_its_silhouette(
+    through_the_rig: dict[str, Evaluation], tmp_path: Path,
+) -> None:
+    # at 8-9.3 m the faulted cameras blur the box's texture and the lawn at the horizon beside it: the
+    # photometric silhouette cannot tell the face from that lawn, and the mask's width held SGBM's smear
+    # along the horizon (the rig: +10 and +25 cm; a camera with 3 px of motion blur, bench foreign
+    # --faults' drawn camera 0: +96 and +46 cm). The face's silhouette edges now give its columns.
+    blurred = evaluate(faulted_copy(BUNDLED / "ladder", fault_conditions(1)[1][1], tmp_path / "drawn0", seed=1100))
+    for ev, tolerance_m in ((through_the_rig["ladder"], PAPER_SIZE_ERROR_M), (blurred, 0.10)):
+        far = [m for m in ev.matches if 7.5 <= m.truth["distance_m"] <= 9.5]
+        assert len(far) == 2
+        for m in far:
+            assert m.found is not None
+            assert abs(m.found.width_m - m.truth["width_m"]) <= tolerance_m, (m.truth["distance_m"], m.found.width_m)
