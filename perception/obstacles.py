@@ -151,6 +151,9 @@ class Measured:
     #: a flat face measured from its silhouette edges (``perception.silhouette_edges``): its columns
     #: give the width
     edges: EdgeFace | None = None
+    #: the edges give only the face's columns (a refined face whose photometric silhouette was not
+    #: decisive): they are no evidence for its reading (``ObstacleExtractor._edges_support``)
+    edges_for_width_only: bool = False
     #: how far inside the blob's outline ``on_face`` begins (px): the refined face is the blob's eroded
     #: interior, so its lowest points lie this far above the blob's foot
     on_face_inset_px: int = 0
@@ -1212,7 +1215,9 @@ class ObstacleExtractor:
             fit_d = median(d[on_face]) if on_face.any() else median(d)
             found = flat_face_edges(left_gray, right_gray, box, fit_d, depth.noise_sigma)
             if found is not None:
-                flat_edges = replace(found, disparity_px=fit_d)
+                return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, None,
+                                edges=replace(found, disparity_px=fit_d), edges_for_width_only=True,
+                                on_face_inset_px=self._face_inset_px, columns_px=u, disparity_px=d, sgbm_px=sgbm_own)
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
                         edges=flat_edges, on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
                         columns_px=u if refined else None, disparity_px=d if refined else None,
@@ -1582,7 +1587,8 @@ class ObstacleExtractor:
         pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px, slant)
         if pts is None:
             return None
-        if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, pts.edges):
+        evidence_edges = None if pts.edges_for_width_only else pts.edges
+        if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, evidence_edges):
             log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, curves[0].support())
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)

@@ -208,6 +208,25 @@ def test_a_box_standing_on_the_lawn_does_not_hover_and_is_reported_in_its_first_
     assert abs(found.distance_m - truth.distance_m) < 0.05
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_terrain", 18, 1), ("field_ladder", 3, 1), ("field_ladder", 20, 2),
+                                               ("field_ladder", 8, 2)])
+def test_a_face_the_photometric_silhouette_cannot_separate_is_as_wide_as_its_edges(
+    family: str, seed: int, frame: int
+) -> None:
+    # field scenes of tuning seeds: a refined face whose photometric silhouette is not decisive beside its
+    # background (a weak texture, a soft camera) took its width from SGBM's mask, 12-26 cm too wide; its
+    # silhouette edges, found about the fitted face's disparity, now give its columns
+    scenario = get_scenario(family)
+    calib = oakd_calibration(mount=scenario.mount_at(seed))
+    f = render(scenario.scene_at(frame, 10.0, seed), calib, 2)
+    assert f.truth is not None
+    (truth,) = f.truth.obstacles
+    found = match(Perception(Config(), calib).process(f).obstacles, truth)
+    assert found is not None
+    assert abs(found.width_m - truth.width_m) <= 0.06, found.width_m
+    assert abs(found.height_m - truth.height_m) <= 0.08, found.height_m
+
+
 @pytest.mark.parametrize("family,seed,frame", [("field_faults", 17, 1), ("field_empty", 13, 1), ("field_empty", 25, 2)])
 def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py): a picket fence or a lattice panel 14-19 m behind the lawn
