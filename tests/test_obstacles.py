@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from bench.accuracy import match
-from camera.frames import Calibration, Mount, StereoFrame, TruthObstacle
+from camera.frames import Calibration, Mount, StereoFrame
 from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
 from perception.depth import DepthMap, StereoDepth
@@ -25,7 +25,7 @@ from perception.obstacles import (
     spans_one_face,
 )
 from perception.pipeline import Perception
-from perception.result import FrameResult, Obstacle
+from perception.result import FrameResult
 
 MOUNT = Mount(0.35, 8.0, 0.0)
 
@@ -173,19 +173,11 @@ def test_two_flat_posts_with_the_lawn_between_stay_two_obstacles(grey: int) -> N
     assert all(o.width_m < 0.2 for o in res.obstacles)
 
 
-def field_frame(family: str, seed: int, frame: int) -> tuple[Calibration, StereoFrame]:
+def _rendered(family: str, seed: int, frame: int) -> tuple[Calibration, StereoFrame]:
     """A field scene's frame as ``bench field`` renders it, and the calibration its seed declares."""
     scenario = get_scenario(family)
     calib = oakd_calibration(mount=scenario.mount_at(seed))
     return calib, render(scenario.scene_at(frame, 10.0, seed), calib, 2)
-
-
-def the_lone_obstacle(family: str, seed: int, frame: int) -> tuple[TruthObstacle, Obstacle | None]:
-    """The one true obstacle of a field frame, and what the perception (production defaults) reports for it."""
-    calib, f = field_frame(family, seed, frame)
-    assert f.truth is not None
-    (truth,) = f.truth.obstacles
-    return truth, match(Perception(Config(), calib).process(f).obstacles, truth)
 
 
 @pytest.mark.parametrize("family,seed,frame", [("field_empty", 6, 4), ("field_empty", 6, 1), ("field_terrain", 2, 2)])
@@ -195,7 +187,7 @@ def test_a_backdrop_matched_too_near_needs_more_evidence(family: str, seed: int,
     # 0.95-0.99, reported in its first frame; a farther disparity matches those pixels as well
     # (ObstacleExtractor._matched_farther), so its depth is suspect: half the confidence, and one frame is
     # no longer enough evidence (obstacles.min_evidence)
-    calib, f = field_frame(family, seed, frame)
+    calib, f = _rendered(family, seed, frame)
     assert f.truth is not None and f.truth.obstacles == []
     assert Perception(Config(), calib).process(f).obstacles == []
 
@@ -210,7 +202,7 @@ def test_a_box_standing_on_the_lawn_does_not_hover_and_is_reported_in_its_first_
     # 8.9 cm its height error and SGBM's window allow at 2.7 m: it "hovered", a farther disparity matched it
     # as well, its confidence was halved and it waited for a second sighting. The erosion's depth is allowed
     # for now (ObstacleExtractor._hovers): reported at once, at full confidence
-    truth, found = the_lone_obstacle(family, seed, frame)
+    truth, found, _ = _the_truth_as_found(family, seed, frame)
     assert 2.6 < truth.distance_m < 2.8
     assert found is not None and found.confidence > 0.9
     assert abs(found.distance_m - truth.distance_m) < 0.05
@@ -224,8 +216,7 @@ def test_a_face_the_photometric_silhouette_cannot_separate_is_as_wide_as_its_edg
     # field scenes of tuning seeds: a refined face whose photometric silhouette is not decisive beside its
     # background (a weak texture, a soft camera) took its width from SGBM's mask, 12-26 cm too wide; its
     # silhouette edges, found about the fitted face's disparity, now give its columns
-    truth, found = the_lone_obstacle(family, seed, frame)
-    assert found is not None
+    truth, found, _ = _the_truth_as_found(family, seed, frame)
     assert abs(found.width_m - truth.width_m) <= 0.06, found.width_m
     assert abs(found.height_m - truth.height_m) <= 0.08, found.height_m
 
@@ -238,7 +229,7 @@ def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: 
     # (perception/cost_curve.py distinctness 0.0-0.25), so nothing in the images places it there, and its
     # geometry says it cannot stand there.  (Farther readings of the same backdrop, 5.6-9.8 m away, whose
     # minimum is more distinct, are still reported: the false obstacles bench/field.py counts)
-    calib, f = field_frame(family, seed, frame)
+    calib, f = _rendered(family, seed, frame)
     assert f.truth is not None
     found = Perception(Config(), calib).process(f).obstacles
     false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
@@ -319,7 +310,7 @@ def test_a_blob_whose_foot_stands_at_a_farther_reading_the_images_match_as_well_
 
 
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
-    calib, f = field_frame(family, seed, frame)
+    calib, f = _rendered(family, seed, frame)
     assert f.truth is not None
     return f, Perception(Config(), calib).process(f).obstacles
 
