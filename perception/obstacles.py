@@ -1189,37 +1189,39 @@ class ObstacleExtractor:
             # no face model and no edges: SGBM's disparities, at the reading the images match best (SGBM's
             # smoothing pulls a strip a few windows wide, a face's lone edge, towards what surrounds it)
             d = np.maximum(d + own_shift_px, 1e-3)
-        if flat_edges is not None and refined:
-            # a face's disparity lies between its silhouette's edges' (its front corners, or a front and a
-            # back corner seen past a side); a fit outside them, by more than the edges' own error, missed
-            # the face, and the edges place it, when SGBM's own reading sides with them: where SGBM's
-            # disparities agree with the fit instead (a face SGBM filled from its borders), two of the three
-            # readings say the edges were located on something else
+        width_only = False
+        undecided = silhouette is None and left_gray is not None and right_gray is not None
+        if refined and (flat_edges is not None or undecided):
             fit_d = median(d[on_face]) if on_face.any() else median(d)
-            lo, hi = sorted(flat_edges.edge_disparity_px)
+            if flat_edges is not None:
+                # a face's disparity lies between its silhouette's edges' (its front corners, or a front and
+                # a back corner seen past a side); a fit outside them, by more than the edges' own error,
+                # missed the face, and the edges place it, when SGBM's own reading sides with them: where
+                # SGBM's disparities agree with the fit instead (a face SGBM filled from its borders), two of
+                # the three readings say the edges were located on something else
+                lo, hi = sorted(flat_edges.edge_disparity_px)
 
-            def within_edges(value: float) -> bool:
-                return lo - _EDGE_TOL_PX <= value <= hi + _EDGE_TOL_PX
+                def within_edges(value: float) -> bool:
+                    return lo - _EDGE_TOL_PX <= value <= hi + _EDGE_TOL_PX
 
-            if not within_edges(fit_d) and within_edges(sgbm_d):
-                measured = from_edges()
-                if measured is not None:
-                    return measured
-            # the edges' columns, at the fitted face's disparity
-            flat_edges = replace(flat_edges, disparity_px=fit_d)
-        elif refined and silhouette is None and left_gray is not None and right_gray is not None:
-            # the photometric silhouette could not tell the face from what is behind it (a weak or blurred
-            # texture against lawn aliased to noise at the horizon): its width would be the mask's, which
-            # holds SGBM's smear along the horizon (tens of cm beside a box 8 m away); its silhouette
-            # edges, located about the fitted face's disparity and agreeing with it, give its columns
-            fit_d = median(d[on_face]) if on_face.any() else median(d)
-            found = flat_face_edges(left_gray, right_gray, box, fit_d, depth.noise_sigma)
-            if found is not None:
-                return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, None,
-                                edges=replace(found, disparity_px=fit_d), edges_for_width_only=True,
-                                on_face_inset_px=self._face_inset_px, columns_px=u, disparity_px=d, sgbm_px=sgbm_own)
+                if not within_edges(fit_d) and within_edges(sgbm_d):
+                    measured = from_edges()
+                    if measured is not None:
+                        return measured
+                # the edges' columns, at the fitted face's disparity
+                flat_edges = replace(flat_edges, disparity_px=fit_d)
+            elif left_gray is not None and right_gray is not None:  # (undecided)
+                # the photometric silhouette could not tell the face from what is behind it (a weak or
+                # blurred texture against lawn aliased to noise at the horizon): its width would be the
+                # mask's, which holds SGBM's smear along the horizon (tens of cm beside a box 8 m away); its
+                # silhouette edges, located about the fitted face's disparity and agreeing with it, give its
+                # columns (and are no evidence for its reading)
+                found = flat_face_edges(left_gray, right_gray, box, fit_d, depth.noise_sigma)
+                if found is not None:
+                    flat_edges, width_only = replace(found, disparity_px=fit_d), True
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
-                        edges=flat_edges, on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
+                        edges=flat_edges, edges_for_width_only=width_only,
+                        on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
                         columns_px=u if refined else None, disparity_px=d if refined else None,
                         sgbm_px=sgbm_own if refined else None)
 
