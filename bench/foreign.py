@@ -145,6 +145,11 @@ def fault_conditions(count: int) -> list[tuple[str, StereoFaults]]:
     return [("rig", CAMERA_FAULTS), *drawn]
 
 
+def copy_seed(camera: int, recording: int) -> int:
+    """The noise seed of ``fault_conditions``' ``camera``-th camera over the ``recording``-th recording."""
+    return FAULT_SEED_BASE + 100 * camera + recording
+
+
 def describe(faults: StereoFaults) -> str:
     """One line of what a camera does to the light."""
     left, right = faults.left, faults.right
@@ -193,7 +198,7 @@ def print_fault_table(folders: Sequence[Path], count: int) -> None:
         for k, (label, faults) in enumerate(fault_conditions(count)):
             ev = Evaluation()
             for j, folder in enumerate(folders):
-                copy = faulted_copy(folder, faults, Path(tmp) / f"{k}" / folder.name, FAULT_SEED_BASE + 100 * k + j)
+                copy = faulted_copy(folder, faults, Path(tmp) / f"{k}" / folder.name, copy_seed(k, j))
                 evaluate(copy, into=ev)
             total.matches += ev.matches
             total.false += ev.false

@@ -13,7 +13,16 @@ import cv2
 import numpy as np
 import pytest
 
-from bench.foreign import BUNDLED, PAPER_SIZE_ERROR_M, Evaluation, evaluate, fault_conditions, faulted_copy
+from bench.foreign import (
+    BUNDLED,
+    PAPER_SIZE_ERROR_M,
+    Evaluation,
+    copy_seed,
+    evaluate,
+    fault_conditions,
+    faulted_copy,
+    recordings,
+)
 from bench.foreign import main as foreign_main
 from camera.replay import ReplaySource
 from camera.sensor_model import CAMERA_FAULTS
@@ -128,7 +137,9 @@ def test_through_camera_faults_the_far_box_is_as_wide_as_its_silhouette(
     # photometric silhouette cannot tell the face from that lawn, and the mask's width held SGBM's smear
     # along the horizon (the rig: +10 and +25 cm; a camera with 3 px of motion blur, bench foreign
     # --faults' drawn camera 0: +96 and +46 cm). The face's silhouette edges now give its columns.
-    blurred = evaluate(faulted_copy(BUNDLED / "ladder", fault_conditions(1)[1][1], tmp_path / "drawn0", seed=1100))
+    # (the ladder is the first bundled recording: bench foreign's copy through its camera 1, drawn camera 0)
+    assert recordings(None)[0].name == "ladder"
+    blurred = evaluate(faulted_copy(BUNDLED / "ladder", fault_conditions(1)[1][1], tmp_path / "drawn0", copy_seed(1, 0)))
     for ev, tolerance_m in ((through_the_rig["ladder"], PAPER_SIZE_ERROR_M), (blurred, 0.10)):
         far = [m for m in ev.matches if 7.5 <= m.truth["distance_m"] <= 9.5]
         assert len(far) == 2
