@@ -229,6 +229,17 @@ class DepthConfig:
     #: from it is weighted by their variances, so a small far face whose photometric fit is no surer
     #: than this (~200 pixels in sensor noise at 10 m) is not moved far by a noisy minimum; 0 = off
     refine_prior_sd_px: float = 0.15
+    #: the rig's vertical misalignment (a rectification that has drifted) is measured on the first frame
+    #: and then every this many frames, and the right view resampled onto the left view's rows
+    #: (perception/vertical_alignment.py); 0 = never, the views as they come
+    vertical_check_frames: int = 20
+    #: ... resampled when the misalignment's rms over the frame is at least this (px; once resampling, down to
+    #: half of it): 27 real photographs with ground truth measure 0-0.5 px (KITTI's 0.2-0.5), where resampling
+    #: is a wash (at 0.15 px: better bad pixels on 5, worse on 3, one pair's pass against SGBM lost), and on the
+    #: independent renderer half a pixel costs the box at 10.2 m 10 % (README, "A rig off its rows")
+    vertical_min_rms_px: float = 0.6
+    #: ... looked for up to this many rows up and down (px)
+    vertical_search_px: int = 4
 
     def __post_init__(self) -> None:
         _require(self.min_range_m > 0, f"min_range_m: must be positive, got {self.min_range_m}")
@@ -249,6 +260,11 @@ class DepthConfig:
                  f"enclosed_max_diff_px: must be 0 (off) or more, got {self.enclosed_max_diff_px}")
         _require(0.0 <= self.first_band_share < 1.0,
                  f"first_band_share: must be 0 (auto) or between 0 and 1, got {self.first_band_share}")
+        _require(self.vertical_check_frames >= 0,
+                 f"vertical_check_frames: must be 0 (off) or more, got {self.vertical_check_frames}")
+        _require(self.vertical_min_rms_px >= 0.0,
+                 f"vertical_min_rms_px: must be 0 or more, got {self.vertical_min_rms_px}")
+        _require(1 <= self.vertical_search_px <= 16, f"vertical_search_px: must be 1 to 16, got {self.vertical_search_px}")
 
 
 @dataclass

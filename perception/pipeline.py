@@ -38,6 +38,7 @@ from perception.near_zone import near_zone_columns
 from perception.obstacles import ObstacleExtractor
 from perception.pedestrians.stage import PedestrianStages, PendingDetection
 from perception.result import FrameResult, Obstacle
+from perception.vertical_alignment import VerticalAlignment
 
 log = logging.getLogger(__name__)
 
@@ -60,6 +61,8 @@ class FrameContext:
     #: (W,) image columns where something may be nearer than depth.min_range_m (perception.near_zone)
     near_unknown: np.ndarray | None = None
     stop: bool = False
+    #: the rms vertical offset the right view was resampled by (perception/vertical_alignment.py; 0: none)
+    vertical_offset_px: float = 0.0
     stage_ms: dict[str, float] = field(default_factory=dict)
     #: when the frame's processing began (time.perf_counter), for the latency of what is handed out early
     started: float = field(default_factory=time.perf_counter)
@@ -81,6 +84,7 @@ class FrameContext:
             confident=self.confident,
             range_m=self.range_m,
             near_unknown=self.near_unknown,
+            vertical_offset_px=self.vertical_offset_px,
         )
 
     @property
@@ -91,7 +95,8 @@ class FrameContext:
 
 Stage = Callable[[FrameContext], None]
 #: the stages that depend on their frame's images alone, not on the frames before it (no tracks, no
-#: stop state): ``Perception.process_stream`` runs them, where they lead the stages, one frame ahead
+#: stop state; the rig's vertical offset they resample the right view by was measured by the frames before
+#: the one ahead): ``Perception.process_stream`` runs them, where they lead the stages, one frame ahead
 AHEAD_STAGES = frozenset({"depth_start", "pedestrians_start"})
 #: sees a frame's obstacles before the frame is complete (``Perception.process``)
 ObstaclesReady = Callable[[FrameResult], None]
@@ -118,6 +123,10 @@ class Perception:
         single_threaded_blas()  # idle BLAS workers spin and take a core from SGBM and the SSD (perception/blas_threads.py)
         self.calibration = effective_calibration(config, calibration)
         self.stereo = StereoDepth(config.depth, self.calibration)
+        dc = config.depth
+        #: the right views onto the left views' rows (a rig whose rectification has drifted)
+        self.alignment = VerticalAlignment(dc.vertical_check_frames, dc.vertical_min_rms_px, dc.vertical_search_px,
+                                           self.stereo.num_disparities)
         self.ground_estimator = GroundEstimator(config.ground, self.calibration)
         self.extractor = ObstacleExtractor(config.obstacles, config.ground, config.depth, self.calibration)
         # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
@@ -160,6 +169,10 @@ class Perception:
     # -- the stages --------------------------------------------------------------------------
     def stage_depth_start(self, ctx: FrameContext) -> None:
         f = ctx.frame
+        if ctx.right_gray is not None:  # (the OAK's own depth too: its right view serves the face refinement)
+            ctx.right_gray = self.alignment.right_view(ctx.left_gray, ctx.right_gray)
+            applied = self.alignment.applied
+            ctx.vertical_offset_px = 0.0 if applied is None else applied.rms_px()
         if f.depth_m is None and ctx.right_gray is not None:
             pool = self.worker if self.config.depth.bands > 1 else None
             ctx.pending_depth = self.stereo.start(ctx.left_gray, ctx.right_gray, pool, self.first_band_share)
@@ -173,6 +186,7 @@ class Perception:
             ctx.pending_depth = None
         else:
             raise ConfigError(f"frame {f.index}: neither a right image nor on-device depth")
+        self.alignment.queue(self.worker)  # behind the frame's SGBM bands and person detector on the workers
         # safety: a covered lens or a blinded camera gives (almost) no depth where the ground should be
         z = ctx.depth.depth_m
         lower = z[z.shape[0] // 2 :] > 0

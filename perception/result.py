@@ -64,6 +64,10 @@ class FrameResult:
     #: (W,) bool image columns where something may be nearer than the minimum range, where depth is
     #: unknown (perception.near_zone; not serialized): their OBSTACLE_DISTANCE sectors are UINT16_MAX
     near_unknown: np.ndarray | None = None
+    #: the right view was resampled onto the left view's rows by a vertical offset of this rms (px; 0: used
+    #: as it came): a rig whose rectification has drifted (perception/vertical_alignment.py; not serialized:
+    #: the JSON line's keys are a contract, the daemon's log says it)
+    vertical_offset_px: float = 0.0
 
     @property
     def nearest_m(self) -> float | None:

@@ -1,0 +1,153 @@
+"""A rig whose rectification has drifted: its vertical offset measured on real frames and undone
+(perception/vertical_alignment.py).
+
+The frames are the independent renderer's (tests/data/foreign_renders) and the bundled Middlebury
+photographs (tests/data/real_stereo), provenance there.  A misaligned right camera samples the same scene
+on other rows; the tests move the right view by a known offset with a windowed-sinc resampling, which is
+that resampling without the blur a bilinear shift would add.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from bench.foreign import BUNDLED, evaluate
+from bench.real import bundled_pairs
+from mowerd.config import Config, DepthConfig
+from mowerd.config_loader import load_config
+from mowerd.errors import ConfigError
+from perception.vertical_alignment import VerticalAlignment, measure_vertical_offset
+
+LADDER = BUNDLED / "ladder"
+#: the OAK's disparity search at 640x400 (depth.min_range_m 0.5 m)
+MAX_DISPARITY_PX = 80
+DEFAULTS = DepthConfig()
+
+
+def _view(recording: Path, side: str, frame: int) -> np.ndarray:
+    img = cv2.imread(str(recording / side / f"{frame:06d}.png"), cv2.IMREAD_GRAYSCALE)
+    assert img is not None
+    return img
+
+
+def moved(img: np.ndarray, offset_px: float, x_slope_px: float = 0.0) -> np.ndarray:
+    """``img`` as a camera sees it whose rows lie ``offset_px + x_slope_px * (x - w/2) / w`` lower."""
+    h, w = img.shape[:2]
+    m = np.array([[1.0, 0.0, 0.0], [x_slope_px / w, 1.0, offset_px - x_slope_px / 2.0]])
+    return np.asarray(cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LANCZOS4, borderMode=cv2.BORDER_REPLICATE))
+
+
+def _measure(left: np.ndarray, right: np.ndarray, max_disparity_px: int = MAX_DISPARITY_PX):
+    return measure_vertical_offset(left, right, max_disparity_px, DEFAULTS.vertical_search_px)
+
+
+@pytest.mark.parametrize("offset_px", [0.5, -1.3, 2.6])
+def test_a_right_view_off_the_left_views_rows_is_measured(offset_px: float) -> None:
+    left, right = _view(LADDER, "left", 3), _view(LADDER, "right", 3)
+    found = _measure(left, moved(right, offset_px))
+    assert found is not None and found.tracks >= 100
+    assert found.offset_px == pytest.approx(offset_px, abs=0.05)
+    assert abs(found.x_slope_px) < 0.1
+
+
+def test_a_roll_between_the_cameras_is_measured_as_a_slope_across_the_frame() -> None:
+    left, right = _view(LADDER, "left", 1), _view(LADDER, "right", 1)
+    found = _measure(left, moved(right, 0.0, x_slope_px=1.6))
+    assert found is not None
+    assert found.x_slope_px == pytest.approx(1.6, abs=0.15)
+    assert abs(found.offset_px) < 0.1
+
+
+@pytest.mark.parametrize("name", ["cones", "cloth3", "wood2"])
+def test_a_rectified_photograph_is_used_as_it_comes(name: str) -> None:
+    # real photographs (Middlebury 2003, 2006) off by a few hundredths of a pixel at most: nothing to undo
+    pair = next(p for p in bundled_pairs() if p.name == name)
+    left, right = (cv2.cvtColor(i, cv2.COLOR_BGR2GRAY) if i.ndim == 3 else i for i in (pair.left, pair.right))
+    found = _measure(left, right, pair.num_disparities)
+    assert found is not None and found.rms_px() < DEFAULTS.vertical_min_rms_px
+    alignment = VerticalAlignment(DEFAULTS.vertical_check_frames, DEFAULTS.vertical_min_rms_px,
+                                  DEFAULTS.vertical_search_px, pair.num_disparities)
+    assert alignment.right_view(left, right) is right and alignment.applied is None
+
+
+@pytest.mark.parametrize("recording", ["ladder", "lawn", "terrain"])
+def test_the_independent_renderers_rectified_frames_are_used_as_they_come(recording: str) -> None:
+    for frame in (0, 2):
+        found = _measure(_view(BUNDLED / recording, "left", frame), _view(BUNDLED / recording, "right", frame))
+        assert found is not None and found.rms_px() < DEFAULTS.vertical_min_rms_px, (recording, frame, found)
+
+
+def test_a_covered_lens_says_nothing_about_the_rig() -> None:
+    # each camera sees its own sensor noise on a flat field: no corner is found again
+    rng = np.random.default_rng(3)
+    left, right = (np.clip(128 + rng.normal(0, 2, (400, 640)), 0, 255).astype(np.uint8) for _ in range(2))
+    assert _measure(left, right) is None
+    alignment = VerticalAlignment(1, DEFAULTS.vertical_min_rms_px, DEFAULTS.vertical_search_px, MAX_DISPARITY_PX)
+    assert alignment.right_view(left, right) is right and alignment.measured is None
+
+
+def test_an_offset_that_appears_mid_run_is_undone_from_the_frame_after_its_measurement() -> None:
+    # the schedule is fixed in frames (measured at frames 0, 2, 4 ... on the worker, taken at the next one),
+    # so a replay gives the same results every time
+    left, right = _view(LADDER, "left", 2), _view(LADDER, "right", 2)
+    low = moved(right, 1.4)
+    for pool in (ThreadPoolExecutor(1), None):
+        alignment = VerticalAlignment(2, DEFAULTS.vertical_min_rms_px, DEFAULTS.vertical_search_px, MAX_DISPARITY_PX)
+        seen = []
+        for frame_right in (right, right, low, low, low):
+            view = alignment.right_view(left, frame_right)
+            alignment.queue(pool)
+            seen.append(view)
+        assert seen[0] is right and seen[1] is right
+        assert seen[2] is low  # measured on this frame, taken at the next
+        assert alignment.applied is not None and alignment.applied.offset_px == pytest.approx(1.4, abs=0.05)
+        for view in seen[3:]:
+            # back on the left view's rows: the rectified view's pixels, within the resampling's error
+            err = np.abs(view.astype(np.int16) - right.astype(np.int16))[8:-8, 8:-8]
+            raw = np.abs(low.astype(np.int16) - right.astype(np.int16))[8:-8, 8:-8]
+            assert np.median(err) <= 1 and err.mean() < 0.25 * raw.mean()
+        if pool is not None:
+            pool.shutdown()
+
+
+def _moved_recording(src: Path, dst: Path, offset_px: float) -> Path:
+    shutil.copytree(src, dst)
+    for path in sorted((dst / "right").glob("*.png")):
+        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+        assert cv2.imwrite(str(path), moved(img, offset_px))
+    return dst
+
+
+def test_a_misaligned_rig_still_sees_the_far_boxes(tmp_path: Path) -> None:
+    # the paper's box at 2.6-10.2 m (production defaults, `mowerd replay`'s path) with the right camera 2 px
+    # low: every box is found where the aligned rig finds it; with the measurement off (to show what it
+    # does) the boxes beyond 6 m are lost
+    truth = json.loads((LADDER / "truth.json").read_text())
+    low = _moved_recording(LADDER, tmp_path / "low", 2.0)
+    aligned, moved_run = evaluate(LADDER), evaluate(low)
+    assert moved_run.false == []
+    for a, m in zip(aligned.matches, moved_run.matches, strict=True):
+        assert a.found is not None and m.found is not None, (m.truth, m.found)
+        assert m.found.distance_m == pytest.approx(a.found.distance_m, rel=0.01)
+        assert m.found.width_m == pytest.approx(a.found.width_m, abs=0.03)
+    off = Config()
+    off.depth.vertical_check_frames = 0
+    lost = [m for m in evaluate(low, off).matches if m.found is None]
+    assert {m.truth["distance_m"] for m in lost} >= {t[0]["distance_m"] for t in truth if t[0]["distance_m"] > 8.0}
+
+
+@pytest.mark.parametrize("text", ["vertical_check_frames = -1", "vertical_min_rms_px = -0.1", "vertical_search_px = 0"])
+def test_a_bad_setting_is_refused_in_one_line_naming_file_and_key(tmp_path: Path, text: str) -> None:
+    path = tmp_path / "mowerd.toml"
+    path.write_text(f"[depth]\n{text}\n")
+    with pytest.raises(ConfigError) as info:
+        load_config(str(path), environ={})
+    key = text.split(" ")[0]
+    assert str(info.value).startswith(f"{path}: [depth] {key}: must be") and "\n" not in str(info.value)
