@@ -20,9 +20,11 @@ import pytest
 
 from bench.foreign import BUNDLED, evaluate
 from bench.real import bundled_pairs
+from camera.replay import ReplaySource
 from mowerd.config import Config, DepthConfig
 from mowerd.config_loader import load_config
 from mowerd.errors import ConfigError
+from perception.pipeline import Perception
 from perception.vertical_alignment import VerticalAlignment, measure_vertical_offset
 
 LADDER = BUNDLED / "ladder"
@@ -151,3 +153,32 @@ def test_a_bad_setting_is_refused_in_one_line_naming_file_and_key(tmp_path: Path
         load_config(str(path), environ={})
     key = text.split(" ")[0]
     assert str(info.value).startswith(f"{path}: [depth] {key}: must be") and "\n" not in str(info.value)
+
+
+def test_the_replays_stream_resamples_the_same_frames_as_frame_by_frame(tmp_path: Path) -> None:
+    # the ladder with the right camera knocked 2 px low from frame 3 on; checked every 2 frames (instead of
+    # 20, so the check after the knock falls within these 6 frames): measured at frames 0, 2 (taken at 3)
+    # and 4 (taken at 5), so frame 5 is the first one resampled, in the stream (each frame begun one ahead)
+    # as frame by frame
+    recording = tmp_path / "knocked"
+    shutil.copytree(LADDER, recording)
+    for path in sorted((recording / "right").glob("*.png"))[3:]:
+        assert cv2.imwrite(str(path), moved(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), 2.0))
+    config = Config()
+    config.depth.vertical_check_frames = 2
+    source = ReplaySource(str(recording))
+    frames = list(source)
+    by_frame = Perception(config, source.calibration)
+    expected = [by_frame.process(f) for f in frames]
+    by_frame.close()
+    streamed = Perception(config, source.calibration)
+    got = list(streamed.process_stream(iter(frames)))
+    streamed.close()
+    assert [r.vertical_offset_px for r in got] == [r.vertical_offset_px for r in expected]
+    assert [r.vertical_offset_px > 0 for r in got] == [False] * 5 + [True]
+    assert got[5].vertical_offset_px == pytest.approx(2.0, abs=0.05)
+    for a, b in zip(got, expected, strict=True):
+        assert a.depth_m is not None and b.depth_m is not None and np.array_equal(a.depth_m, b.depth_m)
+    truth = json.loads((LADDER / "truth.json").read_text())[5][0]
+    assert [round(o.bearing_deg) for o in got[5].obstacles] == [round(truth["bearing_deg"])]
+    assert got[5].obstacles[0].distance_m == pytest.approx(truth["distance_m"], rel=0.03)
