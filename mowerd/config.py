@@ -229,9 +229,9 @@ class DepthConfig:
     #: from it is weighted by their variances, so a small far face whose photometric fit is no surer
     #: than this (~200 pixels in sensor noise at 10 m) is not moved far by a noisy minimum; 0 = off
     refine_prior_sd_px: float = 0.15
-    #: the rig's vertical misalignment (a rectification that has drifted) is measured on the first frame
-    #: and then every this many frames, and the right view resampled onto the left view's rows
-    #: (perception/vertical_alignment.py); 0 = never, the views as they come
+    #: the rig's vertical misalignment (a rectification that has drifted) is measured on the first frame,
+    #: then again over every this many frames (one strip of the rows each, ~0.7 ms), and the right view
+    #: resampled onto the left view's rows (perception/vertical_alignment.py); 0 = never, the views as they come
     vertical_check_frames: int = 20
     #: ... resampled when the misalignment's rms over the frame is at least this (px; once resampling, down to
     #: half of it): 27 real photographs with ground truth measure 0-0.5 px (KITTI's 0.2-0.5), where resampling

@@ -186,7 +186,6 @@ class Perception:
             ctx.pending_depth = None
         else:
             raise ConfigError(f"frame {f.index}: neither a right image nor on-device depth")
-        self.alignment.queue(self.worker)  # behind the frame's SGBM bands and person detector on the workers
         # safety: a covered lens or a blinded camera gives (almost) no depth where the ground should be
         z = ctx.depth.depth_m
         lower = z[z.shape[0] // 2 :] > 0

@@ -25,22 +25,20 @@ is resampled by it (Lanczos: a cubic kernel blurs the fine texture of a far face
 frame is at least ``depth.vertical_min_rms_px``: above what the real photographs this project was checked
 on show (up to half a pixel, where resampling helps some and hurts others).
 
-``VerticalAlignment`` measures the first frame before its depth (so a single pair is corrected too), then
-every ``depth.vertical_check_frames`` frames on the perception's workers, the result taken at the next
-frame: a fixed schedule, so a replay gives the same results every time.
+``VerticalAlignment`` measures the first frame whole before its depth (so a single pair is corrected too),
+then one strip of the rows per frame, and fits each cycle of ``depth.vertical_check_frames`` strips: a
+fixed schedule (a replay gives the same results every time) at about half a millisecond a frame.
 """
 
 from __future__ import annotations
 
 import logging
-from concurrent.futures import Executor, Future
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 from perception.order_stats import median
-from perception.work_sharing import join_taking_back
 
 log = logging.getLogger(__name__)
 
@@ -83,21 +81,28 @@ class VerticalOffset:
         return np.array([[1.0, 0.0, 0.0], [b / w, 1.0, a - b / 2.0]])
 
 
-def _tracks(left: np.ndarray, right: np.ndarray, max_disparity_px: int, search_px: int) -> np.ndarray:
-    """(N, 3) corner tracks: x, y in the left view and the row offset dy to the right view's match."""
+def _tracks(
+    left: np.ndarray, right: np.ndarray, max_disparity_px: int, search_px: int,
+    rows: tuple[int, int] | None = None, corners: int = _CORNERS,
+) -> np.ndarray:
+    """(N, 3) corner tracks: x, y in the left view and the row offset dy to the right view's match; with
+    ``rows`` (first, end) only the corners in those rows (at most ``corners`` of them)."""
     h, w = left.shape
-    corners = cv2.goodFeaturesToTrack(left, _CORNERS, 0.01, _CORNER_SPACING_PX, blockSize=7)
-    if corners is None:
+    r0, r1 = (0, h) if rows is None else (max(0, rows[0]), min(h, rows[1]))
+    margin = 3  # the corner measure's 7 x 7 block
+    c0, c1 = max(0, r0 - margin), min(h, r1 + margin)
+    found_corners = cv2.goodFeaturesToTrack(np.ascontiguousarray(left[c0:c1]), corners, 0.01, _CORNER_SPACING_PX,
+                                            blockSize=7)
+    if found_corners is None:
         return np.empty((0, 3))
-    lf, rf = left.astype(np.float32), right.astype(np.float32)
     reach = _HALF_PX + search_px + 1  # one row more each way: the peak's neighbours for its vertex
     starts, found = [], []
-    for x, y in np.rint(corners.reshape(-1, 2)).astype(int):
-        if y < reach or y + reach >= h or x < _HALF_PX or x + _HALF_PX + 1 >= w:
+    for x, y in np.rint(found_corners.reshape(-1, 2) + np.array([0.0, c0])).astype(int):
+        if not r0 <= y < r1 or y < reach or y + reach >= h or x < _HALF_PX or x + _HALF_PX + 1 >= w:
             continue
         x0 = max(0, x - _HALF_PX - max_disparity_px)
-        template = lf[y - _HALF_PX : y + _HALF_PX + 1, x - _HALF_PX : x + _HALF_PX + 1]
-        strip = rf[y - reach : y + reach + 1, x0 : x + _HALF_PX + 2]  # disparities -1 .. max
+        template = left[y - _HALF_PX : y + _HALF_PX + 1, x - _HALF_PX : x + _HALF_PX + 1]
+        strip = right[y - reach : y + reach + 1, x0 : x + _HALF_PX + 2]  # disparities -1 .. max
         if strip.shape[1] < template.shape[1] + 2:
             continue
         ncc = cv2.matchTemplate(strip, template, cv2.TM_CCOEFF_NORMED)
@@ -126,10 +131,16 @@ def measure_vertical_offset(
 ) -> VerticalOffset | None:
     """The pair's vertical offset (up to ``search_px`` rows either way), or None when too few corners
     are found again to say."""
-    tracks = _tracks(left, right, max_disparity_px, search_px)
+    h, w = left.shape
+    return fit_vertical_offset(_tracks(left, right, max_disparity_px, search_px), (w, h))
+
+
+def fit_vertical_offset(tracks: np.ndarray, size: tuple[int, int]) -> VerticalOffset | None:
+    """The vertical offset the corner ``tracks`` (``_tracks``) of frames of ``size`` (w, h) show, or None
+    when they are too few to say."""
     if len(tracks) < _MIN_TRACKS:
         return None
-    h, w = left.shape
+    w, h = size
     basis = np.column_stack([np.ones(len(tracks)), (tracks[:, 0] - w / 2.0) / w])
     dy = tracks[:, 2]
     keep = np.ones(len(dy), dtype=bool)
@@ -186,9 +197,11 @@ def resample_right(right: np.ndarray, offset: VerticalOffset) -> np.ndarray:
 
 
 class VerticalAlignment:
-    """The right view of each frame on the left view's rows: the offset in use is measured on the first
-    frame, then every ``check_frames`` frames on a worker (queued once the frame's own work is), and taken
-    at the frame after (``check_frames`` 0: never measured, the views as they come)."""
+    """The right view of each frame on the left view's rows.  The first frame is measured whole, before
+    its depth; after it, each frame measures the corners of one strip of the rows (1 / ``check_frames`` of
+    them, top to bottom), and the offset in use is the fit of a whole cycle's tracks, taken at its last
+    frame: a fixed schedule (a replay gives the same results every time) at a small, even cost per frame
+    (``check_frames`` 0: never measured, the views as they come)."""
 
     def __init__(self, check_frames: int, min_rms_px: float, search_px: int, max_disparity_px: int) -> None:
         self.check_frames = check_frames
@@ -199,20 +212,16 @@ class VerticalAlignment:
         self.measured: VerticalOffset | None = None
         self._applied: VerticalOffset | None = None
         self._frames = 0
-        self._due: tuple[np.ndarray, np.ndarray] | None = None
-        self._pending: tuple[Future[VerticalOffset | None], tuple[np.ndarray, np.ndarray]] | None = None
+        self._cycle: list[np.ndarray] = []
 
     @property
     def applied(self) -> VerticalOffset | None:
         """The offset the right views are resampled by (None: they are used as they come)."""
         return self._applied
 
-    def _measure(self, left: np.ndarray, right: np.ndarray) -> VerticalOffset | None:
-        return measure_vertical_offset(left, right, self.max_disparity_px, self.search_px)
-
     def _take(self, found: VerticalOffset | None) -> None:
         if found is None:
-            return  # nothing to say on this frame: the last measurement stands
+            return  # nothing to say on these frames: the last measurement stands
         self.measured = found
         before = self._applied
         # once resampling, it goes on down to half the threshold: an offset near it is not resampled on
@@ -228,31 +237,21 @@ class VerticalAlignment:
                         "it", after.rms_px(), after.offset_px, after.x_slope_px, after.tracks)
 
     def right_view(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        """``right`` on the left view's rows.  The first frame is measured here, before its depth; a
-        measurement queued at the frame before (``queue``) is taken now, and what no worker has begun
-        of it is measured here."""
+        """``right`` on the left view's rows, as this frame's measurement leaves the offset in use."""
         if self.check_frames <= 0:
             return right
         n = self._frames
         self._frames += 1
-        if self._pending is not None:
-            future, pair = self._pending
-            self._pending = None
-            self._take(join_taking_back([future], lambda _i: self._measure(*pair))[0])
+        h, w = left.shape
         if n == 0:
-            self._take(self._measure(left, right))
-        elif n % self.check_frames == 0:
-            self._due = (left, right)
-        offset = self.applied
-        return right if offset is None else resample_right(right, offset)
-
-    def queue(self, pool: Executor | None) -> None:
-        """Queue the measurement this frame is due for (its views as they came) on ``pool``, behind the
-        frame's own work there, to be taken at the next frame; without a pool it is measured now."""
-        if self._due is None:
-            return
-        pair, self._due = self._due, None
-        if pool is None:
-            self._take(self._measure(*pair))
+            self._take(measure_vertical_offset(left, right, self.max_disparity_px, self.search_px))
         else:
-            self._pending = (pool.submit(self._measure, *pair), pair)
+            k = (n - 1) % self.check_frames
+            rows = (h * k // self.check_frames, h * (k + 1) // self.check_frames)
+            corners = max(5, -(-_CORNERS // self.check_frames))
+            self._cycle.append(_tracks(left, right, self.max_disparity_px, self.search_px, rows, corners))
+            if k == self.check_frames - 1:
+                tracks, self._cycle = np.vstack(self._cycle), []
+                self._take(fit_vertical_offset(tracks, (w, h)))
+        offset = self._applied
+        return right if offset is None else resample_right(right, offset)

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -95,28 +94,24 @@ def test_a_covered_lens_says_nothing_about_the_rig() -> None:
     assert alignment.right_view(left, right) is right and alignment.measured is None
 
 
-def test_an_offset_that_appears_mid_run_is_undone_from_the_frame_after_its_measurement() -> None:
-    # the schedule is fixed in frames (measured at frames 0, 2, 4 ... on the worker, taken at the next one),
-    # so a replay gives the same results every time
+def test_an_offset_that_appears_mid_run_is_undone_from_the_end_of_the_cycle_that_sees_it() -> None:
+    # after the first frame (measured whole) each frame measures one strip of the rows, and a cycle's strips
+    # (2 here) are fitted at its last frame: the knock at frame 3 is seen by the cycle of frames 3 and 4
     left, right = _view(LADDER, "left", 2), _view(LADDER, "right", 2)
     low = moved(right, 1.4)
-    for pool in (ThreadPoolExecutor(1), None):
-        alignment = VerticalAlignment(2, DEFAULTS.vertical_min_rms_px, DEFAULTS.vertical_search_px, MAX_DISPARITY_PX)
-        seen = []
-        for frame_right in (right, right, low, low, low):
-            view = alignment.right_view(left, frame_right)
-            alignment.queue(pool)
-            seen.append(view)
-        assert seen[0] is right and seen[1] is right
-        assert seen[2] is low  # measured on this frame, taken at the next
-        assert alignment.applied is not None and alignment.applied.offset_px == pytest.approx(1.4, abs=0.05)
-        for view in seen[3:]:
-            # back on the left view's rows: the rectified view's pixels, within the resampling's error
-            err = np.abs(view.astype(np.int16) - right.astype(np.int16))[8:-8, 8:-8]
-            raw = np.abs(low.astype(np.int16) - right.astype(np.int16))[8:-8, 8:-8]
-            assert np.median(err) <= 1 and err.mean() < 0.25 * raw.mean()
-        if pool is not None:
-            pool.shutdown()
+    alignment = VerticalAlignment(2, DEFAULTS.vertical_min_rms_px, DEFAULTS.vertical_search_px, MAX_DISPARITY_PX)
+    seen = [alignment.right_view(left, r) for r in (right, right, right, low, low, low, low)]
+    assert all(view is raw for view, raw in zip(seen[:4], (right, right, right, low), strict=True))
+    assert alignment.applied is not None and alignment.applied.offset_px == pytest.approx(1.4, abs=0.05)
+    for view in seen[4:]:
+        # back on the left view's rows: the rectified view's pixels, within the resampling's error
+        err = np.abs(view.astype(np.int16) - right.astype(np.int16))[8:-8, 8:-8]
+        raw = np.abs(low.astype(np.int16) - right.astype(np.int16))[8:-8, 8:-8]
+        assert np.median(err) <= 1 and err.mean() < 0.25 * raw.mean()
+    # and back again: a cycle on aligned views ends the resampling
+    for _ in range(2):
+        view = alignment.right_view(left, right)
+    assert alignment.applied is None and view is right
 
 
 def _moved_recording(src: Path, dst: Path, offset_px: float) -> Path:
@@ -156,10 +151,10 @@ def test_a_bad_setting_is_refused_in_one_line_naming_file_and_key(tmp_path: Path
 
 
 def test_the_replays_stream_resamples_the_same_frames_as_frame_by_frame(tmp_path: Path) -> None:
-    # the ladder with the right camera knocked 2 px low from frame 3 on; checked every 2 frames (instead of
-    # 20, so the check after the knock falls within these 6 frames): measured at frames 0, 2 (taken at 3)
-    # and 4 (taken at 5), so frame 5 is the first one resampled, in the stream (each frame begun one ahead)
-    # as frame by frame
+    # the ladder with the right camera knocked 2 px low from frame 3 on; cycles of 2 strips (instead of 20,
+    # so a cycle after the knock ends within these 6 frames): frame 0 measured whole, then the cycles of
+    # frames 1-2 and 3-4, so frame 4 is the first one resampled, in the stream (each frame's depth begun
+    # one ahead) as frame by frame
     recording = tmp_path / "knocked"
     shutil.copytree(LADDER, recording)
     for path in sorted((recording / "right").glob("*.png"))[3:]:
@@ -175,8 +170,8 @@ def test_the_replays_stream_resamples_the_same_frames_as_frame_by_frame(tmp_path
     got = list(streamed.process_stream(iter(frames)))
     streamed.close()
     assert [r.vertical_offset_px for r in got] == [r.vertical_offset_px for r in expected]
-    assert [r.vertical_offset_px > 0 for r in got] == [False] * 5 + [True]
-    assert got[5].vertical_offset_px == pytest.approx(2.0, abs=0.05)
+    assert [r.vertical_offset_px > 0 for r in got] == [False] * 4 + [True, True]
+    assert got[4].vertical_offset_px == pytest.approx(2.0, abs=0.05)
     for a, b in zip(got, expected, strict=True):
         assert a.depth_m is not None and b.depth_m is not None and np.array_equal(a.depth_m, b.depth_m)
     truth = json.loads((LADDER / "truth.json").read_text())[5][0]
