@@ -27,7 +27,7 @@ on show (up to half a pixel, where resampling helps some and hurts others).
 
 ``VerticalAlignment`` measures the first frame whole before its depth (so a single pair is corrected too),
 then one strip of the rows per frame, and fits each cycle of ``depth.vertical_check_frames`` strips: a
-fixed schedule (a replay gives the same results every time) at about half a millisecond a frame.
+fixed schedule (a replay gives the same results every time) at under a millisecond a frame.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ _LK_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
 
 @dataclass(frozen=True)
 class VerticalOffset:
-    """Where the right view shows, in rows, what the left view shows at (x, y): ``y + dy(x, y)``."""
+    """Where the right view shows, in rows, what the left view shows at (x, y): ``y + dy(x)``."""
 
     offset_px: float
     x_slope_px: float
@@ -71,7 +71,7 @@ class VerticalOffset:
     size: tuple[int, int]
 
     def rms_px(self) -> float:
-        """The rms of dy over the frame (x and y uniform over it)."""
+        """The rms of dy over the frame (x uniform across its width)."""
         return float(np.sqrt(self.offset_px**2 + self.x_slope_px**2 / 12.0))
 
     def affine(self) -> np.ndarray:
