@@ -9,6 +9,7 @@ that resampling without the blur a bilinear shift would add.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import shutil
 from pathlib import Path
@@ -18,7 +19,7 @@ import numpy as np
 import pytest
 
 from bench.foreign import BUNDLED, evaluate
-from bench.real import bundled_pairs
+from bench.real import bundled_pairs, mowerd_disparity, scores
 from camera.replay import ReplaySource
 from mowerd.config import Config, DepthConfig
 from mowerd.config_loader import load_config
@@ -177,3 +178,20 @@ def test_the_replays_stream_resamples_the_same_frames_as_frame_by_frame(tmp_path
     truth = json.loads((LADDER / "truth.json").read_text())[5][0]
     assert [round(o.bearing_deg) for o in got[5].obstacles] == [round(truth["bearing_deg"])]
     assert got[5].obstacles[0].distance_m == pytest.approx(truth["distance_m"], rel=0.03)
+
+
+@pytest.mark.parametrize("name", ["cones", "wood2"])
+def test_a_real_photograph_1_px_off_its_rows_gets_the_aligned_pairs_depth(name: str) -> None:
+    # Middlebury's ground truth (tests/data/real_stereo): the right view 1 px low costs the depth a third more
+    # bad pixels (and wood2 its density) with the measurement off (to show what it does); resampled, the
+    # pair's depth is within a few hundredths of a percent of the aligned pair's
+    pair = next(p for p in bundled_pairs() if p.name == name)
+    low = dataclasses.replace(pair, right=moved(pair.right, 1.0))
+    off = Config()
+    off.depth.vertical_check_frames = 0
+    aligned = scores(mowerd_disparity(pair), pair.truth_px)
+    unaided = scores(mowerd_disparity(low, off), pair.truth_px)
+    resampled = scores(mowerd_disparity(low), pair.truth_px)
+    assert unaided.bad_given > aligned.bad_given + 0.005
+    assert resampled.bad_given < aligned.bad_given + 0.001
+    assert resampled.density > aligned.density - 0.002
