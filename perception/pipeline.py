@@ -173,6 +173,8 @@ class Perception:
             ctx.right_gray = self.alignment.right_view(ctx.left_gray, ctx.right_gray)
             applied = self.alignment.applied
             ctx.vertical_offset_px = 0.0 if applied is None else applied.rms_px()
+            if self.alignment.off_rows:  # safety: the views cannot be matched on their rows
+                ctx.confident = False
         if f.depth_m is None and ctx.right_gray is not None:
             pool = self.worker if self.config.depth.bands > 1 else None
             ctx.pending_depth = self.stereo.start(ctx.left_gray, ctx.right_gray, pool, self.first_band_share)

@@ -54,6 +54,11 @@ _MAX_REFINE_PX = 1.0
 _MAX_ROUND_TRIP_PX = 0.2
 #: too few tracks say nothing about the rig (a night frame, a covered lens, a flat sky)
 _MIN_TRACKS = 40
+#: the views are off each other's rows beyond the search (``VerticalAlignment.off_rows``) when of at least
+#: this many corners fewer than this share are found again within it: on 800 aligned frames of this
+#: project's renderer the share was 0.18 at the least (noise sigma 6), 0.42 at the 1st percentile; with the
+#: independent renderer's right view 6 or 10 px low (search 4 px) 0-0.02
+_OFF_ROWS_MIN_CORNERS, _OFF_ROWS_MAX_SHARE = 100, 0.05
 #: a term of the model is kept when it lies this many of its standard errors from 0
 _SIGNIFICANT_SE = 4.0
 _LK_CRITERIA = (cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 20, 0.01)
@@ -81,12 +86,37 @@ class VerticalOffset:
         return np.array([[1.0, 0.0, 0.0], [b / w, 1.0, a - b / 2.0]])
 
 
+@dataclass(frozen=True)
+class Tracks:
+    """Corners of the left view found again in the right view."""
+
+    #: (N, 3): x, y in the left view and the row offset dy to the right view's match
+    xy_dy: np.ndarray
+    #: the corners looked for (their whole search window inside the frame)
+    looked_for: int
+    #: ... and found again within the rows searched (before the refinement's checks)
+    found: int
+
+    @staticmethod
+    def joined(parts: list[Tracks]) -> Tracks:
+        return Tracks(np.vstack([p.xy_dy for p in parts]), sum(p.looked_for for p in parts),
+                      sum(p.found for p in parts))
+
+    def off_rows(self) -> bool:
+        """Are the views off each other's rows beyond the rows searched (or not of one scene)?  Plenty of
+        corners, and next to none of them found again."""
+        return self.looked_for >= _OFF_ROWS_MIN_CORNERS and self.found < _OFF_ROWS_MAX_SHARE * self.looked_for
+
+
+_NO_TRACKS = np.empty((0, 3))
+
+
 def _tracks(
     left: np.ndarray, right: np.ndarray, max_disparity_px: int, search_px: int,
     rows: tuple[int, int] | None = None, corners: int = _CORNERS,
-) -> np.ndarray:
-    """(N, 3) corner tracks: x, y in the left view and the row offset dy to the right view's match; with
-    ``rows`` (first, end) only the corners in those rows (at most ``corners`` of them)."""
+) -> Tracks:
+    """The corner tracks of the pair; with ``rows`` (first, end) only of the corners in those rows (at most
+    ``corners`` of them)."""
     h, w = left.shape
     r0, r1 = (0, h) if rows is None else (max(0, rows[0]), min(h, rows[1]))
     margin = 3  # the corner measure's 7 x 7 block
@@ -94,9 +124,10 @@ def _tracks(
     found_corners = cv2.goodFeaturesToTrack(np.ascontiguousarray(left[c0:c1]), corners, 0.01, _CORNER_SPACING_PX,
                                             blockSize=7)
     if found_corners is None:
-        return np.empty((0, 3))
+        return Tracks(_NO_TRACKS, 0, 0)
     reach = _HALF_PX + search_px + 1  # one row more each way: the peak's neighbours for its vertex
     starts, found = [], []
+    looked_for = 0
     for x, y in np.rint(found_corners.reshape(-1, 2) + np.array([0.0, c0])).astype(int):
         if not r0 <= y < r1 or y < reach or y + reach >= h or x < _HALF_PX or x + _HALF_PX + 1 >= w:
             continue
@@ -105,6 +136,7 @@ def _tracks(
         strip = right[y - reach : y + reach + 1, x0 : x + _HALF_PX + 2]  # disparities -1 .. max
         if strip.shape[1] < template.shape[1] + 2:
             continue
+        looked_for += 1
         ncc = cv2.matchTemplate(strip, template, cv2.TM_CCOEFF_NORMED)
         i, j = np.unravel_index(int(np.argmax(ncc)), ncc.shape)
         if i == 0 or i == ncc.shape[0] - 1 or ncc[i, j] < _MIN_NCC:
@@ -112,7 +144,7 @@ def _tracks(
         starts.append((x, y))
         found.append((x0 + j + _HALF_PX, y - reach + _HALF_PX + i))
     if not starts:
-        return np.empty((0, 3))
+        return Tracks(_NO_TRACKS, looked_for, 0)
     p0, guess = np.array(starts, np.float32), np.array(found, np.float32)
     window = (2 * _HALF_PX + 1,) * 2
     p1, status, _ = cv2.calcOpticalFlowPyrLK(left, right, p0, guess.copy(), winSize=window, maxLevel=0,
@@ -123,7 +155,8 @@ def _tracks(
                                                     criteria=_LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
     ok = ((status[:, 0] == 1) & (status_back[:, 0] == 1) & (np.abs(p1[:, 1] - guess[:, 1]) < _MAX_REFINE_PX)
           & (np.hypot(*(back - p0).T) < _MAX_ROUND_TRIP_PX))
-    return np.column_stack([p0[ok, 0], p0[ok, 1], p1[ok, 1] - p0[ok, 1]]).astype(np.float64)
+    xy_dy = np.column_stack([p0[ok, 0], p0[ok, 1], p1[ok, 1] - p0[ok, 1]]).astype(np.float64)
+    return Tracks(xy_dy, looked_for, len(starts))
 
 
 def measure_vertical_offset(
@@ -132,12 +165,12 @@ def measure_vertical_offset(
     """The pair's vertical offset (up to ``search_px`` rows either way), or None when too few corners
     are found again to say."""
     h, w = left.shape
-    return fit_vertical_offset(_tracks(left, right, max_disparity_px, search_px), (w, h))
+    return fit_vertical_offset(_tracks(left, right, max_disparity_px, search_px).xy_dy, (w, h))
 
 
 def fit_vertical_offset(tracks: np.ndarray, size: tuple[int, int]) -> VerticalOffset | None:
-    """The vertical offset the corner ``tracks`` (``_tracks``) of frames of ``size`` (w, h) show, or None
-    when they are too few to say."""
+    """The vertical offset the corner ``tracks`` (``Tracks.xy_dy``) of frames of ``size`` (w, h) show, or
+    None when they are too few to say."""
     if len(tracks) < _MIN_TRACKS:
         return None
     w, h = size
@@ -211,15 +244,27 @@ class VerticalAlignment:
         #: the last measurement (None before one succeeds)
         self.measured: VerticalOffset | None = None
         self._applied: VerticalOffset | None = None
+        #: the last measurement found the views off each other's rows beyond the rows searched (or not of
+        #: one scene): nothing can be matched, the frames are unsure (``Tracks.off_rows``)
+        self.off_rows = False
         self._frames = 0
-        self._cycle: list[np.ndarray] = []
+        self._cycle: list[Tracks] = []
 
     @property
     def applied(self) -> VerticalOffset | None:
         """The offset the right views are resampled by (None: they are used as they come)."""
         return self._applied
 
-    def _take(self, found: VerticalOffset | None) -> None:
+    def _take(self, tracks: Tracks, size: tuple[int, int]) -> None:
+        off_rows = tracks.off_rows()
+        if off_rows and not self.off_rows:
+            log.error("the stereo views are off each other's rows by more than %d px (%d of %d corners found "
+                      "again): the depth cannot be trusted; the rig's rectification or a camera has failed",
+                      self.search_px, tracks.found, tracks.looked_for)
+        elif self.off_rows and not off_rows:
+            log.info("the stereo views match on their rows again (%d of %d corners)", tracks.found, tracks.looked_for)
+        self.off_rows = off_rows
+        found = fit_vertical_offset(tracks.xy_dy, size)
         if found is None:
             return  # nothing to say on these frames: the last measurement stands
         self.measured = found
@@ -244,14 +289,14 @@ class VerticalAlignment:
         self._frames += 1
         h, w = left.shape
         if n == 0:
-            self._take(measure_vertical_offset(left, right, self.max_disparity_px, self.search_px))
+            self._take(_tracks(left, right, self.max_disparity_px, self.search_px), (w, h))
         else:
             k = (n - 1) % self.check_frames
             rows = (h * k // self.check_frames, h * (k + 1) // self.check_frames)
             corners = max(5, -(-_CORNERS // self.check_frames))
             self._cycle.append(_tracks(left, right, self.max_disparity_px, self.search_px, rows, corners))
             if k == self.check_frames - 1:
-                tracks, self._cycle = np.vstack(self._cycle), []
-                self._take(fit_vertical_offset(tracks, (w, h)))
+                tracks, self._cycle = Tracks.joined(self._cycle), []
+                self._take(tracks, (w, h))
         offset = self._applied
         return right if offset is None else resample_right(right, offset)

@@ -195,3 +195,27 @@ def test_a_real_photograph_1_px_off_its_rows_gets_the_aligned_pairs_depth(name: 
     assert unaided.bad_given > aligned.bad_given + 0.005
     assert resampled.bad_given < aligned.bad_given + 0.001
     assert resampled.density > aligned.density - 0.002
+
+
+def test_a_rig_off_its_rows_beyond_the_search_is_unsure_until_its_views_match_again(tmp_path: Path) -> None:
+    # the right view 6 px low, beyond the 4 rows searched: SGBM's depth is still dense (it passes the covered
+    # lens's test) but every box beyond 2.6 m was lost and a false one reported; no corner is found again
+    # within the rows searched, so every frame is unsure (the daemon stops the mower on it)
+    low = _moved_recording(LADDER, tmp_path / "low", 6.0)
+    source = ReplaySource(str(low))
+    perception = Perception(Config(), source.calibration)
+    results = [perception.process(f) for f in source]
+    perception.close()
+    assert results and not any(r.confident for r in results)
+    aligned_source = ReplaySource(str(LADDER))
+    perception = Perception(Config(), aligned_source.calibration)
+    assert all(perception.process(f).confident for f in aligned_source)
+    perception.close()
+    # and when a cycle of strips sees the views on their rows again, the frames are sure again
+    left, right = _view(LADDER, "left", 1), _view(LADDER, "right", 1)
+    alignment = VerticalAlignment(2, DEFAULTS.vertical_min_rms_px, DEFAULTS.vertical_search_px, MAX_DISPARITY_PX)
+    alignment.right_view(left, moved(right, 6.0))
+    assert alignment.off_rows
+    for _ in range(2):
+        alignment.right_view(left, right)
+    assert not alignment.off_rows and alignment.applied is None
