@@ -16,6 +16,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import shutil
 import subprocess
 import sys
 import time
@@ -23,6 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import cv2
 import numpy as np
 import pytest
 from cameras import ScriptedCamera
@@ -31,6 +33,7 @@ from pty_peer import Peer, terminate, wait_until
 from pymavlink.dialects.v20 import common as std_common
 from running import Running
 
+from bench.foreign import BUNDLED
 from camera.frames import SceneTruth
 from firmware_bridge.mock_controller import MODE_AUTO, MODE_HOLD, MockController
 from firmware_bridge.null_modem import NullModem
@@ -50,6 +53,21 @@ def small_demo(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[Sce
 def covered_lens(tmp_path_factory: pytest.TempPathFactory) -> Path:
     path = tmp_path_factory.mktemp("hil") / "covered"
     write_covered_lens_recording(path)
+    return path
+
+
+@pytest.fixture(scope="module")
+def knocked_rig(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The independent renderer's ladder (tests/data/foreign_renders) as a rig knocked 6 px off its rows
+    sees it: every right view resampled 6 rows lower (windowed sinc)."""
+    path = tmp_path_factory.mktemp("hil") / "knocked"
+    shutil.copytree(BUNDLED / "ladder", path)
+    for png in sorted((path / "right").glob("*.png")):
+        img = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
+        h, w = img.shape[:2]
+        shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 6.0]])
+        assert cv2.imwrite(str(png), cv2.warpAffine(img, shift, (w, h), flags=cv2.INTER_LANCZOS4,
+                                                    borderMode=cv2.BORDER_REPLICATE))
     return path
 
 
@@ -271,6 +289,18 @@ def test_a_covered_lens_sends_the_stop_ahead_of_its_frame_s_sectors_inside_the_s
     assert set(first_sectors.distances) == {encode.UINT16_MAX}  # unsure: every sector unknown
     assert kinds.index("COMMAND_LONG") < kinds.index("OBSTACLE_DISTANCE"), kinds[:12]
     assert run.daemon.frames >= 1
+
+
+def test_a_rig_knocked_off_its_rows_stops_the_mower(knocked_rig: Path, modem: NullModem) -> None:
+    # the knocked rig's views cannot be matched on their rows (and SGBM leaves too little depth): the
+    # perception is unsure and the mower stops
+    cfg = _config(modem.port_b, knocked_rig)
+    with MockController(modem.port_a) as ctl:
+        run = Running(Daemon(cfg))
+        assert ctl.wait_for(lambda s: s.mode == MODE_HOLD, 8.0)
+        st = ctl.state.last["MOWER_PERCEPTION_STATUS"]
+        assert st.stop == 1 and st.stop_reason & encode.REASON_UNSURE and st.state == encode.STATE_DEGRADED
+        assert run.stop() == 0
 
 
 def test_pause_variant_pauses_the_controller(covered_lens: Path, modem: NullModem) -> None:

@@ -198,15 +198,16 @@ def test_a_real_photograph_1_px_off_its_rows_gets_the_aligned_pairs_depth(name: 
 
 
 def test_a_rig_off_its_rows_beyond_the_search_is_unsure_until_its_views_match_again(tmp_path: Path) -> None:
-    # the right view 6 px low, beyond the 4 rows searched: SGBM's depth is still dense (it passes the covered
-    # lens's test) but every box beyond 2.6 m was lost and a false one reported; no corner is found again
-    # within the rows searched, so every frame is unsure (the daemon stops the mower on it)
+    # the right view 6 px low, beyond the 4 rows searched: next to no corner is found again within them, so
+    # the views are off their rows and every frame is unsure (the daemon stops the mower on it; SGBM's depth
+    # is too sparse there as well); the aligned rig's frames are sure
     low = _moved_recording(LADDER, tmp_path / "low", 6.0)
     source = ReplaySource(str(low))
     perception = Perception(Config(), source.calibration)
     results = [perception.process(f) for f in source]
     perception.close()
     assert results and not any(r.confident for r in results)
+    assert perception.alignment.off_rows
     aligned_source = ReplaySource(str(LADDER))
     perception = Perception(Config(), aligned_source.calibration)
     assert all(perception.process(f).confident for f in aligned_source)
@@ -219,3 +220,21 @@ def test_a_rig_off_its_rows_beyond_the_search_is_unsure_until_its_views_match_ag
     for _ in range(2):
         alignment.right_view(left, right)
     assert not alignment.off_rows and alignment.applied is None
+
+
+def test_a_rig_3_5_px_off_mows_on_where_it_used_to_stop(tmp_path: Path) -> None:
+    # 3.5 px off: with the measurement off (to show what it does) SGBM's left-right check leaves too little
+    # depth and every frame is unsure (the mower would stand still); resampled, every frame is sure and the
+    # box at 9.3 m is found where the aligned rig finds it
+    low = _moved_recording(LADDER, tmp_path / "low", 3.5)
+    off = Config()
+    off.depth.vertical_check_frames = 0
+    for config, sure in ((off, False), (Config(), True)):
+        source = ReplaySource(str(low))
+        perception = Perception(config, source.calibration)
+        results = [perception.process(f) for f in source]
+        perception.close()
+        assert [r.confident for r in results] == [sure] * len(results)
+    truth = json.loads((LADDER / "truth.json").read_text())[4][0]
+    found = [o for o in results[4].obstacles if abs(o.bearing_deg - truth["bearing_deg"]) < 6.0]
+    assert len(found) == 1 and found[0].distance_m == pytest.approx(truth["distance_m"], rel=0.06)
