@@ -16,7 +16,6 @@ from __future__ import annotations
 import json
 import math
 import os
-import shutil
 import subprocess
 import sys
 import time
@@ -24,11 +23,11 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import pytest
 from cameras import ScriptedCamera
 from hil_recording import write_covered_lens_recording, write_person_passing_recording, write_small_recording
+from misaligned_rig import moved_recording
 from pty_peer import Peer, terminate, wait_until
 from pymavlink.dialects.v20 import common as std_common
 from running import Running
@@ -59,16 +58,8 @@ def covered_lens(tmp_path_factory: pytest.TempPathFactory) -> Path:
 @pytest.fixture(scope="module")
 def knocked_rig(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The independent renderer's ladder (tests/data/foreign_renders) as a rig knocked 6 px off its rows
-    sees it: every right view resampled 6 rows lower (windowed sinc)."""
-    path = tmp_path_factory.mktemp("hil") / "knocked"
-    shutil.copytree(BUNDLED / "ladder", path)
-    for png in sorted((path / "right").glob("*.png")):
-        img = cv2.imread(str(png), cv2.IMREAD_UNCHANGED)
-        h, w = img.shape[:2]
-        shift = np.array([[1.0, 0.0, 0.0], [0.0, 1.0, 6.0]])
-        assert cv2.imwrite(str(png), cv2.warpAffine(img, shift, (w, h), flags=cv2.INTER_LANCZOS4,
-                                                    borderMode=cv2.BORDER_REPLICATE))
-    return path
+    sees it: every right view 6 rows lower (tests/misaligned_rig.py)."""
+    return moved_recording(BUNDLED / "ladder", tmp_path_factory.mktemp("hil") / "knocked", 6.0)
 
 
 @pytest.fixture(scope="module")

@@ -2,21 +2,20 @@
 (perception/vertical_alignment.py).
 
 The frames are the independent renderer's (tests/data/foreign_renders) and the bundled Middlebury
-photographs (tests/data/real_stereo), provenance there.  A misaligned right camera samples the same scene
-on other rows; the tests move the right view by a known offset with a windowed-sinc resampling, which is
-that resampling without the blur a bilinear shift would add.
+photographs (tests/data/real_stereo), provenance there; their right views are moved as a misaligned
+camera sees them (tests/misaligned_rig.py).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
+from misaligned_rig import moved, moved_recording
 
 from bench.foreign import BUNDLED, evaluate
 from bench.real import bundled_pairs, mowerd_disparity, scores
@@ -37,13 +36,6 @@ def _view(recording: Path, side: str, frame: int) -> np.ndarray:
     img = cv2.imread(str(recording / side / f"{frame:06d}.png"), cv2.IMREAD_GRAYSCALE)
     assert img is not None
     return img
-
-
-def moved(img: np.ndarray, offset_px: float, x_slope_px: float = 0.0) -> np.ndarray:
-    """``img`` as a camera sees it whose rows lie ``offset_px + x_slope_px * (x - w/2) / w`` lower."""
-    h, w = img.shape[:2]
-    m = np.array([[1.0, 0.0, 0.0], [x_slope_px / w, 1.0, offset_px - x_slope_px / 2.0]])
-    return np.asarray(cv2.warpAffine(img, m, (w, h), flags=cv2.INTER_LANCZOS4, borderMode=cv2.BORDER_REPLICATE))
 
 
 def _measure(left: np.ndarray, right: np.ndarray, max_disparity_px: int = MAX_DISPARITY_PX):
@@ -115,20 +107,12 @@ def test_an_offset_that_appears_mid_run_is_undone_from_the_end_of_the_cycle_that
     assert alignment.applied is None and view is right
 
 
-def _moved_recording(src: Path, dst: Path, offset_px: float) -> Path:
-    shutil.copytree(src, dst)
-    for path in sorted((dst / "right").glob("*.png")):
-        img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-        assert cv2.imwrite(str(path), moved(img, offset_px))
-    return dst
-
-
 def test_a_misaligned_rig_still_sees_the_far_boxes(tmp_path: Path) -> None:
     # the paper's box at 2.6-10.2 m (production defaults, `mowerd replay`'s path) with the right camera 2 px
     # low: every box is found where the aligned rig finds it; with the measurement off (to show what it
     # does) the boxes beyond 6 m are lost
     truth = json.loads((LADDER / "truth.json").read_text())
-    low = _moved_recording(LADDER, tmp_path / "low", 2.0)
+    low = moved_recording(LADDER, tmp_path / "low", 2.0)
     aligned, moved_run = evaluate(LADDER), evaluate(low)
     assert moved_run.false == []
     for a, m in zip(aligned.matches, moved_run.matches, strict=True):
@@ -156,10 +140,7 @@ def test_the_replays_stream_resamples_the_same_frames_as_frame_by_frame(tmp_path
     # so a cycle after the knock ends within these 6 frames): frame 0 measured whole, then the cycles of
     # frames 1-2 and 3-4, so frame 4 is the first one resampled, in the stream (each frame's depth begun
     # one ahead) as frame by frame
-    recording = tmp_path / "knocked"
-    shutil.copytree(LADDER, recording)
-    for path in sorted((recording / "right").glob("*.png"))[3:]:
-        assert cv2.imwrite(str(path), moved(cv2.imread(str(path), cv2.IMREAD_UNCHANGED), 2.0))
+    recording = moved_recording(LADDER, tmp_path / "knocked", 2.0, first_frame=3)
     config = Config()
     config.depth.vertical_check_frames = 2
     source = ReplaySource(str(recording))
@@ -201,7 +182,7 @@ def test_a_rig_off_its_rows_beyond_the_search_is_unsure_until_its_views_match_ag
     # the right view 6 px low, beyond the 4 rows searched: next to no corner is found again within them, so
     # the views are off their rows and every frame is unsure (the daemon stops the mower on it; SGBM's depth
     # is too sparse there as well); the aligned rig's frames are sure
-    low = _moved_recording(LADDER, tmp_path / "low", 6.0)
+    low = moved_recording(LADDER, tmp_path / "low", 6.0)
     source = ReplaySource(str(low))
     perception = Perception(Config(), source.calibration)
     results = [perception.process(f) for f in source]
@@ -226,7 +207,7 @@ def test_a_rig_3_5_px_off_mows_on_where_it_used_to_stop(tmp_path: Path) -> None:
     # 3.5 px off: with the measurement off (to show what it does) SGBM's left-right check leaves too little
     # depth and every frame is unsure (the mower would stand still); resampled, every frame is sure and the
     # box at 9.3 m is found where the aligned rig finds it
-    low = _moved_recording(LADDER, tmp_path / "low", 3.5)
+    low = moved_recording(LADDER, tmp_path / "low", 3.5)
     off = Config()
     off.depth.vertical_check_frames = 0
     for config, sure in ((off, False), (Config(), True)):
