@@ -97,6 +97,14 @@ class Evaluation:
     empty_frames: int = 0
     false_on_empty: int = 0
 
+    def extend(self, other: Evaluation) -> None:
+        """Add ``other``'s matches, false obstacles and frame counts to these."""
+        self.matches += other.matches
+        self.false += other.false
+        self.frames += other.frames
+        self.empty_frames += other.empty_frames
+        self.false_on_empty += other.false_on_empty
+
 
 def evaluate(folder: Path, config: Config | None = None, into: Evaluation | None = None) -> Evaluation:
     """Replay one recording with truth.json through the perception and score it."""
@@ -200,11 +208,7 @@ def print_fault_table(folders: Sequence[Path], count: int) -> None:
             for j, folder in enumerate(folders):
                 copy = faulted_copy(folder, faults, Path(tmp) / f"{k}" / folder.name, copy_seed(k, j))
                 evaluate(copy, into=ev)
-            total.matches += ev.matches
-            total.false += ev.false
-            total.frames += ev.frames
-            total.empty_frames += ev.empty_frames
-            total.false_on_empty += ev.false_on_empty
+            total.extend(ev)
             print(f"{label:<9} {_row(ev)}  {describe(faults)}")
     print(f"{'all':<9} {_row(total)}")
     print(f"(frames {total.frames}, of them with nothing in view {total.empty_frames})")

@@ -81,7 +81,7 @@ class VerticalOffset:
 
     def affine(self) -> np.ndarray:
         """The 2 x 3 map from a corrected right pixel (x, y) to the raw right view's (x, y + dy)."""
-        w, h = self.size
+        w = self.size[0]
         a, b = self.offset_px, self.x_slope_px
         return np.array([[1.0, 0.0, 0.0], [b / w, 1.0, a - b / 2.0]])
 
