@@ -403,6 +403,12 @@ class PedestrianConfig:
     #: perception thread matches its band and extracts the obstacles; it takes back the windows no worker
     #: has begun (bench/speed.py, bench/latency.py, bench/pedestrians.py)
     concurrent: bool = True
+    #: the thread those windows run on is this many nice levels below the perception thread (Linux; 0 = the
+    #: same): the frame's telemetry waits for the stereo's bands, the person's stop for the SSD and the
+    #: stereo both, so the bands get the cores first. bench/latency.py, 300 frames a condition, three runs
+    #: alternating with the same thread at the same level: frame -> OBSTACLE_DISTANCE p99 5-27 ms lower
+    #: idle and under a CPU hog, the stop's p99 under a hog at the default priority 15 ms higher (93 ms)
+    worker_nice: int = 5
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300
     #: onnxruntime intra-op threads (0 = all cores); 1 because the SSD runs beside the stereo on the
@@ -487,6 +493,7 @@ class PedestrianConfig:
     def __post_init__(self) -> None:
         _require(self.ssd_precision in ("int8", "float32"),
                  f"ssd_precision: must be \"int8\" or \"float32\", got {self.ssd_precision!r}")
+        _require(0 <= self.worker_nice <= 19, f"worker_nice: must be 0 to 19, got {self.worker_nice}")
         _require(self.min_person_extent_m >= 0,
                  f"min_person_extent_m: must be 0 (off) or more, got {self.min_person_extent_m}")
 

@@ -131,13 +131,12 @@ class Perception:
         self.extractor = ObstacleExtractor(config.obstacles, config.ground, config.depth, self.calibration)
         # pedestrians -> tracking -> stop (perception/pedestrians/stage.py); detector from config
         self.pedestrians = PedestrianStages(config, self.calibration)
-        #: the worker threads beside the perception thread: one per SGBM band but the first (depth.bands)
-        #: and one more for a whole-frame person detector's windows, queued in that order ("depth_start"
-        #: runs first); whatever no worker has begun when the perception thread needs it, it does itself
-        #: (perception/work_sharing.py). Three threads on two cores: when another process takes a core,
-        #: the scheduler's fair share gives the perception 3/4 of the cores instead of 2/3 (bench/latency.py)
-        workers = max(1, config.depth.bands - 1 + (1 if self.pedestrians.concurrent else 0))
-        self.worker = ThreadPoolExecutor(workers, thread_name_prefix="perception-worker")
+        #: the worker threads beside the perception thread: one per SGBM band but the first (depth.bands);
+        #: whatever no worker has begun when the perception thread needs it, it does itself
+        #: (perception/work_sharing.py). A whole-frame person detector has a worker of its own, at a lower
+        #: priority (perception/pedestrians/stage.py): three threads on two cores, so when another process
+        #: takes a core the scheduler's fair share still gives the perception most of the cores (bench/latency.py)
+        self.worker = ThreadPoolExecutor(max(1, config.depth.bands - 1), thread_name_prefix="perception-worker")
         self.stages: list[tuple[str, Stage]] = [
             ("depth_start", self.stage_depth_start),
             ("depth", self.stage_depth),
@@ -165,6 +164,7 @@ class Perception:
     def close(self) -> None:
         """Stop the worker threads (after the work they have been given)."""
         self.worker.shutdown(wait=True)
+        self.pedestrians.close()
 
     # -- the stages --------------------------------------------------------------------------
     def stage_depth_start(self, ctx: FrameContext) -> None:

@@ -94,6 +94,7 @@ def test_explicit_path_must_exist(tmp_path: Path) -> None:
         ("[camera]\nfps = -1\n", "[camera] fps: must not be negative"),
         ('[pedestrians]\nssd_precision = "int4"\n',
          '[pedestrians] ssd_precision: must be "int8" or "float32", got \'int4\''),
+        ("[pedestrians]\nworker_nice = -5\n", "[pedestrians] worker_nice: must be 0 to 19, got -5"),
     ],
 )
 def test_bad_file_names_file_and_key(tmp_path: Path, text: str, message: str) -> None:

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import os
+import sys
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -99,7 +102,7 @@ def test_the_person_detector_runs_beside_the_stereo_bands_and_both_branches_agre
     # waits for the band after its own and for the SSD only after the obstacles
     assert [n for n, _ in banded.stages][:3] == ["depth_start", "pedestrians_start", "depth"]
     assert banded.first_band_share is None  # auto: an even split
-    assert banded.worker._max_workers == 2  # the other band, and the detector's windows
+    assert banded.worker._max_workers == 1  # the other band (the detector's windows have a thread of their own)
     whole_cfg = Config()
     whole_cfg.depth.bands = 1
     whole_cfg.pedestrians.concurrent = False
@@ -109,7 +112,7 @@ def test_the_person_detector_runs_beside_the_stereo_bands_and_both_branches_agre
     more_cfg.depth.bands = 4
     more_cfg.depth.first_band_share = 0.4
     more = Perception(more_cfg, frame.calibration)
-    assert more.first_band_share == 0.4 and more.worker._max_workers == 4
+    assert more.first_band_share == 0.4 and more.worker._max_workers == 3
     more.close()
     a, b = banded.process(frame), whole.process(frame)
     banded.close()
@@ -118,6 +121,25 @@ def test_the_person_detector_runs_beside_the_stereo_bands_and_both_branches_agre
     assert a.obstacles[0].height_m == pytest.approx(b.obstacles[0].height_m, abs=0.01)
     with pytest.raises(RuntimeError):  # closed: the worker takes no more frames
         banded.process(frame)
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="per-thread nice values are Linux's")
+def test_the_person_detector_runs_below_the_stereo_priority(frame: StereoFrame) -> None:
+    # the SSD's windows (the production default, concurrent) run on a thread of their own, worker_nice
+    # levels below the thread that processes the frames; the stereo's band worker stays at its level
+    before = set(threading.enumerate())
+    perception = Perception(Config(), frame.calibration)
+    try:
+        result = perception.process(frame)
+        started = [t for t in threading.enumerate() if t not in before]
+        nice = {t.name: os.getpriority(os.PRIO_PROCESS, t.native_id or 0) for t in started}
+    finally:
+        perception.close()
+    assert len(result.obstacles) == 1
+    mine = os.getpriority(os.PRIO_PROCESS, threading.get_native_id())
+    assert nice == {"perception-worker_0": mine,
+                    "perception-people_0": min(19, mine + Config().pedestrians.worker_nice)}
+    assert not [t for t in started if t.is_alive()]  # closed with the perception
 
 
 def test_the_reported_obstacles_are_handed_out_before_the_person_detector_and_match_the_result(

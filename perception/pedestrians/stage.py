@@ -15,12 +15,14 @@ and that no person box explains get a second look (``detect_legs``: the SSD
 on a window with room above the legs) before the fusion.
 
 A detector that needs no obstacle candidates (the SSD looks at the whole
-frame) starts at the beginning of the frame on the perception's workers,
-in parts (the SSD's windows) queued after the stereo's other bands (the
-pool has a thread for them), so it runs while the perception thread matches
-its band and extracts the obstacles (onnxruntime and OpenCV release the
-GIL); the "pedestrians" stage then runs the parts no worker has begun yet
-itself (perception/work_sharing.py), waits for the others and fuses.
+frame) starts at the beginning of the frame, in parts (the SSD's windows),
+on a worker thread of its own a few nice levels below the perception's
+(``pedestrians.worker_nice``, perception/thread_priority.py), so it runs
+while the perception thread and the stereo's worker match their bands and
+the obstacles are extracted (onnxruntime and OpenCV release the GIL), and
+takes what CPU the bands leave; the "pedestrians" stage then runs the parts
+the worker has not begun yet itself (perception/work_sharing.py), waits for
+the others and fuses.
 """
 
 from __future__ import annotations
@@ -28,7 +30,7 @@ from __future__ import annotations
 import dataclasses
 import logging
 from collections.abc import Callable, Sequence
-from concurrent.futures import Executor, Future
+from concurrent.futures import Future, ThreadPoolExecutor
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -40,6 +42,7 @@ from perception.pedestrians import make_detector
 from perception.pedestrians.base import Box, PersonBox, PersonDetector
 from perception.result import Obstacle
 from perception.stop_decision import StopDecision
+from perception.thread_priority import lowered_pool
 from perception.tracking import ObstacleTracker
 from perception.work_sharing import join_taking_back
 
@@ -101,14 +104,14 @@ class PedestrianStages:
         #: the last frame's person boxes (left-image pixels) and where they are
         self.sightings: list[PersonSighting] = []
         self.concurrent = self.detector is not None and not self.detector.uses_rois and pc.concurrent
-        #: the perception's worker threads (``install``), where the whole-frame detection runs
-        self._pool: Executor | None = None
+        #: the whole-frame detection's worker thread (``install``)
+        self._pool: ThreadPoolExecutor | None = None
 
     def install(self, perception: Perception, after: str = "obstacles") -> None:
         if self.concurrent:
-            # queued after the stereo's bands on the perception's workers: the bands hold up the
-            # perception thread, the detection only the "pedestrians" stage after the obstacles
-            self._pool = perception.worker
+            # on a worker of its own below the perception's priority (``worker_nice``): the stereo's bands
+            # hold up the perception thread, the detection only the "pedestrians" stage after the obstacles
+            self._pool = lowered_pool(1, "perception-people", self.config.pedestrians.worker_nice)
             perception.insert_stage("pedestrians_start", self.stage_start, after="depth_start")
         perception.insert_stage("tracking", self.stage_tracking, after=after)
         perception.insert_stage("obstacles_ready", self.stage_obstacles_ready, after="tracking")
@@ -171,6 +174,11 @@ class PedestrianStages:
         if scaled:
             boxes = [PersonBox(*_scale_box(b.bbox, 1 / sx, 1 / sy), b.score) for b in boxes]
         return boxes
+
+    def close(self) -> None:
+        """Stop the detection's worker thread (after the work it has been given)."""
+        if self._pool is not None:
+            self._pool.shutdown(wait=True)
 
     def reset(self) -> None:
         """Forget the tracks and the stop state (a new recording or scene)."""
