@@ -1,4 +1,4 @@
-"""``mowerd bench accuracy|field|speed|pedestrians|link|soak|latency [--quick] [--seconds N] [--frames N]``: dispatch to the benchmark modules in ``bench/``."""
+"""``mowerd bench accuracy|field|speed|pedestrians|link|soak|latency|priority [--quick] [--seconds N] [--frames N]``: dispatch to the benchmark modules in ``bench/``."""
 
 from __future__ import annotations
 
@@ -20,6 +20,7 @@ BENCHMARKS: dict[str, str] = {
     "mount": "bench.mount",
     "soak": "bench.soak",
     "latency": "bench.latency",
+    "priority": "bench.priority",
 }
 
 

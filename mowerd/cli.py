@@ -125,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth", choices=["host", "device"], default="host",
                    help="field: the depth the perception runs on: host SGBM, or the OAK's (emulated StereoDepth)")
     p.add_argument("--seconds", type=float, metavar="N", help="soak: how long to run (default 600)")
-    p.add_argument("--frames", type=int, metavar="N", help="latency: frames per condition (default 1000)")
+    p.add_argument("--frames", type=int, metavar="N", help="latency: frames per condition (default 1000); priority: frames per condition (default 150)")
     p.add_argument("--faults", type=int, metavar="N",
                    help="foreign: also through N cameras drawn by camera.sensor_model.draw_faults and the fixed rig")
     p.add_argument("--log-level", metavar="LEVEL")

@@ -60,3 +60,18 @@ def test_bench_field_quick_prints_both_splits_and_a_verdict_on_the_held_out_seed
     assert ["field_ladder", "tuning"] in families and ["field_garden", "held-out"] in families
     verdict = [line for line in out.stdout.splitlines() if line.startswith("held-out: ")]
     assert verdict in (["held-out: PASS"], ["held-out: FAIL"])
+
+
+def test_bench_priority_quick_compares_the_detector_thread_priorities() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "mowerd", "bench", "priority", "--quick", "--log-level", "WARNING"],
+        capture_output=True, text=True, timeout=300, check=False,
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    rows = [line.split("|") for line in out.stdout.splitlines() if line.strip().startswith(("idle", "CPU hog"))]
+    # a row per condition and value (0, the default 5, 10), each with its times and SGBM alone's
+    assert [r[0].split()[-1] for r in rows] == ["0", "5", "10"] * 2, out.stdout
+    for r in rows:
+        ready_p50, ready_p99 = (float(v) for v in r[1].split("/"))
+        end_p50, end_p99 = (float(v) for v in r[3].split("/"))
+        assert 0 < ready_p50 <= ready_p99 and 0 < end_p50 <= end_p99 and ready_p50 <= end_p50 and float(r[4]) > 0
