@@ -216,7 +216,7 @@ def measure(name: str, recording: Path, frames: int, root: Path, paced: bool = F
     return cond
 
 
-def _hog() -> subprocess.Popen[bytes]:
+def cpu_hog() -> subprocess.Popen[bytes]:
     """A busy loop pinned to one core (the last one)."""
     code = "import os\ntry:\n os.sched_setaffinity(0, {max(os.sched_getaffinity(0))})\nexcept OSError:\n pass\nwhile True:\n pass\n"
     return subprocess.Popen([sys.executable, "-c", code])
@@ -251,7 +251,7 @@ def run(frames: int, root: Path, size: tuple[int, int] = (640, 400)) -> tuple[li
     fps = Config().camera.fps
     results = [measure("idle", recording, frames, root), measure(f"{fps:g} fps, idle", recording, frames, root, True)]
     nice, skipped = unit_nice(), None
-    hog = _hog()
+    hog = cpu_hog()
     try:
         results.append(measure("CPU hog on 1 core", recording, frames, root))
         results.append(measure(f"{fps:g} fps, CPU hog", recording, frames, root, True))

@@ -15,14 +15,14 @@ from __future__ import annotations
 import argparse
 import copy
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
-from bench.latency import CLEAR_FRAMES, PERSON_FRAMES, _hog
+from bench import script
+from bench.latency import CLEAR_FRAMES, PERSON_FRAMES, cpu_hog
 from bench.recordings import write_person_passing
 from camera.frames import StereoFrame
 from camera.replay import ReplaySource
@@ -60,7 +60,7 @@ def compare(frames: list[StereoFrame], values: list[int], n: int, hog: bool) -> 
     times: dict[str, list[float]] = {"sgbm": []}
     for v in values:
         times[f"ready {v}"], times[f"end {v}"] = [], []
-    process = _hog() if hog else None
+    process = cpu_hog() if hog else None
     try:
         for p in perceptions.values():  # warm-up: buffers, the first inference
             p.process(frames[0])
@@ -114,7 +114,4 @@ def main(args: argparse.Namespace | None = None) -> int:
 
 
 if __name__ == "__main__":
-    p = argparse.ArgumentParser(description="the person detector's thread priority")
-    p.add_argument("--frames", type=int)
-    p.add_argument("--quick", action="store_true")
-    sys.exit(main(p.parse_args()))
+    raise SystemExit(script(__doc__, main))
