@@ -40,6 +40,7 @@ bench: venv
 	$(BIN)/mowerd bench pedestrians
 	$(BIN)/mowerd bench link
 	$(BIN)/mowerd bench latency
+	$(BIN)/mowerd bench priority
 	$(BIN)/mowerd bench soak
 
 # Install as a systemd service (as root, on the mower): a venv in $(PREFIX), the mowerd system user
