@@ -405,10 +405,10 @@ class PedestrianConfig:
     concurrent: bool = True
     #: the thread those windows run on is this many nice levels below the perception thread (Linux; 0 = the
     #: same): the frame's telemetry waits for the stereo's bands, the person's stop for the SSD and the
-    #: stereo both, so the bands get the cores first. A trade, measured (README, issue 11's latency): with
-    #: 0 / 5 / 10 alternating frame by frame in one process, the obstacles ready p50 91 / 83 / 76 ms idle
-    #: and 114 / 111 / 107 under a CPU hog, the frame's end (the stop) 92 / 95 / 95 idle and 114 / 125 /
-    #: 132 under the hog; 5 keeps the stop within ~10 ms of where it was
+    #: stereo both, so the bands get the cores first. A trade (`mowerd bench priority`, README, issue 11's
+    #: latency; 0 / 5 / 10 at 3bd7758, SGBM alone 36-38 ms): the obstacles ready p50 55.4 / 48.3 / 45.2 ms
+    #: idle and 77.0 / 74.5 / 67.8 under a CPU hog, the frame's end (the stop) 55.4 / 55.3 / 56.8 idle and
+    #: 77.1 / 86.6 / 88.9 under the hog; 5 keeps the stop within ~10 ms of where it was
     worker_nice: int = 5
     #: side of the square SSD input when the model does not fix it (SSDLite-MobileNetV2 was trained at 300)
     ssd_input_px: int = 300
