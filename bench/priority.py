@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bench import script
+from bench import quick_flag, script
 from bench.latency import CLEAR_FRAMES, PERSON_FRAMES, cpu_hog
 from bench.recordings import write_person_passing
 from camera.frames import StereoFrame
@@ -87,7 +87,7 @@ def compare(frames: list[StereoFrame], values: list[int], n: int, hog: bool) -> 
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    quick = bool(getattr(args, "quick", False))
+    quick = quick_flag(args)
     n = int(getattr(args, "frames", None) or (12 if quick else 150))
     size = (320, 200) if quick else (640, 400)
     default = Config().pedestrians.worker_nice
