@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from bench import quick_flag
 from bench.recordings import write_person_passing
 from camera.frames import StereoFrame
 from camera.replay import ReplaySource
@@ -306,7 +307,7 @@ def print_tables(results: list[Condition], size: tuple[int, int] = (640, 400)) -
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    quick = bool(getattr(args, "quick", False))
+    quick = quick_flag(args)
     frames = int(getattr(args, "frames", None) or (60 if quick else 1000))
     size = (320, 200) if quick else (640, 400)  # --quick: a smoke run
     with tempfile.TemporaryDirectory(prefix="mowerd-latency-") as tmp:

@@ -23,6 +23,7 @@ import threading
 import time
 from pathlib import Path
 
+from bench import quick_flag
 from camera.frames import Calibration, Mount
 from firmware_bridge.connection import Connection
 from firmware_bridge.link import open_link
@@ -131,7 +132,7 @@ def reconnect_times(root: Path, outages_s: list[float]) -> list[tuple[float, flo
 
 
 def main(args: argparse.Namespace | None = None) -> int:
-    quick = bool(getattr(args, "quick", False))
+    quick = quick_flag(args)
     samples = 15 if quick else 60
     codec = Codec(1, 196)
     link = LinkConfig()

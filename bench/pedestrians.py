@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from bench import quick_flag
 from bench.people import (
     BASKETBALL_MAN,
     KITTI_WIDE,
@@ -763,7 +764,7 @@ def run(quick: bool, names: Sequence[str], seed: int = 0, out: Callable[[str], N
 def main(args: argparse.Namespace) -> int:
     logging.getLogger("perception.stop_decision").setLevel(logging.WARNING)  # one line per stop: too many here
     names = [d for d in getattr(args, "detectors", None) or DETECTORS]
-    return run(bool(getattr(args, "quick", False)), names)
+    return run(quick_flag(args), names)
 
 
 if __name__ == "__main__":
