@@ -51,17 +51,18 @@ def _timed(perception: Perception, frame: StereoFrame) -> tuple[float, float]:
 def compare(frames: list[StereoFrame], values: list[int], n: int, hog: bool) -> dict[str, list[float]]:
     """The per-frame times of each ``worker_nice`` value ("ready N", "end N") and SGBM alone ("sgbm")."""
     base = Config()
-    perceptions = {}
-    for v in values:
-        cfg = copy.deepcopy(base)
-        cfg.pedestrians.worker_nice = v
-        perceptions[v] = Perception(cfg, frames[0].calibration)
     matcher = StereoDepth(base.depth, frames[0].calibration).matcher()
     times: dict[str, list[float]] = {"sgbm": []}
     for v in values:
         times[f"ready {v}"], times[f"end {v}"] = [], []
-    process = cpu_hog() if hog else None
+    perceptions: dict[int, Perception] = {}
+    process = None
     try:
+        for v in values:
+            cfg = copy.deepcopy(base)
+            cfg.pedestrians.worker_nice = v
+            perceptions[v] = Perception(cfg, frames[0].calibration)
+        process = cpu_hog() if hog else None
         for p in perceptions.values():  # warm-up: buffers, the first inference
             p.process(frames[0])
         for i in range(n):
