@@ -77,17 +77,22 @@ def _box_sums(steps: np.ndarray, rows: np.ndarray, cols: np.ndarray, height: int
     return np.asarray(s[r + height, c + width] - s[r, c + width] - s[r + height, c] + s[r, c], dtype=np.float64)
 
 
-def _block_steps(g: np.ndarray) -> tuple[float, float]:
+def _block_steps(steps: np.ndarray) -> tuple[float, float]:
     """(how many times the median phase's, mean step) of the column phase (mod ``BLOCK_PX``) whose mean
-    step across flat stretches of the rows is the largest (every other row)."""
-    steps = cv2.absdiff(g[::2, 1:], g[::2, :-1])
+    step across flat stretches of the rows is the largest; ``steps``: each row's absolute steps from one
+    column to the next."""
     w = steps.shape[1]
-    means = np.zeros(BLOCK_PX)
-    for phase in range(BLOCK_PX):
-        at = np.arange(phase + BLOCK_PX, w - BLOCK_PX, BLOCK_PX)
-        flat = (steps[:, at - 1] <= _FLAT_STEP) & (steps[:, at + 1] <= _FLAT_STEP)
-        if flat.sum() >= 2 * PATCH_PX * PATCH_PX:
-            means[phase] = float(steps[:, at][flat].mean())
+    # the steps across columns BLOCK_PX .. w - BLOCK_PX - 1 with both neighbouring steps flat, summed and
+    # counted per column, then per phase (column mod BLOCK_PX): integer sums, so each phase's mean is the
+    # mean of its flat steps exactly (one pass over the image instead of one per phase)
+    b = BLOCK_PX
+    at = steps[:, b : w - b]
+    flat = (steps[:, b - 1 : w - b - 1] <= _FLAT_STEP) & (steps[:, b + 1 : w - b + 1] <= _FLAT_STEP)
+    phase = np.arange(b, w - b) % b
+    counts = np.bincount(phase, weights=flat.sum(axis=0, dtype=np.int64), minlength=b)
+    sums = np.bincount(phase, weights=(at * flat).sum(axis=0, dtype=np.int64), minlength=b)
+    enough = counts >= 2 * PATCH_PX * PATCH_PX
+    means = np.where(enough, sums / np.maximum(counts, 1.0), 0.0)
     strongest = float(means.max())
     return strongest / max(float(np.median(means)), 1e-3), strongest
 
@@ -106,8 +111,9 @@ def block_codec_sigma(gray: np.ndarray) -> float | None:
         return None
     if g.dtype != np.uint8:
         g = np.clip(g, 0, 255).astype(np.uint8)
-    across, step = _block_steps(g)
-    down, _ = _block_steps(np.ascontiguousarray(g.T))
+    # along every other row, and down every other column (its steps as the rows of a transposed view)
+    across, step = _block_steps(cv2.absdiff(g[::2, 1:], g[::2, :-1]))
+    down, _ = _block_steps(cv2.absdiff(g[1:, ::2], g[:-1, ::2]).T)
     if across < BLOCK_STEP_RATIO or down < BLOCK_STEP_RATIO:
         return None
     return step * math.sqrt(math.pi) / 2.0

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import cv2
@@ -110,3 +111,15 @@ def test_frames_without_a_block_codec_show_no_blocks() -> None:
     clean = frames[0].astype(np.float32)
     noisy = clean + np.random.default_rng(3).normal(0.0, 3.0, clean.shape).astype(np.float32)
     assert block_codec_sigma(np.clip(noisy, 0, 255).astype(np.uint8)) is None
+
+
+def test_a_block_grid_reads_its_boundary_step_and_needs_both_directions() -> None:
+    # flat 8 x 8 blocks, a checkerboard 3 grey levels apart: every boundary step is 3, every step
+    # inside a block 0, so the codec's error reads as the mean step of a difference of two Gaussians
+    blocks = (np.indices((40, 60)).sum(axis=0) % 2 * 3 + 100).astype(np.uint8)
+    grid = np.kron(blocks, np.ones((8, 8), np.uint8))
+    assert block_codec_sigma(grid) == pytest.approx(3.0 * math.sqrt(math.pi) / 2.0)
+    # the same steps across the rows only (vertical stripes): no grid down the columns, no codec
+    stripes = np.kron(blocks[:1], np.ones((320, 8), np.uint8))
+    assert block_codec_sigma(stripes) is None
+    assert block_codec_sigma(np.ascontiguousarray(stripes.T)) is None
