@@ -1,4 +1,5 @@
-"""``mowerd bench accuracy|field|speed|pedestrians|link|soak|latency|priority [--quick] [--seconds N] [--frames N]``: dispatch to the benchmark modules in ``bench/``."""
+"""``mowerd bench NAME [--quick] [--seconds N] [--frames N] ...``: dispatch to the benchmark modules in ``bench/``
+(``BENCHMARKS``: the names and their modules)."""
 
 from __future__ import annotations
 

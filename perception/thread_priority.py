@@ -2,8 +2,9 @@
 
 On Linux every thread has its own nice value (``setpriority(PRIO_PROCESS, tid)``), which sets its weight in
 the kernel's fair scheduler: a thread 5 nice levels up weighs about a third of one at its own level. A
-thread may always raise its own value; lowering it again needs ``CAP_SYS_NICE``, so a thread's priority is
-set once, when it starts, and work that needs another priority gets a thread of its own.
+thread may always raise its own value; lowering it again needs ``CAP_SYS_NICE`` or an ``RLIMIT_NICE`` that
+allows it (systemd's ``LimitNICE=``; the unit sets neither), so a thread's priority is set once, when it
+starts, and work that needs another priority gets a thread of its own.
 
 The whole-frame person detector's windows run on such a thread (``pedestrians.worker_nice``): their result is
 needed only after the obstacles, while the stereo's bands beside them hold up the frame's telemetry.
