@@ -5,7 +5,8 @@ the height is taken against a plane in the camera frame (``perception.geometry.G
 which covers the mount's pitch and roll; and since a real mount is never exact and a lawn is
 not flat, the plane is re-fitted in every frame: RANSAC on the points near the prior plane,
 then least squares on the inliers, accepted only while it stays within ``max_tilt_deg`` and
-``max_offset_m`` of the prior (so a large obstacle can never *become* the ground).
+``max_offset_m`` of the prior (so a large obstacle can never *become* the ground), and only where it
+explains the candidates better than the prior does (``truncated_cost``).
 """
 
 from __future__ import annotations
@@ -32,7 +33,8 @@ _TOL_PER_M = 0.003
 @dataclass
 class GroundFit:
     plane: GroundPlane
-    #: True when the per-frame fit replaced the prior
+    #: True when the per-frame fit was accepted (its plane may be the prior itself, where that explains the
+    #: candidates best: ``truncated_cost``)
     refined: bool
     #: fraction of the ground candidates within tolerance of the plane
     inlier_fraction: float
@@ -83,6 +85,13 @@ def height_scatter(points: np.ndarray, plane: GroundPlane, up_to_m: float) -> tu
         if m.sum() >= _BIN_MIN_BELOW:
             sd[i] = 1.4826 * median(-h[m])
     return edges, sd
+
+
+def truncated_cost(plane: GroundPlane, points: np.ndarray, tol_m: np.ndarray) -> float:
+    """MSAC's score of ``plane`` over ``points`` (lower is better): each point's squared height above or
+    below it, at most its tolerance ``tol_m`` squared (an outlier costs the same however far it is)."""
+    h = plane.height(points)
+    return float(np.minimum(h * h, tol_m * tol_m).sum())
 
 
 def plane_in_disparity(points: np.ndarray, fb: float) -> GroundPlane | None:
@@ -199,6 +208,11 @@ class GroundEstimator:
         refined = plane_in_disparity(inliers, self.calib.fx * self.calib.baseline_m) or best
         if not self._within_bounds(refined):
             refined = best
+        # the count of inliers within a tolerance that grows with range lets a tilted plane win by taking
+        # in an obstacle's lower points far away while the near lawn, whose scatter is a tenth of the
+        # tolerance, lies centimetres off it; of the three planes the one that explains all candidates
+        # best by MSAC's truncated squared residual (Torr and Zisserman 2000) stands
+        refined = min((refined, best, prior), key=lambda plane: truncated_cost(plane, cand, tol))
         near = np.abs(refined.height(cand)) < tol
         frac = float(near.mean())
         fb = self.calib.fx * self.calib.baseline_m
