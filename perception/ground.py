@@ -6,7 +6,8 @@ which covers the mount's pitch and roll; and since a real mount is never exact a
 not flat, the plane is re-fitted in every frame: RANSAC on the points near the prior plane,
 then least squares on the inliers, accepted only while it stays within ``max_tilt_deg`` and
 ``max_offset_m`` of the prior (so a large obstacle can never *become* the ground), and only where it
-explains the candidates better than the prior does (``truncated_cost``).
+explains the candidates better than the prior does (the least median of their disparities' distances
+from it, ``disparity_scatter``).
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ _TOL_PER_M = 0.003
 class GroundFit:
     plane: GroundPlane
     #: True when the per-frame fit was accepted (its plane may be the prior itself, where that explains the
-    #: candidates best: ``truncated_cost``)
+    #: candidates best: ``GroundEstimator._fit``)
     refined: bool
     #: fraction of the ground candidates within tolerance of the plane
     inlier_fraction: float
@@ -85,13 +86,6 @@ def height_scatter(points: np.ndarray, plane: GroundPlane, up_to_m: float) -> tu
         if m.sum() >= _BIN_MIN_BELOW:
             sd[i] = 1.4826 * median(-h[m])
     return edges, sd
-
-
-def truncated_cost(plane: GroundPlane, points: np.ndarray, tol_m: np.ndarray) -> float:
-    """MSAC's score of ``plane`` over ``points`` (lower is better): each point's squared height above or
-    below it, at most its tolerance ``tol_m`` squared (an outlier costs the same however far it is)."""
-    h = plane.height(points)
-    return float(np.minimum(h * h, tol_m * tol_m).sum())
 
 
 def plane_in_disparity(points: np.ndarray, fb: float) -> GroundPlane | None:
@@ -205,17 +199,18 @@ class GroundEstimator:
         inliers = cand[np.abs(best.height(cand)) < tol]
         if len(inliers) < 30:
             return GroundFit(prior, False, 0.0, len(cand))
-        refined = plane_in_disparity(inliers, self.calib.fx * self.calib.baseline_m) or best
+        fb = self.calib.fx * self.calib.baseline_m
+        refined = plane_in_disparity(inliers, fb) or best
         if not self._within_bounds(refined):
             refined = best
         # the count of inliers within a tolerance that grows with range lets a tilted plane win by taking
-        # in an obstacle's lower points far away while the near lawn, whose scatter is a tenth of the
-        # tolerance, lies centimetres off it; of the three planes the one that explains all candidates
-        # best by MSAC's truncated squared residual (Torr and Zisserman 2000) stands
-        refined = min((refined, best, prior), key=lambda plane: truncated_cost(plane, cand, tol))
+        # in an obstacle's lower points while the near lawn, whose scatter is a tenth of the tolerance,
+        # lies centimetres off it; of the three planes the one with the least median distance from all
+        # the candidates' disparities stands (Rousseeuw's least median: no tolerance, and it holds while
+        # most candidates are ground)
+        refined = min((refined, best, prior), key=lambda plane: disparity_scatter(cand, plane, fb))
         near = np.abs(refined.height(cand)) < tol
         frac = float(near.mean())
-        fb = self.calib.fx * self.calib.baseline_m
         reach = self.config.fit_range_m
         if frac < self.config.min_inlier_fraction:
             log.debug("ground fit rejected: %.0f %% inliers", 100 * frac)

@@ -86,20 +86,27 @@ def test_ransac_ignores_clutter_above_the_ground() -> None:
     assert abs(naive.offset_m - 0.35) > 0.02  # the clutter does pull a plain fit
 
 
-@pytest.mark.parametrize("seed", range(5))
-def test_an_obstacles_foot_far_away_does_not_tilt_the_near_lawn(seed: int) -> None:
+@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("foot_share", [0.09, 0.3])
+def test_an_obstacles_foot_far_away_does_not_tilt_the_near_lawn(seed: int, foot_share: float) -> None:
     # a flat lawn seen at 0.5-2 m (0.3 cm of scatter, as a noisy camera's near lawn: the only ground it
     # matches) and the lower part of an obstacle 5 m ahead, 5-30 cm above the ground (9 % of the
-    # candidates): a plane pitched 0.1-0.4 degrees up keeps the near lawn within the 3 cm tolerance and
-    # takes in the obstacle's foot, whose tolerance has grown with range, so it has more inliers than
-    # the true ground; every 0.1 degree is 1.7 cm of height at 10 m. The lawn's residuals rule it out.
+    # candidates, or 30 % as a big box's on tuning seed 0's first ladder frame): a plane pitched 0.1-0.4
+    # degrees up keeps the near lawn within the 3 cm tolerance and takes in the obstacle's foot, whose
+    # tolerance has grown with range, so it has more inliers than the true ground (and at 30 % a lower
+    # truncated squared residual too); every 0.1 degree is 1.7 cm of height at 10 m. Most candidates are
+    # the lawn, and the median of their distances from the plane rules it out.
     calib = oakd_calibration(mount=MOUNT)
     rng = np.random.default_rng(seed)
-    n_lawn, n_foot = 64000, 6400  # (the fit samples every 4th pixel both ways: 4000 and 400 of them)
+    n_lawn = 64000  # (the fit samples every 4th pixel both ways: 4000 of them, and of the foot's)
+    n_foot = round(n_lawn * foot_share / (1.0 - foot_share))
     lawn = np.c_[rng.uniform(-1, 1, n_lawn), rng.uniform(0.5, 2.0, n_lawn), rng.normal(0, 0.003, n_lawn)]
     foot = np.c_[rng.uniform(-0.3, 0.3, n_foot), rng.uniform(5.0, 5.4, n_foot), rng.uniform(0.05, 0.30, n_foot)]
-    pts = ground_points_to_camera(rng.permutation(np.vstack([lawn, foot])), MOUNT).reshape(176, 400, 3)
-    fit = GroundEstimator(GroundConfig(), calib).estimate(pts.astype(np.float32), np.ones((176, 400), dtype=bool))
+    pts = ground_points_to_camera(rng.permutation(np.vstack([lawn, foot])), MOUNT)
+    cols = 400
+    rows = pts.shape[0] // cols
+    grid = pts[: rows * cols].reshape(rows, cols, 3).astype(np.float32)
+    fit = GroundEstimator(GroundConfig(), calib).estimate(grid, np.ones((rows, cols), dtype=bool))
     assert fit.refined
     assert fit.plane.tilt_to_deg(GroundPlane.from_mount(MOUNT)) < 0.05
     assert fit.plane.offset_m == pytest.approx(MOUNT.height_m, abs=0.003)
