@@ -671,6 +671,7 @@ def spans_one_face(
     d_pair: float,
     tol_px: float,
     noise_sigma: float,
+    right: np.ndarray | None = None,
 ) -> bool:
     """Are two fragments at one disparity the two vertical edges of one weakly textured face?
 
@@ -683,6 +684,12 @@ def spans_one_face(
     within ``_SPAN_MIN_CONTRAST_SIGMAS`` of that spread of the span's level.  Two posts with the sky or
     a flat wall between them fail the last test (the span looks like their outside), a hedge or a trunk
     seen between two blobs the flatness test, a lawn the depth test.
+
+    A span that is not flat (a face's faint texture under the sensor's noise, mortar or plank lines, the
+    lawn beside its lower rows) is still one face's when, with the ``right`` view, the face's silhouette
+    edges are found at the pair's outer sides (``outer_edges_found``): a gain, blur or vignetting
+    difference between the cameras moves a face's two edges by opposite amounts, so SGBM reads them at
+    two disparities, and with a far face's interior unmatched they are two fragments.
     """
     (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
     x0, x1 = ax + aw, bx  # the span's columns
@@ -698,7 +705,9 @@ def spans_one_face(
     inside = gray[r0:r1, x0:x1].astype(np.float32)
     level = median(inside.ravel())
     spread = max(1.4826 * median(np.abs(inside.ravel() - level)), noise_sigma)
-    if spread > _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0):
+    if spread > _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0) and not (
+        right is not None and outer_edges_found(gray, right, a, b, d_pair, noise_sigma)
+    ):
         return False
     pair = (ax, r0, bx + bw - ax, r1 - r0)
     sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
@@ -713,6 +722,27 @@ def spans_one_face(
     # that runs across the whole span and stops where the face stops
     return top_edge_closes(gray, (ax, min(ay, by), bx + bw - ax, r1 - min(ay, by)), (x0, x1),
                            (min(ay, by), max(ay, by)), noise_sigma)
+
+
+#: a face's silhouette edge found for a pair of fragments may lie this many pixels outside the pair's
+#: boxes (the edge's sub-pixel column against the mask's, which SGBM's window fattens: inside them)
+_OUTER_EDGE_SLACK_PX = 2
+
+
+def outer_edges_found(
+    left: np.ndarray, right: np.ndarray, a: tuple[int, int, int, int], b: tuple[int, int, int, int],
+    d_pair: float, noise_sigma: float,
+) -> bool:
+    """Are the silhouette edges of one face, measured over the box of two fragments side by side
+    (``flat_face_edges`` about their disparity ``d_pair``: a clear step in both views, in enough rows,
+    the two edges' disparities agreeing), the pair's outer sides, each edge within its own fragment?"""
+    (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
+    y0, y1 = min(ay, by), max(ay + ah, by + bh)
+    edges = flat_face_edges(left, right, (ax, y0, bx + bw - ax, y1 - y0), d_pair, noise_sigma)
+    if edges is None:
+        return False
+    m = _OUTER_EDGE_SLACK_PX
+    return ax - m <= edges.left_px <= ax + aw and bx <= edges.right_px <= bx + bw + m
 
 
 #: the top edge of a face between two fragments: the grey-level step between the rows above and below it,
@@ -899,13 +929,15 @@ def join_fragments(
     noise_sigma: float = 0.0,
     surface_between: Callable[[tuple[int, int, int, int], tuple[int, int, int, int], float, float], bool] | None = None,
     min_pixels: int = 1,
+    right_gray: np.ndarray | None = None,
 ) -> tuple[int, np.ndarray, np.ndarray]:
     """Relabel the components of one face as one: components whose boxes overlap or lie within
     ``gap_px`` of each other and whose median disparities differ by less than a depth jump (as the
     cuts define it: ``depth_ratio`` of the larger, at least ``min_jump_px``).  A weakly or periodically
     textured face (planks, bricks) leaves holes in SGBM's depth that split its mask; measured as one,
     the face refinement sees all of it.  With the left image (``gray``), components further apart are
-    joined too where they are the two edges of one flat face (``spans_one_face``), and where
+    joined too where they are the two edges of one flat face (``spans_one_face``; with ``right_gray``
+    also of a textured one whose outer silhouette edges both views show), and where
     ``surface_between(box_a, box_b, d_a, d_b)`` says the images show the surface joining them between
     them (``span_matches_pair``: a faint or slanted face, its two edges up to ``_SLANT_MAX_RATIO`` apart
     in disparity), if both have ``min_pixels`` and no other component lies between them (the nearer
@@ -940,7 +972,7 @@ def join_fragments(
                 # the two edges of one flat face; SGBM may read them apart (a slanted face, or one edge
                 # misread in a noisy camera): what is seen between them may stand anywhere between the two
                 joined = spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far),  # type: ignore[arg-type]
-                                        0.5 * (near - far) + tol, noise_sigma)
+                                        0.5 * (near - far) + tol, noise_sigma, right_gray)
             if not joined and surface_between is not None and near <= _SLANT_MAX_RATIO * far:
                 joined = (
                     min(stats[a, 4], stats[b, 4]) >= min_pixels
@@ -1036,7 +1068,7 @@ class ObstacleExtractor:
         c = self.config
         return join_fragments(
             labels, stats, views.depth.disparity_px, c.close_px, c.split_disparity_ratio, c.split_min_jump_px,
-            views.left_gray, views.depth.noise_sigma, self._surface_between(views), c.min_pixels,
+            views.left_gray, views.depth.noise_sigma, self._surface_between(views), c.min_pixels, views.right_gray,
         )
 
     def _surface_between(

@@ -435,6 +435,35 @@ def test_spans_one_face_needs_a_flat_span_unlike_the_background_and_at_no_other_
     assert not spans_one_face(face, disparity, a, (65, 35, 5, 15), 8.0, 0.5, 2.0)
 
 
+def test_a_textured_face_is_one_where_both_views_show_its_outer_silhouette_edges() -> None:
+    # a box with mortar lines (its span is not flat) against a bright sky, 8 px of disparity, the right
+    # camera's gain 12 % higher: SGBM matched only the two edge strips, at 7.6 and 8.4 px
+    rng = np.random.default_rng(2)
+    sky = np.full((60, 120), 200.0)
+
+    def face_at(shift: int, gain: float) -> np.ndarray:
+        img = sky.copy()
+        img[10:50, 40 - shift : 80 - shift] = 100.0
+        for line in (42, 43):  # mortar lines, two columns in every four
+            img[10:50, line - shift : 80 - shift : 4] = 75.0
+        return np.clip(gain * img + rng.normal(0, 2.0, img.shape), 0, 255).astype(np.uint8)
+
+    left, right = face_at(0, 1.0), face_at(8, 1.12)
+    disparity = np.zeros((60, 120), np.float32)
+    a, b = (40, 10, 6, 40), (74, 10, 6, 40)
+    disparity[10:50, 40:46], disparity[10:50, 74:80] = 7.6, 8.4
+    # the left view alone cannot tell the textured span from a hedge seen between two posts
+    assert not spans_one_face(left, disparity, a, b, 8.0, 0.9, 2.0)
+    # the two views show the face's two silhouette edges at the pair's outer sides: one face
+    assert spans_one_face(left, disparity, a, b, 8.0, 0.9, 2.0, right)
+    # ... unless what is seen between them stands at another depth (a hedge behind two posts)
+    behind = disparity.copy()
+    behind[10:50, 50:70] = 3.0
+    assert not spans_one_face(left, behind, a, b, 8.0, 0.9, 2.0, right)
+    # ... or the right view shows no such edges where the left one has them (a mismatch)
+    assert not spans_one_face(left, disparity, a, b, 8.0, 0.9, 2.0, np.full_like(right, 200))
+
+
 def test_a_face_like_the_background_beside_it_is_closed_by_its_top_edge() -> None:
     rng = np.random.default_rng(1)
 
