@@ -705,23 +705,25 @@ def spans_one_face(
     inside = gray[r0:r1, x0:x1].astype(np.float32)
     level = median(inside.ravel())
     spread = max(1.4826 * median(np.abs(inside.ravel() - level)), noise_sigma)
-    if spread > _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0) and not (
-        right is not None and outer_edges_found(gray, right, a, b, d_pair, noise_sigma)
-    ):
+    flat = spread <= _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
+    if not flat and right is None:
         return False
     pair = (ax, r0, bx + bw - ax, r1 - r0)
     sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
     band = _SPAN_MIN_CONTRAST_SIGMAS * spread
     # the background seen through a gap would show the span's level beside the pair too
-    if shares_most and bool(sides) and all(
+    surface = shares_most and bool(sides) and all(
         float(np.mean(np.abs(sd.astype(np.float32) - level) <= band)) <= _SPAN_MAX_LOOKALIKE for sd in sides
-    ):
-        return True
+    )
     # where the background beside the pair looks like the span (a dark face before a shadowed lawn or a
     # dark wall), the face's own top edge still tells it: an occluding face ends in an edge at its top
     # that runs across the whole span and stops where the face stops
-    return top_edge_closes(gray, (ax, min(ay, by), bx + bw - ax, r1 - min(ay, by)), (x0, x1),
-                           (min(ay, by), max(ay, by)), noise_sigma)
+    if not (surface or top_edge_closes(gray, (ax, min(ay, by), bx + bw - ax, r1 - min(ay, by)), (x0, x1),
+                                       (min(ay, by), max(ay, by)), noise_sigma)):
+        return False
+    # a span that is not flat is one face's where both views show its outer silhouette edges (the costlier
+    # test, last)
+    return flat or (right is not None and outer_edges_found(gray, right, a, b, d_pair, noise_sigma))
 
 
 #: a face's silhouette edge found for a pair of fragments may lie this many pixels outside the pair's
