@@ -683,7 +683,7 @@ def spans_one_face(
     beside the pair: on each side in view, at most half of the background's pixels in those rows lie
     within ``_SPAN_MIN_CONTRAST_SIGMAS`` of that spread of the span's level.  Two posts with the sky or
     a flat wall between them fail the last test (the span looks like their outside), a hedge or a trunk
-    seen between two blobs the flatness test, a lawn the depth test.
+    seen between two blobs the flatness test (and the outer edges' test below), a lawn the depth test.
 
     A span that is not flat (a face's faint texture under the sensor's noise, mortar or plank lines, the
     lawn beside its lower rows) is still one face's when, with the ``right`` view, the face's silhouette

@@ -148,14 +148,13 @@ def test_through_camera_faults_the_far_box_is_as_wide_as_its_silhouette(
             assert abs(m.found.width_m - m.truth["width_m"]) <= tolerance_m, (m.truth["distance_m"], m.found.width_m)
 
 
-
 def test_through_the_fixed_rig_the_far_box_is_one_obstacle_where_its_two_edges_say(
     through_the_rig: dict[str, Evaluation],
 ) -> None:
     # at 10.2 m the rig's gain and focus differences move the box's two silhouette edges apart in
     # disparity (SGBM reads them about 3.0 and 3.7 px, the truth 3.24) and its interior is not matched:
-    # its two edge strips were two obstacles, each a quarter of the box wide, one of them false. The two
-    # views show the face's silhouette edges at the strips' outer sides: one face, as wide as the box
+    # its two edge strips were two obstacles, one of them false (9.23 m away, 33 cm wide). The two views
+    # show the face's silhouette edges at the strips' outer sides: one face, as wide as the box
     ev = through_the_rig["ladder"]
     assert ev.false == [], [(f, o.to_json()) for _, f, o in ev.false]
     (far,) = [m for m in ev.matches if m.truth["distance_m"] > 10.0]
