@@ -57,9 +57,13 @@ def rays_and_disparities(points: np.ndarray, fb: float) -> tuple[np.ndarray, np.
 def disparity_scatter(points: np.ndarray, plane: GroundPlane, fb: float) -> float:
     """Robust sd (1.4826 MAD, pixels) of the disparities of camera-frame ``points`` about ``plane``'s
     (``d = -(fB / h) n . r``, see ``plane_in_disparity``)."""
-    if len(points) < 3:
+    return scatter_about(*rays_and_disparities(points, fb), plane, fb)
+
+
+def scatter_about(rays: np.ndarray, d: np.ndarray, plane: GroundPlane, fb: float) -> float:
+    """``disparity_scatter`` from the points' ``rays_and_disparities`` (taken once for several planes)."""
+    if len(d) < 3:
         return 0.0
-    rays, d = rays_and_disparities(points, fb)
     predicted = -(fb / plane.offset_m) * (rays @ plane.normal)
     return float(1.4826 * median(np.abs(d - predicted)))
 
@@ -208,7 +212,8 @@ class GroundEstimator:
         # lies centimetres off it; of the three planes the one with the least median distance from all
         # the candidates' disparities stands (Rousseeuw's least median: no tolerance, and it holds while
         # most candidates are ground)
-        refined = min((refined, best, prior), key=lambda plane: disparity_scatter(cand, plane, fb))
+        rays, d = rays_and_disparities(cand, fb)
+        refined = min((refined, best, prior), key=lambda plane: scatter_about(rays, d, plane, fb))
         near = np.abs(refined.height(cand)) < tol
         frac = float(near.mean())
         reach = self.config.fit_range_m
@@ -217,7 +222,7 @@ class GroundEstimator:
             on_prior = cand[np.abs(prior.height(cand)) < tol]
             return GroundFit(prior, False, frac, len(cand), disparity_scatter(on_prior, prior, fb),
                              height_scatter(cand, prior, reach))
-        return GroundFit(refined, True, frac, len(cand), disparity_scatter(cand[near], refined, fb),
+        return GroundFit(refined, True, frac, len(cand), scatter_about(rays[near], d[near], refined, fb),
                          height_scatter(cand, refined, reach))
 
     def height_error_m(self, fit: GroundFit, distance_m: float) -> float:
