@@ -181,6 +181,8 @@ class FrameViews:
     mask_fat_px: float = 0.0
     #: the sd of a height measured at a range in this frame (``GroundEstimator.height_error_m``; None: unknown)
     height_error_m: Callable[[float], float] | None = None
+    #: how far this frame resolves the height band from the ground (``GroundEstimator.resolvable_range_m``)
+    range_m: float = float("inf")
 
 
 def nonzero_pixels(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -1036,13 +1038,15 @@ class ObstacleExtractor:
         right_gray: np.ndarray | None = None,
         mask_fat_px: float | None = None,
         height_error_m: Callable[[float], float] | None = None,
+        range_m: float = float("inf"),
     ) -> list[Obstacle]:
         """The obstacles of one frame; without both images the faces are not refined.  ``mask_fat_px``
         is the depth source's fattening of a face's mask (None: host SGBM's); ``height_error_m`` the sd
-        of a height at a range in this frame (``FrameViews.height_error_m``)."""
+        of a height at a range in this frame (``FrameViews.height_error_m``), ``range_m`` the range it
+        resolves the height band to (``FrameViews.range_m``)."""
         if mask_fat_px is None:
             mask_fat_px = self.depth_config.block_size_px // 2 + _SGBM_EXTRA_FAT_PX
-        views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px, height_error_m)
+        views = FrameViews(depth, plane, left_gray, right_gray, mask_fat_px, height_error_m, range_m)
         m = self.mask(depth, plane, height_error_m)
         _, labels, stats = components(m)
         count, labels, stats = self._join(labels, stats, views)
@@ -1174,7 +1178,7 @@ class ObstacleExtractor:
         def locate_edges() -> EdgeFace | None:
             if left_gray is None or right_gray is None:
                 return None
-            return flat_face_edges(left_gray, right_gray, box, sgbm_d, depth.noise_sigma)
+            return self._bounding(views, sub, box, flat_face_edges(left_gray, right_gray, box, sgbm_d, depth.noise_sigma))
 
         flat = self._flat(views, box)
         flat_edges = locate_edges() if flat else None
@@ -1258,6 +1262,33 @@ class ObstacleExtractor:
                         on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
                         columns_px=u if refined else None, disparity_px=d if refined else None,
                         sgbm_px=sgbm_own if refined else None)
+
+    def _bounding(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int],
+                  edges: EdgeFace | None) -> EdgeFace | None:
+        """A flat face's ``edges`` where they are the blob's outer silhouette, else None.  SGBM matched a
+        flat face's sides only, so its blob is the two edge strips: its pixels in the edges' rows (2 to
+        98 % of their columns) reach past neither edge by more than SGBM smears a face into what lies
+        beside it (the mask's fattening, a matching window, and the occluded strip beside the face, which
+        the right view cannot see and SGBM fills from the face: as wide as the face's disparity less the
+        background's).  Two vertical lines inside a face that looks flat in its middle (a close brick
+        wall's mortar, whole bricks between) step as clearly in both views as its sides do, and the face
+        SGBM matched well beyond them shows that they are not its sides.  Beyond the range the frame
+        resolves (``FrameViews.range_m``) the smear along the horizon reaches tens of centimetres past a
+        far face's sides, so there the blob's extent says nothing of them."""
+        if edges is None or self.calib.fx * self.calib.baseline_m > views.range_m * edges.disparity_px:
+            return edges
+        x, y, _, _ = box
+        r0, r1 = max(edges.rows[0] - y, 0), max(edges.rows[1] + 1 - y, 0)
+        _, cols = nonzero_pixels(sub[r0:r1])
+        if cols.size == 0:
+            return edges
+        lo, hi = percentiles((cols + x).astype(np.float64), (2.0, 98.0))
+        reach = views.mask_fat_px + self.depth_config.block_size_px + edges.disparity_px
+        if lo < edges.left_px - reach or hi > edges.right_px + reach:
+            log.debug("blob at %s reaches past its edges at %.1f and %.1f px (%.1f to %.1f)", box, edges.left_px,
+                      edges.right_px, lo, hi)
+            return None
+        return edges
 
     def _inner_edge_readings(self, pts: Measured, right: bool) -> tuple[float, float] | None:
         """(the disparity the face's inner edge is placed at, that edge's own reading) for
@@ -1644,10 +1675,14 @@ class ObstacleExtractor:
         (distance,) = percentiles(dist[face], [c.distance_percentile if nearest else 50.0])
         if distance > c.max_distance_m:
             return None
+        # ground contact: a blob cut off by the image's lower edge (a thing close in front of a camera
+        # mounted high) shows no foot: where it meets the ground is out of view, and the ground seen below
+        # its ragged side columns lies beside it, not behind, so nothing below says where it stands
+        foot_in_view = y + h < views.depth.disparity_px.shape[0] - self.depth_config.block_size_px // 2
         contact = self._contact(views, sub, box)
-        if self._floats(views, sub, box, contact, distance):
+        if foot_in_view and self._floats(views, sub, box, contact, distance):
             return None
-        if curves is not None and self._stands_farther(views, sub, box, curves[0], distance):
+        if foot_in_view and curves is not None and self._stands_farther(views, sub, box, curves[0], distance):
             return None
 
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
@@ -1660,7 +1695,7 @@ class ObstacleExtractor:
         # stand is a mismatch when its texture repeats (another reading matches as well: a fence or a wall
         # at the horizon matched a period too near), and suspect, needing a second sighting, when a
         # farther reading fits its grey levels as well as its own
-        hovers = self._hovers(views, distance, float(bottom), pts.on_face_inset_px if on_face else 0)
+        hovers = foot_in_view and self._hovers(views, distance, float(bottom), pts.on_face_inset_px if on_face else 0)
         if hovers and distinct < _DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
             return None

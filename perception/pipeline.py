@@ -216,13 +216,13 @@ class Perception:
         fat = None if ctx.frame.depth_m is None else DEVICE_MASK_FAT_PX[self.config.camera.stereo_median_px]
         assert ctx.ground is not None
         ge, fit = self.ground_estimator, ctx.ground
-        found = self.extractor.extract(
-            ctx.depth, ctx.plane, ctx.left_gray, right, mask_fat_px=fat,
-            height_error_m=lambda z: ge.height_error_m(fit, z),
-        )
         # "unknown beyond R": where stereo cannot tell the height band from the ground, a low blob is no
         # evidence of an obstacle (a tall one still is)
         ctx.range_m = min(ge.resolvable_range_m(ctx.ground), self.config.obstacles.max_distance_m)
+        found = self.extractor.extract(
+            ctx.depth, ctx.plane, ctx.left_gray, right, mask_fat_px=fat,
+            height_error_m=lambda z: ge.height_error_m(fit, z), range_m=ctx.range_m,
+        )
         ctx.obstacles = [o for o in found if ge.resolves(o.distance_m, o.height_m, ctx.ground)]
 
     # -- per frame ---------------------------------------------------------------------------

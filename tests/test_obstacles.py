@@ -309,6 +309,45 @@ def test_a_blob_whose_foot_stands_at_a_farther_reading_the_images_match_as_well_
     assert false == []
 
 
+@pytest.mark.parametrize("texture,distance_m,mount", [("brick", 2.0, Mount(1.2, 0.0, 0.0)),
+                                                     ("cardboard", 2.0, Mount(1.2, 0.0, 0.0)),
+                                                     ("brick", 2.5, Mount(1.5, 0.0, 0.0))])
+def test_a_box_cut_off_by_the_lower_edge_of_a_high_camera_is_reported(
+    texture: str, distance_m: float, mount: Mount
+) -> None:
+    # a camera 1.2-1.5 m up and level (a street rig's geometry: the real KITTI photographs of bench street)
+    # sees the ground from 2.6-3.3 m on, so a box 0.8 x 1.0 m (0.6 x 0.56) standing 2-2.5 m ahead fills the
+    # image's lower edge and its foot is out of view. The ground seen below its ragged side columns (beside
+    # it, farther) made it "float" (ObstacleExtractor._floats), and it was dropped: a box 2 m ahead not
+    # reported. Where the foot is out of view the ground-contact tests have nothing to say
+    calib = oakd_calibration(mount=mount)
+    width, height = (0.8, 1.0) if distance_m < 2.2 else (0.6, 0.56)
+    frame = render(Scene((Box.at_distance(distance_m, 0.0, width, 0.5, height, texture=texture),), seed=1), calib)
+    assert frame.truth is not None
+    (truth,) = frame.truth.obstacles
+    assert truth.bbox[1] + truth.bbox[3] >= calib.image_size[1]  # cut off by the lower edge
+    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
+    assert found is not None
+    assert abs(found.distance_m - distance_m) / distance_m < 0.02
+    assert abs(found.width_m - width) < 0.06
+
+
+@pytest.mark.parametrize("distance_m,mount", [(0.6, Mount(0.35, 0.0, 0.0)), (0.52, MOUNT)])
+def test_a_close_brick_face_is_as_wide_as_its_sides_not_its_mortar_lines(distance_m: float, mount: Mount) -> None:
+    # a brick box 0.6 m wide half a metre ahead fills most of the view: its middle is as flat as the
+    # texture veto calls flat (whole bricks), so its silhouette edges were looked for, and two vertical
+    # mortar lines 0.23-0.29 m apart, as clear a step in both views as its sides, were taken for them: the
+    # box measured 0.23-0.29 m wide. SGBM matched the face well past those lines (ObstacleExtractor._bounding)
+    calib = oakd_calibration(mount=mount)
+    frame = render(Scene((Box.at_distance(distance_m, 0.0, 0.6, 0.5, 0.56, texture="brick"),), seed=1), calib)
+    assert frame.truth is not None
+    (truth,) = frame.truth.obstacles
+    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
+    assert found is not None
+    assert abs(found.distance_m - distance_m) < 0.02
+    assert abs(found.width_m - 0.6) < 0.06
+
+
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
     calib, f = _rendered(family, seed, frame)
     assert f.truth is not None
