@@ -106,6 +106,8 @@ _EVIDENCE_RATIO = 0.8
 #: a strip of a contact gap (``_ground_shows_through``) can show the blob's own foot with this many pixels:
 #: one row of a strip as wide as SGBM's window (a person's feet may fill only the gap's first row)
 _GAP_STRIP_MIN_PIXELS = 5
+#: at most this many of a contact gap's pixels are matched (evenly spaced)
+_GAP_MAX_PIXELS = 10000
 #: the background beside a blob is looked at in strips at least this wide (px) on each side
 _BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
@@ -353,31 +355,45 @@ def slant_field(dsub: np.ndarray, ok: np.ndarray) -> np.ndarray | None:
     return field
 
 
+def forward_per_depth(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Calibration) -> np.ndarray:
+    """How far ahead along the ground (``GroundPlane.ground_coordinates``' forward) the point seen through
+    pixels (u, v) lies per metre of z-depth.  An upright face, one forward distance F, reads the disparity
+    ``fx B forward_per_depth / F`` at each of its pixels: a camera pitched down sees its foot farther in z
+    than its top (a box 0.9 m ahead of a camera 0.5 m up at 15 degrees: 33.3 px at its foot, 38.7 at its
+    top)."""
+    fwd, _ = plane.axes()
+    rx = (np.asarray(u, dtype=np.float64) - calib.cx) / calib.fx
+    ry = (np.asarray(v, dtype=np.float64) - calib.cy) / calib.fy
+    return np.asarray(fwd[0] * rx + fwd[1] * ry + fwd[2])
+
+
 def contact_gap(
-    sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration, obstacle_px: float,
+    sub: np.ndarray, box: tuple[int, int, int, int], plane: GroundPlane, calib: Calibration, forward_m: float,
     image_rows: int,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """The pixels between an obstacle's lowest pixels and where the ground at its range is.
 
     An obstacle standing on the ground meets it at the row where the ground's disparity reaches its
     own (the contact row); between its lowest pixels and that row the view shows its own foot (the
     height band's lower metres) or something nearer in front of it.  A blob whose disparity is wrong
     (a mismatch on a repetitive texture, a face smeared along the horizon) floats instead: there the
-    view shows the ground *behind* it.  Per column of ``sub`` (in ``box``), the pixels from one row
-    below its lowest one down to its contact row: (rows, columns, the ground's disparity there).
+    view shows the ground *behind* it.  The obstacle is an upright face ``forward_m`` ahead
+    (``forward_per_depth``).  Per column of ``sub`` (in ``box``), the pixels from one row below its
+    lowest one down to its contact row: (rows, columns, the ground's disparity there, the face's).
     """
     x = box[0]
     cols, bottom = column_bottoms(sub, box)
     if cols.size == 0:
         empty = np.zeros(0, dtype=np.intp)
-        return empty, empty, np.zeros(0)
+        return empty, empty, np.zeros(0), np.zeros(0)
     top = int(bottom.min()) + 2  # no gap begins higher
     rows = np.arange(top, image_rows, dtype=np.float64)
     u = (x + cols).astype(np.float64)
     ground = ground_disparity(u[None, :], rows[:, None], plane, calib, 0.0)  # (rows from the top one, columns)
-    gap = (rows[:, None] > bottom[None, :] + 1) & (ground < obstacle_px)  # below the blob, above the contact row
+    face = calib.fx * calib.baseline_m / forward_m * forward_per_depth(u[None, :], rows[:, None], plane, calib)
+    gap = (rows[:, None] > bottom[None, :] + 1) & (ground < face)  # below the blob, above the contact row
     gy, gc = np.nonzero(gap)
-    return gy + top, cols[gc] + x, ground[gy, gc]
+    return gy + top, cols[gc] + x, ground[gy, gc], face[gy, gc]
 
 
 def foot_disparity(
@@ -400,19 +416,24 @@ def foot_disparity(
 
 @dataclass(frozen=True)
 class Contact:
-    """A blob's median disparity and its ``contact_gap`` at it (rows, columns, the ground's disparity)."""
+    """A blob's median disparity, the forward distance of the upright face that reads it, and its
+    ``contact_gap`` there (rows, columns, the ground's disparity, the face's)."""
 
     disparity_px: float
+    forward_m: float
     rows: np.ndarray
     cols: np.ndarray
     ground_px: np.ndarray
+    face_px: np.ndarray
 
 
 def ground_visible_below(
-    disparity: np.ndarray, gap_rows: np.ndarray, gap_cols: np.ndarray, obstacle_px: float, tolerance_px: float
+    disparity: np.ndarray, gap_rows: np.ndarray, gap_cols: np.ndarray, obstacle_px: np.ndarray | float,
+    tolerance_px: float,
 ) -> tuple[int, int, int]:
-    """What the depth shows in a blob's ``contact_gap`` (its pixels' rows and columns): (pixels in the
-    gap, of them with a disparity, of those farther than ``obstacle_px - tolerance_px``)."""
+    """What the depth shows in a blob's ``contact_gap`` (its pixels' rows and columns, the obstacle's
+    disparity at each): (pixels in the gap, of them with a disparity, of those farther than
+    ``obstacle_px - tolerance_px``)."""
     d = disparity[gap_rows, gap_cols]
     known = d > 0
     behind = known & (d < obstacle_px - tolerance_px)
@@ -1440,15 +1461,19 @@ class ObstacleExtractor:
         return right_l, right_r, np.concatenate([height_l, height_r])
 
     def _contact(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Contact | None:
-        """The blob's median disparity and its ``contact_gap`` at it; None when no pixel of it has depth."""
+        """The blob's median disparity, the median forward distance of its SGBM points (an upright face's,
+        ``forward_per_depth``) and its ``contact_gap`` there; None when no pixel of it has depth."""
         x, y, w, h = box
-        own = views.depth.disparity_px[y : y + h, x : x + w][sub]
-        own = own[own > 0]
-        if own.size == 0:
+        dsub = views.depth.disparity_px[y : y + h, x : x + w]
+        vy, vx = nonzero_pixels(sub & (dsub > 0))
+        if vy.size == 0:
             return None
+        own = dsub[vy, vx].astype(np.float64)
         d_o = median(own)
-        gy, gx, gd = contact_gap(sub, box, views.plane, self.calib, d_o, views.depth.disparity_px.shape[0])
-        return Contact(d_o, gy, gx, gd)
+        fb = self.calib.fx * self.calib.baseline_m
+        forward = median(fb * forward_per_depth(vx + x, vy + y, views.plane, self.calib) / own)
+        gy, gx, gd, gf = contact_gap(sub, box, views.plane, self.calib, forward, views.depth.disparity_px.shape[0])
+        return Contact(d_o, forward, gy, gx, gd, gf)
 
     def _floats(
         self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], contact: Contact | None,
@@ -1462,37 +1487,55 @@ class ObstacleExtractor:
         c = self.config
         d_o = contact.disparity_px
         tol = jump_px(d_o, c.split_disparity_ratio, c.split_min_jump_px)
-        gap, known, behind = ground_visible_below(views.depth.disparity_px, contact.rows, contact.cols, d_o, tol)
+        gap, known, behind = ground_visible_below(views.depth.disparity_px, contact.rows, contact.cols,
+                                                  contact.face_px, tol)
         floats = (
             gap >= c.min_pixels
             and known >= c.floating_min_seen_fraction * gap
             and behind >= c.floating_behind_fraction * known
         )
-        if floats and self._stands_somewhere(views, sub, box, d_o, tol, distance_m):
+        if floats and self._stands_somewhere(views, sub, box, contact.forward_m, tol, distance_m):
             return False
         if floats:
             log.debug("blob at %s floats: %d of %d pixels below it see the ground behind it", box, behind, gap)
         return floats
 
     def _stands_somewhere(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], d_o: float, tol_px: float,
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], forward_m: float, tol_px: float,
         distance_m: float,
     ) -> bool:
         """Does some strip of the blob's columns (as wide as SGBM's window) stand on the ground at the
         blob's reading: its ``foot_disparity`` (its lowest points at the obstacle mask's floor at that
-        range, ``_mask_floor_m``) within a depth jump (``tol_px``) of ``d_o``?  A thing wider above than at
-        its foot (a pole under a traffic light, a trunk under a canopy) shows the ground behind below its
-        wider part only; a mismatch floats over all of its columns."""
+        range, ``_mask_floor_m``) within a depth jump (``tol_px``) of what the upright face ``forward_m``
+        ahead reads at that foot (``_face_at_foot``)?  A thing wider above than at its foot (a pole under
+        a traffic light, a trunk under a canopy) shows the ground behind below its wider part only; a
+        mismatch floats over all of its columns."""
         k = max(1, self.depth_config.block_size_px)
         blur = self.depth_config.block_size_px // 2 + 1
         floor = self._mask_floor_m(views, distance_m)
         x, y, w, h = box
         for c0 in range(0, w, k):
             part = sub[:, c0 : c0 + k]
-            if part.any() and foot_disparity(part, (x + c0, y, part.shape[1], h), views.plane, self.calib, blur,
-                                             floor) >= d_o - tol_px:
+            if not part.any():
+                continue
+            part_box = (x + c0, y, part.shape[1], h)
+            foot = foot_disparity(part, part_box, views.plane, self.calib, blur, floor)
+            if foot >= self._face_at_foot(views, part, part_box, forward_m) - tol_px:
                 return True
         return False
+
+    def _face_at_foot(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], forward_m: float) -> float:
+        """The disparity an upright face ``forward_m`` ahead reads at the blob's foot, the pixel
+        ``foot_disparity`` takes (its lowest-reaching columns' lowest rows, SGBM's blur below them): the
+        reading to set against the ground's there (``forward_per_depth``: under a camera pitched down, a
+        close face's foot reads less than its middle)."""
+        cols, bottom = column_bottoms(sub, box)
+        if cols.size == 0 or not forward_m > 0:
+            return 0.0
+        (row,) = percentiles(bottom.astype(np.float64), [90.0])
+        blur = self.depth_config.block_size_px // 2 + 1
+        at = forward_per_depth(np.array([box[0] + 0.5 * box[2]]), np.array([row + 0.5 + blur]), views.plane, self.calib)
+        return float(self.calib.fx * self.calib.baseline_m / forward_m * at[0])
 
     def _mask_floor_m(self, views: FrameViews, distance_m: float) -> float:
         """How high above the ground the obstacle mask begins at ``distance_m``: the height band, or
@@ -1527,25 +1570,32 @@ class ObstacleExtractor:
         """Do the images show the ground behind the blob where its foot would be?  The photometric side
         of ``_floats``, for the gaps SGBM left without depth (a lawn too fine or too far to match pixel by
         pixel): over the blob's ``contact`` gap (subsampled), the mean matching error at the ground's
-        disparity, row by row, against the error at the blob's own.  Its own foot, or something nearer
-        in front, matches the blob's reading at least as well; the lawn behind matches its own.  Summed
+        disparity, row by row, against the error at the blob's own (its upright face's, pixel by pixel:
+        ``Contact.face_px``).  Its own foot, or something nearer in front, matches the blob's reading at
+        least as well; the lawn behind matches its own.  Summed
         over hundreds of pixels, a texture too weak for SGBM's windows still tells the two apart."""
         left, right = views.left_gray, views.right_gray
         if left is None or right is None or contact is None:
             return False
         x, y, w, h = box
-        d_o, gy, gx, gd = contact.disparity_px, contact.rows, contact.cols, contact.ground_px
+        d_o, gy, gx, gd, gf = contact.disparity_px, contact.rows, contact.cols, contact.ground_px, contact.face_px
         # below the whole blob (a column it covers only in part may show more of its own face there: a
         # brick face matched at the ground's reading a period off), where the right view sees the pixel
-        # at the blob's reading, and where the ground's reading is another one (``OTHER_MIN_PX`` from it:
-        # just above the contact row the two cannot be told apart)
-        inside = (gy >= y + h) & (gx - d_o >= 0) & (gd <= d_o - OTHER_MIN_PX)
-        gy, gx, gd = gy[inside], gx[inside], gd[inside]
+        # at the blob's reading, and where the ground's reading is another one (``OTHER_MIN_PX`` from it,
+        # and a depth jump, as ``_floats`` tells the ground behind: just above the contact row the two
+        # cannot be told apart, and close by, where a pixel of the reading is many rows, the blob's
+        # median reading, a fattened flat face's edge strips, may put the contact row below its foot)
+        c = self.config
+        apart = max(OTHER_MIN_PX, jump_px(d_o, c.split_disparity_ratio, c.split_min_jump_px))
+        inside = (gy >= y + h) & (gx - gf >= 0) & (gd <= gf - apart)
+        gy, gx, gd, gf = gy[inside], gx[inside], gd[inside], gf[inside]
         if gy.size < self.config.min_pixels:
             return False
-        few = np.linspace(0, gy.size - 1, min(gy.size, _CURVE_MAX_PIXELS)).astype(np.intp)
-        gy, gx, gd = gy[few], gx[few], gd[few]
-        e_own = pixel_costs(left, right, gy, gx, np.full(gy.size, d_o))
+        # (subsampled only beyond _GAP_MAX_PIXELS: the two errors differ by a fifth or so, and a few hundred
+        # pixels of a noisy lawn leave that to the subsample's luck)
+        few = np.linspace(0, gy.size - 1, min(gy.size, _GAP_MAX_PIXELS)).astype(np.intp)
+        gy, gx, gd, gf = gy[few], gx[few], gd[few], gf[few]
+        e_own = pixel_costs(left, right, gy, gx, gf)
         e_ground = pixel_costs(left, right, gy, gx, gd)
         if float(e_ground.mean()) > _EVIDENCE_RATIO * float(e_own.mean()):
             return False
@@ -1565,7 +1615,7 @@ class ObstacleExtractor:
 
     def _stands_farther(
         self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], curve: CostCurve,
-        distance_m: float,
+        contact: Contact | None, distance_m: float,
     ) -> bool:
         """Does the blob's foot stand on the ground at a farther reading than its own, one the images match
         about as well?  Where its lowest columns meet the ground (``foot_disparity``, its lowest points as
@@ -1576,12 +1626,19 @@ class ObstacleExtractor:
         (``CostCurve.farther_match``), the blob is a farther thing matched a texture period too near (a
         picket fence or a hedge at the horizon): its own reading puts it in the air, the farther one on
         its foot.  At any range: the test is on the images and the blob's place in them, where the
-        hover test's height error at a range beyond the one the frame resolves lets any blob stand."""
+        hover test's height error at a range beyond the one the frame resolves lets any blob stand.  The
+        foot is set against what the blob's reading, as an upright face (its ``contact``'s forward
+        distance moved to the reading), reads at the foot's pixel (``_face_at_foot``), and the farther
+        reading looked for is the foot's moved back to the blob's own pixels."""
         c, own = self.config, curve.own_px()
+        if contact is None or not own > 0:
+            return False
         blur = self.depth_config.block_size_px // 2 + 1
         foot = foot_disparity(sub, box, views.plane, self.calib, blur, self._mask_floor_m(views, distance_m))
-        if own - foot <= jump_px(own, c.split_disparity_ratio, c.split_min_jump_px):
+        at_foot = self._face_at_foot(views, sub, box, contact.forward_m * contact.disparity_px / own)
+        if at_foot - foot <= jump_px(at_foot, c.split_disparity_ratio, c.split_min_jump_px):
             return False
+        foot = foot * own / at_foot  # the foot's reading at the blob's own pixels
         closeness = curve.farther_match(foot)
         if closeness >= _DISTINCT_MIN:
             return False
@@ -1682,7 +1739,7 @@ class ObstacleExtractor:
         contact = self._contact(views, sub, box)
         if foot_in_view and self._floats(views, sub, box, contact, distance):
             return None
-        if foot_in_view and curves is not None and self._stands_farther(views, sub, box, curves[0], distance):
+        if foot_in_view and curves is not None and self._stands_farther(views, sub, box, curves[0], contact, distance):
             return None
 
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes

@@ -17,6 +17,7 @@ from perception.obstacles import (
     discontinuities,
     far_side_of_jumps,
     foot_disparity,
+    forward_per_depth,
     ground_disparity,
     inner_edge_at_own_depth,
     obstacle_mask,
@@ -346,6 +347,38 @@ def test_a_close_brick_face_is_as_wide_as_its_sides_not_its_mortar_lines(distanc
     assert found is not None
     assert abs(found.distance_m - distance_m) < 0.02
     assert abs(found.width_m - 0.6) < 0.06
+
+
+@pytest.mark.parametrize("mount", [MOUNT, Mount(0.5, 15.0, 0.0)])
+def test_a_dark_flat_box_close_ahead_of_a_pitched_camera_stands_on_its_foot(mount: Mount) -> None:
+    # a dark plastic box (hardly any texture: SGBM matches its sides and a few lines of its reflection) 0.9 m
+    # ahead of a camera pitched down 8-15 degrees: its face reads 33.3 px at its foot and 38.7 at its top
+    # (the 15 degree mount), so at its median reading (37) its contact row lay 25 rows below its foot, the
+    # lawn in front of it showed "through" there (ObstacleExtractor._ground_shows_through) and it was
+    # dropped: nothing reported 0.9 m ahead. The contact gap is now that of an upright face at the blob's
+    # forward distance (contact_gap, forward_per_depth)
+    calib = oakd_calibration(mount=mount)
+    frame = render(Scene((Box.at_distance(0.9, 0.0, 0.6, 0.4, 0.56, texture="plastic"),), seed=3), calib)
+    assert frame.truth is not None
+    (truth,) = frame.truth.obstacles
+    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
+    assert found is not None
+    assert abs(found.distance_m - 0.9) / 0.9 < 0.03
+    assert abs(found.width_m - 0.6) < 0.06
+
+
+def test_an_upright_face_reads_less_at_its_foot_than_at_its_top_under_a_pitched_camera() -> None:
+    # forward_per_depth: the face 0.9 m ahead of a camera 0.5 m up pitched 15 degrees, its foot on the ground
+    # and its top 0.56 m up, read as the pinhole geometry says (z = forward cos p + drop sin p)
+    calib = oakd_calibration(mount=Mount(0.5, 15.0, 0.0))
+    plane = GroundPlane.from_mount(calib.mount)
+    fb = calib.fx * calib.baseline_m
+    p = np.radians(15.0)
+    for drop in (0.5, 0.5 - 0.56):  # below the camera: the foot, then the top
+        z = 0.9 * np.cos(p) + drop * np.sin(p)
+        v = calib.cy + calib.fy * (drop * np.cos(p) - 0.9 * np.sin(p)) / z
+        got = fb / 0.9 * float(forward_per_depth(np.array([calib.cx]), np.array([v]), plane, calib)[0])
+        assert got == pytest.approx(fb / z, rel=1e-6)
 
 
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
