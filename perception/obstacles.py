@@ -1705,13 +1705,21 @@ class ObstacleExtractor:
         slant = slant_field(dsub, sub & (dsub > 0))
         curves = self._cost_curves(views, sub, box, slant)
         distinct = 1.0 if curves is None else curves[0].distinctness()
-        if distinct < 0.0:
+        if distinct < 0.0 and not self._flat(views, box):
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
             return None
         pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px, slant)
         if pts is None:
             return None
         evidence_edges = None if pts.edges_for_width_only else pts.edges
+        if distinct < 0.0:
+            # a flat face: its blob's core (the edge strips eroded by SGBM's fattening) is its flat interior,
+            # which matches every disparity alike (a thin post of no texture 0.8 m ahead); its evidence is at
+            # its silhouette edges, and the curve's minima say nothing of it (nor of a repeating texture)
+            if not self._edges_support(views, evidence_edges):
+                log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
+                return None
+            distinct = 1.0
         if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, evidence_edges):
             log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, curves[0].support())
             return None

@@ -381,6 +381,21 @@ def test_an_upright_face_reads_less_at_its_foot_than_at_its_top_under_a_pitched_
         assert got == pytest.approx(fb / z, rel=1e-6)
 
 
+def test_a_thin_post_of_no_texture_close_ahead_is_reported() -> None:
+    # a dark plastic post 8 cm wide 0.8 m ahead: SGBM matches its two silhouette edges, which are joined as
+    # one flat face, but the blob's core (the strips eroded by SGBM's fattening) is the post's flat interior,
+    # whose cost curve matches every disparity alike: "no support", and the post was dropped. A flat face's
+    # evidence is at its edges (ObstacleExtractor._edges_support), for this test as for the support test
+    calib = oakd_calibration(mount=MOUNT)
+    frame = render(Scene((Box.at_distance(0.8, 0.0, 0.08, 0.08, 1.0, texture="plastic"),), seed=5), calib)
+    assert frame.truth is not None
+    (truth,) = frame.truth.obstacles
+    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
+    assert found is not None
+    assert abs(found.distance_m - 0.8) / 0.8 < 0.03
+    assert abs(found.width_m - 0.08) < 0.03
+
+
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
     calib, f = _rendered(family, seed, frame)
     assert f.truth is not None
