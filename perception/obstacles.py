@@ -1725,7 +1725,10 @@ class ObstacleExtractor:
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
         z_med = median(dist)
-        area_m2 = float(sub.sum()) * (z_med / self.calib.fx) * (z_med / self.calib.fy)
+        # the area threshold on the blob's convex hull, the paper's: the two edge strips of a flat face joined
+        # as one are its outline, and their own pixels a fraction of its area (a low box 0.8 m ahead: 0.004
+        # against 0.06 m^2)
+        area_m2 = float(filled_hull(sub).sum()) * (z_med / self.calib.fx) * (z_med / self.calib.fy)
         if area_m2 < c.min_area_m2:
             return None
         # the nearest point is on the refined face; without enough of it, on the pixels that agree with

@@ -396,6 +396,20 @@ def test_a_thin_post_of_no_texture_close_ahead_is_reported() -> None:
     assert abs(found.width_m - 0.08) < 0.03
 
 
+def test_a_low_flat_box_close_ahead_passes_the_area_threshold_by_its_outline() -> None:
+    # a dark plastic box 40 x 15 cm, 0.8 m ahead and 0.3 m to the left: SGBM matches its two vertical edges,
+    # joined as one face, whose own pixels cover 0.004 m^2 of its 0.06: under the 0.01 m^2 threshold, it was
+    # dropped. The threshold is on the blob's convex hull, as the paper has it
+    calib = oakd_calibration(mount=MOUNT)
+    frame = render(Scene((Box.at_distance(0.8, -0.3, 0.4, 0.3, 0.15, texture="plastic"),), seed=5), calib)
+    assert frame.truth is not None
+    (truth,) = frame.truth.obstacles
+    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
+    assert found is not None
+    assert abs(found.distance_m - truth.distance_m) / truth.distance_m < 0.03
+    assert abs(found.width_m - 0.4) < 0.06
+
+
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
     calib, f = _rendered(family, seed, frame)
     assert f.truth is not None
