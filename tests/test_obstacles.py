@@ -321,14 +321,9 @@ def test_a_box_cut_off_by_the_lower_edge_of_a_high_camera_is_reported(
     # image's lower edge and its foot is out of view. The ground seen below its ragged side columns (beside
     # it, farther) made it "float" (ObstacleExtractor._floats), and it was dropped: a box 2 m ahead not
     # reported. Where the foot is out of view the ground-contact tests have nothing to say
-    calib = oakd_calibration(mount=mount)
     width, height = (0.8, 1.0) if distance_m < 2.2 else (0.6, 0.56)
-    frame = render(Scene((Box.at_distance(distance_m, 0.0, width, 0.5, height, texture=texture),), seed=1), calib)
-    assert frame.truth is not None
-    (truth,) = frame.truth.obstacles
-    assert truth.bbox[1] + truth.bbox[3] >= calib.image_size[1]  # cut off by the lower edge
-    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
-    assert found is not None
+    truth, found = _found_alone(mount, Box.at_distance(distance_m, 0.0, width, 0.5, height, texture=texture), seed=1)
+    assert truth.bbox[1] + truth.bbox[3] >= _IMAGE_ROWS  # cut off by the lower edge
     assert abs(found.distance_m - distance_m) / distance_m < 0.02
     assert abs(found.width_m - width) < 0.06
 
@@ -339,12 +334,7 @@ def test_a_close_brick_face_is_as_wide_as_its_sides_not_its_mortar_lines(distanc
     # texture veto calls flat (whole bricks), so its silhouette edges were looked for, and two vertical
     # mortar lines 0.23-0.29 m apart, as clear a step in both views as its sides, were taken for them: the
     # box measured 0.23-0.29 m wide. SGBM matched the face well past those lines (ObstacleExtractor._bounding)
-    calib = oakd_calibration(mount=mount)
-    frame = render(Scene((Box.at_distance(distance_m, 0.0, 0.6, 0.5, 0.56, texture="brick"),), seed=1), calib)
-    assert frame.truth is not None
-    (truth,) = frame.truth.obstacles
-    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
-    assert found is not None
+    truth, found = _found_alone(mount, Box.at_distance(distance_m, 0.0, 0.6, 0.5, 0.56, texture="brick"), seed=1)
     assert abs(found.distance_m - distance_m) < 0.02
     assert abs(found.width_m - 0.6) < 0.06
 
@@ -357,12 +347,7 @@ def test_a_dark_flat_box_close_ahead_of_a_pitched_camera_stands_on_its_foot(moun
     # lawn in front of it showed "through" there (ObstacleExtractor._ground_shows_through) and it was
     # dropped: nothing reported 0.9 m ahead. The contact gap is now that of an upright face at the blob's
     # forward distance (contact_gap, forward_per_depth)
-    calib = oakd_calibration(mount=mount)
-    frame = render(Scene((Box.at_distance(0.9, 0.0, 0.6, 0.4, 0.56, texture="plastic"),), seed=3), calib)
-    assert frame.truth is not None
-    (truth,) = frame.truth.obstacles
-    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
-    assert found is not None
+    truth, found = _found_alone(mount, Box.at_distance(0.9, 0.0, 0.6, 0.4, 0.56, texture="plastic"), seed=3)
     assert abs(found.distance_m - 0.9) / 0.9 < 0.03
     assert abs(found.width_m - 0.6) < 0.06
 
@@ -386,12 +371,7 @@ def test_a_thin_post_of_no_texture_close_ahead_is_reported() -> None:
     # one flat face, but the blob's core (the strips eroded by SGBM's fattening) is the post's flat interior,
     # whose cost curve matches every disparity alike: "no support", and the post was dropped. A flat face's
     # evidence is at its edges (ObstacleExtractor._edges_support), for this test as for the support test
-    calib = oakd_calibration(mount=MOUNT)
-    frame = render(Scene((Box.at_distance(0.8, 0.0, 0.08, 0.08, 1.0, texture="plastic"),), seed=5), calib)
-    assert frame.truth is not None
-    (truth,) = frame.truth.obstacles
-    found = match(Perception(Config(), calib).process(frame).obstacles, truth)
-    assert found is not None
+    truth, found = _found_alone(MOUNT, Box.at_distance(0.8, 0.0, 0.08, 0.08, 1.0, texture="plastic"), seed=5)
     assert abs(found.distance_m - 0.8) / 0.8 < 0.03
     assert abs(found.width_m - 0.08) < 0.03
 
@@ -400,14 +380,24 @@ def test_a_low_flat_box_close_ahead_passes_the_area_threshold_by_its_outline() -
     # a dark plastic box 40 x 15 cm, 0.8 m ahead and 0.3 m to the left: SGBM matches its two vertical edges,
     # joined as one face, whose own pixels cover 0.004 m^2 of its 0.06: under the 0.01 m^2 threshold, it was
     # dropped. The threshold is on the blob's convex hull, as the paper has it
-    calib = oakd_calibration(mount=MOUNT)
-    frame = render(Scene((Box.at_distance(0.8, -0.3, 0.4, 0.3, 0.15, texture="plastic"),), seed=5), calib)
+    truth, found = _found_alone(MOUNT, Box.at_distance(0.8, -0.3, 0.4, 0.3, 0.15, texture="plastic"), seed=5)
+    assert abs(found.distance_m - truth.distance_m) / truth.distance_m < 0.03
+    assert abs(found.width_m - 0.4) < 0.06
+
+
+_IMAGE_ROWS = oakd_calibration().image_size[1]
+
+
+def _found_alone(mount: Mount, obj: SceneObject, seed: int):  # type: ignore[no-untyped-def]
+    """One object rendered alone for a camera on ``mount``: (its truth, the obstacle found for it, which must
+    be found)."""
+    calib = oakd_calibration(mount=mount)
+    frame = render(Scene((obj,), seed=seed), calib)
     assert frame.truth is not None
     (truth,) = frame.truth.obstacles
     found = match(Perception(Config(), calib).process(frame).obstacles, truth)
     assert found is not None
-    assert abs(found.distance_m - truth.distance_m) / truth.distance_m < 0.03
-    assert abs(found.width_m - 0.4) < 0.06
+    return truth, found
 
 
 def _field_frame(family: str, seed: int, frame: int):  # type: ignore[no-untyped-def]
