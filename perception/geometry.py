@@ -131,6 +131,13 @@ def ray_dot(calib: Calibration, vector: np.ndarray) -> np.ndarray:
     return _ray_dot(calib.width, calib.height, calib.fx, calib.fy, calib.cx, calib.cy, float(c[0]), float(c[1]), float(c[2]))
 
 
+def ray_dot_pixels(calib: Calibration, vector: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``vector . ray(u, v)`` (float64) at the pixels (u, v) only: ``ray_dot`` for a few pixels."""
+    ru = (np.asarray(u, dtype=np.float64) - calib.cx) / calib.fx
+    rv = (np.asarray(v, dtype=np.float64) - calib.cy) / calib.fy
+    return np.asarray(vector[0] * ru + vector[1] * rv + vector[2])
+
+
 @lru_cache(maxsize=4)
 def _ray_dot(width: int, height: int, fx: float, fy: float, cx: float, cy: float, c0: float, c1: float, c2: float) -> np.ndarray:
     ru = (np.arange(width, dtype=np.float64) - cx) / fx

@@ -45,7 +45,7 @@ from perception.depth import (
     robust_lstsq,
     rows_with_depth,
 )
-from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot
+from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot, ray_dot_pixels
 from perception.noise import noise_texture_quantile, texture_strength
 from perception.order_stats import median, percentiles, row_medians
 from perception.result import Obstacle
@@ -303,10 +303,7 @@ def far_side_of_jumps(disparity: np.ndarray, ys: np.ndarray, xs: np.ndarray, rat
 
 def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Calibration, floor_px: float) -> np.ndarray:
     """Disparity of the ground plane seen through pixels (u, v); ``floor_px`` above the horizon."""
-    rx = (u - calib.cx) / calib.fx
-    ry = (v - calib.cy) / calib.fy
-    n = plane.normal
-    down = n[0] * rx + n[1] * ry + n[2]  # n . ray; negative when the ray goes down to the ground
+    down = ray_dot_pixels(calib, plane.normal, u, v)  # negative where the ray goes down to the ground
     with np.errstate(divide="ignore", invalid="ignore"):
         z = np.where(down < 0, -plane.offset_m / down, np.inf)
     return np.maximum(calib.fx * calib.baseline_m / z, floor_px)
@@ -362,9 +359,7 @@ def forward_per_depth(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: C
     than its top (a box 0.9 m ahead of a camera 0.5 m up at 15 degrees: 33.3 px at its foot, 38.7 at its
     top)."""
     fwd, _ = plane.axes()
-    rx = (np.asarray(u, dtype=np.float64) - calib.cx) / calib.fx
-    ry = (np.asarray(v, dtype=np.float64) - calib.cy) / calib.fy
-    return np.asarray(fwd[0] * rx + fwd[1] * ry + fwd[2])
+    return ray_dot_pixels(calib, fwd, u, v)
 
 
 def contact_gap(
