@@ -19,6 +19,7 @@ component's range -> per obstacle:
 from __future__ import annotations
 
 import logging
+import math
 from collections.abc import Callable
 from dataclasses import dataclass, replace
 
@@ -49,7 +50,7 @@ from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, r
 from perception.noise import noise_texture_quantile, texture_strength
 from perception.order_stats import median, percentiles, row_medians
 from perception.result import Obstacle
-from perception.silhouette_edges import EdgeFace, flat_face_edges
+from perception.silhouette_edges import EdgeFace, flat_face_edges, lone_edge_face
 
 log = logging.getLogger(__name__)
 
@@ -103,6 +104,8 @@ _DISTINCT_MIN = 0.4
 #: - the span between two fragments against a typical offset and the ground behind it
 #:   (``span_matches_pair``)
 _EVIDENCE_RATIO = 0.8
+#: the widest flat face a lone edge strip is searched across for its other side (m, at the strip's distance)
+_LONE_EDGE_MAX_WIDTH_M = 1.5
 #: a strip of a contact gap (``_ground_shows_through``) can show the blob's own foot with this many pixels:
 #: one row of a strip as wide as SGBM's window (a person's feet may fill only the gap's first row)
 _GAP_STRIP_MIN_PIXELS = 5
@@ -1279,6 +1282,28 @@ class ObstacleExtractor:
                         columns_px=u if refined else None, disparity_px=d if refined else None,
                         sgbm_px=sgbm_own if refined else None)
 
+    def _lone_edge(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], pts: Measured,
+                   distance_m: float, dsub: np.ndarray) -> Measured:
+        """``pts`` with the columns of the flat face a blob is the lone edge strip of, where it is one
+        (``silhouette_edges.lone_edge_face``: SGBM matched one side of a face without texture, the
+        interior vetoed and the other side too faint or against something as dark); the face's columns
+        give only its width, at the blob's reading.  A strip is no wider than SGBM smears one edge (the
+        mask's fattening and a window on each side)."""
+        x, y, w, h = box
+        if views.left_gray is None or views.right_gray is None or w > 2 * (views.mask_fat_px + self.depth_config.block_size_px):
+            return pts
+        seen = dsub[sub & (dsub > 0)]
+        if seen.size == 0:
+            return pts
+        reading = median(seen.astype(np.float64))
+        max_width_px = int(math.ceil(self.calib.fx * _LONE_EDGE_MAX_WIDTH_M / max(distance_m, 1e-3)))
+        face = lone_edge_face(views.left_gray, views.right_gray, box, reading, views.depth.noise_sigma, max_width_px,
+                              lambda r0, r1, c0, c1: self._flat_region(views, r0, r1, c0, c1))
+        if face is None:
+            return pts
+        log.debug("blob at %s is the lone edge of a flat face from %.1f to %.1f px", box, face.left_px, face.right_px)
+        return replace(pts, edges=replace(face, disparity_px=reading), edges_for_width_only=True)
+
     def _bounding(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int],
                   edges: EdgeFace | None) -> EdgeFace | None:
         """A flat face's ``edges`` where they are the blob's outer silhouette, else None.  SGBM matched a
@@ -1334,10 +1359,15 @@ class ObstacleExtractor:
     def _flat(self, views: FrameViews, box: tuple[int, int, int, int]) -> bool:
         """Is the middle of the blob's box (its central half each way: the face, whatever the mask's
         fattening) as flat as the depth's texture veto calls flat in this frame's noise?"""
+        x, y, w, h = box
+        return self._flat_region(views, y + h // 4, y + max(h // 4 + 1, 3 * h // 4), x + w // 4, x + max(w // 4 + 1, 3 * w // 4))
+
+    def _flat_region(self, views: FrameViews, r0: int, r1: int, c0: int, c1: int) -> bool:
+        """Is the left view's rows ``r0:r1``, columns ``c0:c1`` as flat as the depth's texture veto calls
+        flat in this frame's noise (the median window's texture under the veto's limit)?"""
         if views.left_gray is None:
             return False
-        x, y, w, h = box
-        core = views.left_gray[y + h // 4 : y + max(h // 4 + 1, 3 * h // 4), x + w // 4 : x + max(w // 4 + 1, 3 * w // 4)]
+        core = views.left_gray[max(r0, 0) : r1, max(c0, 0) : c1]
         window = self.depth_config.block_size_px
         if min(core.shape) < window:
             return False
@@ -1720,6 +1750,13 @@ class ObstacleExtractor:
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
         z_med = median(dist)
+        out_box = box
+        if pts.edges is None:
+            pts = self._lone_edge(views, sub, box, pts, z_med, dsub)
+            if pts.edges is not None:  # the face's image box spans its two sides
+                x0 = min(x, int(math.floor(pts.edges.left_px)))
+                x1 = max(x + w, int(math.ceil(pts.edges.right_px)) + 1)
+                out_box = (x0, y, x1 - x0, h)
         # the area threshold on the blob's convex hull, the paper's: the two edge strips of a flat face joined
         # as one are its outline, and their own pixels a fraction of its area (a low box 0.8 m ahead: 0.004
         # against 0.06 m^2)
@@ -1825,7 +1862,7 @@ class ObstacleExtractor:
             bearing_deg=centre,
             width_m=width,
             height_m=height,
-            bbox=box,
+            bbox=out_box,
             hull_px=hull_polygon(sub) + np.array(box[:2], dtype=np.int32),
             confidence=confidence,
             bearing_min_deg=b_lo,

@@ -17,6 +17,7 @@ left view are the two edges' medians.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import cv2
@@ -78,6 +79,37 @@ def _peaks(grad: np.ndarray, lo: np.ndarray, width: int, sign: float) -> tuple[n
     return at, np.where(ok, b, 0.0)
 
 
+def _smoothed(view: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
+    return cv2.GaussianBlur(view[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
+
+
+def _min_step(noise_sigma: float) -> float:
+    """The step an edge must make between two smoothed pixels: ``_MIN_STEP_SIGMAS`` of the smoothed
+    noise's sd, times sqrt(2) for a difference of two pixels (the smoothing's gain on white noise:
+    1 / (2 sqrt(pi) sigma) for a 2-D Gaussian)."""
+    return _MIN_STEP_SIGMAS * math.sqrt(2.0) * max(noise_sigma, 0.5) / (2.0 * math.sqrt(math.pi) * _SMOOTH_SIGMA_PX)
+
+
+def _edge_in_both(
+    gl: np.ndarray, gr: np.ndarray, lo: int, width: int, sign: float, disparity_px: float, step: float
+) -> tuple[float, float] | None:
+    """The median column (in ``gl``'s frame) and disparity of the step of ``sign`` among ``width``
+    columns from ``lo``, in the rows where it is clear in both views; None with too few such rows."""
+    n = gl.shape[0]
+    lo = max(0, lo)
+    width = min(gl.shape[1], lo + width) - lo
+    if width < 3:
+        return None
+    at_l, size_l = _peaks(gl, np.full(n, lo), width, sign)
+    # the same edge in the right view: within a few pixels of where the blob's disparity puts it
+    guess = np.rint(np.nan_to_num(at_l) - disparity_px).astype(np.intp)
+    at_r, size_r = _peaks(gr, guess - _SEARCH_DISPARITY_PX, 2 * _SEARCH_DISPARITY_PX + 1, sign)
+    good = (size_l >= step) & (size_r >= step) & np.isfinite(at_l) & np.isfinite(at_r)
+    if int(good.sum()) < _MIN_ROWS:
+        return None
+    return median(at_l[good]), median((at_l - at_r)[good])
+
+
 def flat_face_edges(
     left: np.ndarray, right: np.ndarray, box: tuple[int, int, int, int], disparity_px: float, noise_sigma: float
 ) -> EdgeFace | None:
@@ -89,12 +121,9 @@ def flat_face_edges(
         return None
     reach = int(math.ceil(disparity_px)) + _SEARCH_DISPARITY_PX + _SEARCH_MARGIN_PX + 2
     c0, c1 = max(0, x - reach), min(left.shape[1], x + w + _SEARCH_MARGIN_PX + 2)
-    lv = cv2.GaussianBlur(left[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
-    rv = cv2.GaussianBlur(right[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
+    lv, rv = _smoothed(left, r0, r1, c0, c1), _smoothed(right, r0, r1, c0, c1)
     gl, gr = np.diff(lv, axis=1), np.diff(rv, axis=1)
-    # the smoothed noise's sd, times sqrt(2) for a difference of two pixels (the smoothing's gain
-    # on white noise: 1 / (2 sqrt(pi) sigma) for a 2-D Gaussian)
-    step = _MIN_STEP_SIGMAS * math.sqrt(2.0) * max(noise_sigma, 0.5) / (2.0 * math.sqrt(math.pi) * _SMOOTH_SIGMA_PX)
+    step = _min_step(noise_sigma)
     inside = float(np.median(lv[:, x - c0 + w // 4 : x - c0 + max(w // 4 + 1, 3 * w // 4)]))
     mid = x - c0 + w // 2
     sides = []
@@ -107,19 +136,11 @@ def flat_face_edges(
             return None
         # the step's sign going left to right: into the face on its left edge, out of it on its right
         sign = into * math.copysign(1.0, inside - float(np.median(outside)))
-        n, lo = r1 - r0, max(0, lo)
-        width = min(gl.shape[1], hi) - lo
-        if width < 3:
+        lo = max(0, lo)
+        side = _edge_in_both(gl, gr, lo, min(gl.shape[1], hi) - lo, sign, disparity_px, step)
+        if side is None:
             return None
-        at_l, size_l = _peaks(gl, np.full(n, lo), width, sign)
-        # the same edge in the right view: within a few pixels of where the blob's disparity puts it
-        guess = np.rint(np.nan_to_num(at_l) - disparity_px).astype(np.intp)
-        at_r, size_r = _peaks(gr, guess - _SEARCH_DISPARITY_PX, 2 * _SEARCH_DISPARITY_PX + 1, sign)
-        good = (size_l >= step) & (size_r >= step) & np.isfinite(at_l) & np.isfinite(at_r)
-        cols, shifts = at_l[good], (at_l - at_r)[good]
-        if cols.size < _MIN_ROWS:
-            return None
-        sides.append((median(cols), median(shifts)))
+        sides.append(side)
     (xl, dl), (xr, dr) = sides
     d = 0.5 * (dl + dr)
     # the two edges of one face agree, and with the blob's own disparity (SGBM's, smeared along them)
@@ -128,3 +149,129 @@ def flat_face_edges(
     if abs(d - disparity_px) > max(_AGREE_PX, _AGREE_SHARE * disparity_px):
         return None
     return EdgeFace(d, xl + c0, xr + c0, (r0, r1), (dl, dr))
+
+
+#: a lone edge's partner: its disparity within this many pixels, or this share, of the lone edge's own
+#: (both measured the same way, to a fraction of a pixel over many rows: a face yawed by 30 deg, 0.6 m
+#: wide, 10 m away, 0.1 px between its edges; a blur or gain difference between the views, up to a few
+#: tenths of a pixel each, in opposite directions)
+_PARTNER_AGREE_PX = 0.5
+_PARTNER_AGREE_SHARE = 0.1
+#: a vertical edge steps with one sign in this share of its rows at least (noise alone: half of them)
+_ROW_SIGN_SHARE = 0.7
+#: the step of a column profile is the difference of the means of this many columns on either side
+#: (a step filter: noise falls with the columns averaged, a face's edge blurred over 2-3 px keeps it)
+_STEP_COLUMNS = 3
+#: the same edge in the right view, within a few columns of where the left view's puts it, needs this
+#: many sigmas of its step (noise reaches it in one such look in about a thousand)
+_CONFIRM_SIGMAS = 3.0
+
+
+def _steps(profile: np.ndarray) -> np.ndarray:
+    """``out[i]``: the mean of ``profile``'s ``_STEP_COLUMNS`` values from i + 1 less the mean of those
+    up to i (the step between i and i + 1), 0 where either side leaves the profile."""
+    k = _STEP_COLUMNS
+    c = np.concatenate([[0.0], np.cumsum(profile, dtype=np.float64)])
+    out = np.zeros(profile.size - 1)
+    i = np.arange(k - 1, profile.size - k)
+    out[i] = ((c[i + 1 + k] - c[i + 1]) - (c[i + 1] - c[i + 1 - k])) / k
+    return out
+
+
+def _profile_edge(
+    rows_l: np.ndarray, steps_l: np.ndarray, steps_r: np.ndarray, lo: int, width: int, sign: float,
+    disparity_px: float, step: float,
+) -> tuple[float, float] | None:
+    """The column (in the profiles' frame) and disparity of the step of ``sign`` among ``width`` columns
+    from ``lo`` in the rows' mean profile of each view (``steps_l``, ``steps_r``: ``_steps`` of them),
+    where it makes ``step`` in both and most of the left view's rows (``rows_l``) step with it; None
+    elsewhere."""
+    lo = max(0, lo)
+    width = min(steps_l.size, lo + width) - lo
+    if width < 3:
+        return None
+    at_l, size_l = _peaks(steps_l[None, :], np.array([lo]), width, sign)
+    if not (np.isfinite(at_l[0]) and size_l[0] >= step):
+        return None
+    col = int(at_l[0])
+    k = _STEP_COLUMNS
+    if col - k + 1 < 0 or col + 1 + k > rows_l.shape[1]:
+        return None
+    row_steps = rows_l[:, col + 1 : col + 1 + k].mean(axis=1) - rows_l[:, col - k + 1 : col + 1].mean(axis=1)
+    if (row_steps * sign > 0).mean() < _ROW_SIGN_SHARE:
+        return None
+    # the right view is looked at in a few columns only, where the left view's edge puts it: fewer
+    # chances for noise to make a step there than over the left view's search
+    guess = int(round(float(at_l[0]) - disparity_px))
+    at_r, size_r = _peaks(steps_r[None, :], np.array([guess - _SEARCH_DISPARITY_PX]), 2 * _SEARCH_DISPARITY_PX + 1, sign)
+    if not (np.isfinite(at_r[0]) and size_r[0] >= step * _CONFIRM_SIGMAS / _MIN_STEP_SIGMAS):
+        return None
+    return float(at_l[0]), float(at_l[0] - at_r[0])
+
+
+def lone_edge_face(
+    left: np.ndarray, right: np.ndarray, box: tuple[int, int, int, int], disparity_px: float, noise_sigma: float,
+    max_width_px: int, flat_side: Callable[[int, int, int, int], bool],
+) -> EdgeFace | None:
+    """A flat face of which SGBM matched one vertical side only (its blob, ``box``, a strip along it at
+    ``disparity_px``): the face runs from that edge across a flat side (``flat_side(r0, r1, c0, c1)``:
+    is that part of the left view as flat as the depth's texture veto calls flat) to the next vertical
+    edge, its other side, which both views show at the lone edge's disparity.  The edges are found in
+    the mean of the strip's rows by a step filter (a vertical edge keeps its step there, the noise falls
+    with the pixels averaged: ``_MIN_STEP_SIGMAS`` of what remains).  None unless exactly one side has
+    such a partner within ``max_width_px``: a lone edge between two flat surfaces says nothing of which
+    is the face unless only one of them ends at its disparity."""
+    x, y, w, h = box
+    r0, r1 = y + _END_ROWS, y + h - _END_ROWS
+    if r1 - r0 < _MIN_ROWS or w < 1:
+        return None
+    reach = int(math.ceil(disparity_px)) + _SEARCH_DISPARITY_PX + _SEARCH_MARGIN_PX + 2
+    c0 = max(0, x - max_width_px - reach)
+    c1 = min(left.shape[1], x + w + max_width_px + _SEARCH_MARGIN_PX + 2)
+    rows_l = left[r0:r1, c0:c1].astype(np.float32)
+    steps_l = _steps(rows_l.mean(axis=0))
+    steps_r = _steps(right[r0:r1, c0:c1].astype(np.float32).mean(axis=0))
+    # the noise of a difference of two means of _STEP_COLUMNS columns of (r1 - r0) rows
+    step = _MIN_STEP_SIGMAS * max(noise_sigma, 0.5) * math.sqrt(2.0 / (_STEP_COLUMNS * (r1 - r0)))
+    # the lone edge: the strongest step across the strip
+    bx0, bx1 = max(0, x - c0 - _SEARCH_MARGIN_PX), min(steps_l.size, x - c0 + w + _SEARCH_MARGIN_PX)
+    if bx1 - bx0 < 3:
+        return None
+    sign = math.copysign(1.0, float(steps_l[bx0 + int(np.argmax(np.abs(steps_l[bx0:bx1])))]))
+    own = _profile_edge(rows_l, steps_l, steps_r, bx0, bx1 - bx0, sign, disparity_px, step)
+    if own is None:
+        return None
+    own_col, own_d = own
+    at = int(own_col)
+    found = []
+    for outward in (-1, 1):
+        # the face side begins past the lone edge's step (the step filter's reach) and the strip
+        if outward > 0:
+            start = max(at + _STEP_COLUMNS, x - c0 + w)
+            cols = np.arange(start, min(steps_l.size, start + max_width_px))
+        else:
+            start = min(at - _STEP_COLUMNS, x - c0 - 1)
+            cols = np.arange(start, max(-1, start - max_width_px), -1)
+        if cols.size < 3:
+            continue
+        hit = np.flatnonzero(np.abs(steps_l[cols]) >= step)
+        if hit.size == 0:
+            continue
+        col = int(cols[hit[0]])
+        a, b = sorted((at, col))
+        if not flat_side(r0, r1, a + 2 + c0, b - 1 + c0):
+            continue
+        partner = _profile_edge(rows_l, steps_l, steps_r, col - 2, 2 * _STEP_COLUMNS + 1,
+                                math.copysign(1.0, float(steps_l[col])), own_d, step)
+        if partner is None:
+            continue
+        p_col, p_d = partner
+        if abs(p_d - own_d) > max(_PARTNER_AGREE_PX, _PARTNER_AGREE_SHARE * own_d):
+            continue
+        found.append((p_col, p_d))
+    if len(found) != 1:
+        return None
+    (p_col, p_d), = found
+    if p_col < own_col:
+        return EdgeFace(0.5 * (p_d + own_d), p_col + c0, own_col + c0, (r0, r1), (p_d, own_d))
+    return EdgeFace(0.5 * (p_d + own_d), own_col + c0, p_col + c0, (r0, r1), (own_d, p_d))
