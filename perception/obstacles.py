@@ -106,6 +106,9 @@ _DISTINCT_MIN = 0.4
 _EVIDENCE_RATIO = 0.8
 #: the widest flat face a lone edge strip is searched across for its other side (m, at the strip's distance)
 _LONE_EDGE_MAX_WIDTH_M = 1.5
+#: a lone edge strip's least height (px) and height over width
+_LONE_EDGE_MIN_ROWS = 15
+_LONE_EDGE_MIN_ASPECT = 1.5
 #: a strip of a contact gap (``_ground_shows_through``) can show the blob's own foot with this many pixels:
 #: one row of a strip as wide as SGBM's window (a person's feet may fill only the gap's first row)
 _GAP_STRIP_MIN_PIXELS = 5
@@ -1288,9 +1291,14 @@ class ObstacleExtractor:
         (``silhouette_edges.lone_edge_face``: SGBM matched one side of a face without texture, the
         interior vetoed and the other side too faint or against something as dark); the face's columns
         give only its width, at the blob's reading.  A strip is no wider than SGBM smears one edge (the
-        mask's fattening and a window on each side)."""
+        mask's fattening and a window on each side) and taller than it is wide, a vertical side over at least
+        ``_LONE_EDGE_MIN_ROWS`` rows: a blob a few rows tall is a fragment, and over its few rows noise
+        alone passes the edges' test of most rows stepping together more often (measured over the rows
+        less 2 at each end: at 9 px 4 of 5 rows in 19 % of columns, at 15 px 8 of 11 in 11 %)."""
         x, y, w, h = box
         if views.left_gray is None or views.right_gray is None or w > 2 * (views.mask_fat_px + self.depth_config.block_size_px):
+            return pts
+        if h < _LONE_EDGE_MIN_ROWS or h < _LONE_EDGE_MIN_ASPECT * w:
             return pts
         seen = dsub[sub & (dsub > 0)]
         if seen.size == 0:

@@ -261,7 +261,10 @@ def lone_edge_face(
         a, b = sorted((at, col))
         if not flat_side(r0, r1, a + 2 + c0, b - 1 + c0):
             continue
-        partner = _profile_edge(rows_l, steps_l, steps_r, col - 2, 2 * _STEP_COLUMNS + 1,
+        # the step filter's response rises over _STEP_COLUMNS columns to its peak: the walk meets its
+        # near flank first, the peak lies beyond
+        lo = col - 1 if outward > 0 else col - 2 * _STEP_COLUMNS - 1
+        partner = _profile_edge(rows_l, steps_l, steps_r, lo, 2 * _STEP_COLUMNS + 3,
                                 math.copysign(1.0, float(steps_l[col])), own_d, step)
         if partner is None:
             continue

@@ -680,3 +680,15 @@ def test_1280x800_with_half_size_sgbm_measures_a_far_box() -> None:
     assert ob is not None
     assert abs(ob.distance_m - t.distance_m) / t.distance_m < 0.019  # the moonshot at 5 m holds at 9 m
     assert abs(ob.width_m - t.width_m) < 0.05 and abs(ob.height_m - t.height_m) < 0.05
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_ladder", 6, 3), ("field_faults", 21, 1), ("field_terrain", 27, 3)])
+def test_a_flat_face_matched_at_one_side_only_is_as_wide_as_its_two_sides(family: str, seed: int, frame: int) -> None:
+    # field scenes of tuning seeds (bench/splits.py): a box of no texture against a backdrop about as dark
+    # as it, where SGBM matched one vertical side only (or each side as its own blob), was reported 0.12-0.19
+    # m wide (0.5-0.59 m in the truth), and the second strip as a false obstacle beside it; across the flat
+    # face, both views show its other side at the strip's disparity (silhouette_edges.lone_edge_face): the
+    # width spans the two, and so does the image box, which joins the strips into one obstacle
+    truth, ob, found = _the_truth_as_found(family, seed, frame)
+    assert ob.width_m == pytest.approx(truth.width_m, abs=0.06)
+    assert len(found) == 1

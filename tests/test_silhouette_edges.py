@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from perception.silhouette_edges import flat_face_edges
+from perception.silhouette_edges import flat_face_edges, lone_edge_face
 
 _H, _W = 120, 200
 _LEFT, _RIGHT = 80.3, 106.7  # the face's edges in the left view (px)
@@ -60,3 +60,40 @@ def test_no_edge_no_face() -> None:
     rng = np.random.default_rng(2)
     sky = np.full((_H, _W), 200.0)
     assert flat_face_edges(_u8(sky, rng, 2.0), _u8(sky, rng, 2.0), (70, 40, 50, 40), 3.0, 2.0) is None
+
+
+def _lone_pair(shift_of_left_edge: float, rng: np.random.Generator, sigma: float = 4.0) -> tuple[np.ndarray, np.ndarray]:
+    """The face of grey 60 before a backdrop of 66 on its left (its left side faint: a step of 1.5 sigma
+    per pixel) and the sky on its right, at disparity 3.2, its left side shifted in the right view by
+    ``shift_of_left_edge`` instead."""
+    def view(left_edge: float, right_edge: float, supersample: int = 16) -> np.ndarray:
+        img = _view(left_edge, right_edge)
+        xs = (np.arange(_W * supersample) + 0.5) / supersample
+        row = np.select([xs < left_edge, xs < right_edge], [66.0, 60.0], 200.0).reshape(_W, supersample).mean(axis=1)
+        img[_TOP:_BOTTOM] = row
+        return img
+
+    return (_u8(view(_LEFT, _RIGHT), rng, sigma),
+            _u8(view(_LEFT - shift_of_left_edge, _RIGHT - 3.2), rng, sigma))
+
+
+def _strip_at_the_right_side() -> tuple[int, int, int, int]:
+    """SGBM's blob: the strip along the face's right side alone."""
+    return (int(_RIGHT) - 4, _TOP, 8, _BOTTOM - _TOP)
+
+
+def test_a_lone_edge_finds_its_face_across_the_flat_side() -> None:
+    left, right = _lone_pair(3.2, np.random.default_rng(3))
+    face = lone_edge_face(left, right, _strip_at_the_right_side(), 3.0, 4.0, 60, lambda *_: True)
+    assert face is not None
+    assert abs(face.left_px - (_LEFT - 0.5)) < 0.5 and abs(face.right_px - (_RIGHT - 0.5)) < 0.5
+    assert abs(face.disparity_px - 3.2) < 0.3
+
+
+def test_a_lone_edge_takes_no_partner_at_another_disparity_nor_across_texture() -> None:
+    # the step on the left is something 1.5 px farther (a backdrop's own edge), or the side between is
+    # textured (the lawn): no face
+    left, right = _lone_pair(1.7, np.random.default_rng(4))
+    assert lone_edge_face(left, right, _strip_at_the_right_side(), 3.0, 4.0, 60, lambda *_: True) is None
+    left, right = _lone_pair(3.2, np.random.default_rng(3))
+    assert lone_edge_face(left, right, _strip_at_the_right_side(), 3.0, 4.0, 60, lambda *_: False) is None
