@@ -79,6 +79,16 @@ def _peaks(grad: np.ndarray, lo: np.ndarray, width: int, sign: float) -> tuple[n
     return at, np.where(ok, b, 0.0)
 
 
+def _one_face(dl: float, dr: float, disparity_px: float) -> bool:
+    """Are edges at disparities ``dl`` and ``dr`` the two sides of one face that SGBM read at
+    ``disparity_px``?  They agree with each other, and their mean with SGBM's reading (smeared along
+    them), within ``_AGREE_PX`` or ``_AGREE_SHARE``: a blur or gain difference between the views shifts
+    the two by opposite amounts, which the mean cancels."""
+    d = 0.5 * (dl + dr)
+    return (d > 0 and abs(dl - dr) <= max(_AGREE_PX, _AGREE_SHARE * d)
+            and abs(d - disparity_px) <= max(_AGREE_PX, _AGREE_SHARE * disparity_px))
+
+
 def _smoothed(view: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
     return cv2.GaussianBlur(view[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
 
@@ -142,21 +152,11 @@ def flat_face_edges(
             return None
         sides.append(side)
     (xl, dl), (xr, dr) = sides
-    d = 0.5 * (dl + dr)
-    # the two edges of one face agree, and with the blob's own disparity (SGBM's, smeared along them)
-    if not (d > 0 and xr > xl) or abs(dl - dr) > max(_AGREE_PX, _AGREE_SHARE * d):
+    if not (xr > xl and _one_face(dl, dr, disparity_px)):
         return None
-    if abs(d - disparity_px) > max(_AGREE_PX, _AGREE_SHARE * disparity_px):
-        return None
-    return EdgeFace(d, xl + c0, xr + c0, (r0, r1), (dl, dr))
+    return EdgeFace(0.5 * (dl + dr), xl + c0, xr + c0, (r0, r1), (dl, dr))
 
 
-#: a lone edge's partner: its disparity within this many pixels, or this share, of the lone edge's own
-#: (both measured the same way, to a fraction of a pixel over many rows: a face yawed by 30 deg, 0.6 m
-#: wide, 10 m away, 0.1 px between its edges; a blur or gain difference between the views, up to a few
-#: tenths of a pixel each, in opposite directions)
-_PARTNER_AGREE_PX = 0.5
-_PARTNER_AGREE_SHARE = 0.1
 #: a vertical edge steps with one sign in this share of its rows at least (noise alone: half of them)
 _ROW_SIGN_SHARE = 0.7
 #: the step of a column profile is the difference of the means of this many columns on either side
@@ -269,7 +269,7 @@ def lone_edge_face(
         if partner is None:
             continue
         p_col, p_d = partner
-        if abs(p_d - own_d) > max(_PARTNER_AGREE_PX, _PARTNER_AGREE_SHARE * own_d):
+        if not _one_face(own_d, p_d, disparity_px):
             continue
         found.append((p_col, p_d))
     if len(found) != 1:
