@@ -222,8 +222,8 @@ def lone_edge_face(
     such a partner within ``max_width_px``: a lone edge between two flat surfaces says nothing of which
     is the face unless only one of them ends at its disparity."""
     x, y, w, h = box
-    r0, r1 = y + _END_ROWS, y + h - _END_ROWS
-    if r1 - r0 < _MIN_ROWS or w < 1:
+    r0, r1 = max(y + _END_ROWS, 0), min(y + h - _END_ROWS, left.shape[0])
+    if r1 - r0 < _MIN_ROWS or w < 1 or not 0 <= x < left.shape[1]:
         return None
     reach = int(math.ceil(disparity_px)) + _SEARCH_DISPARITY_PX + _SEARCH_MARGIN_PX + 2
     c0 = max(0, x - max_width_px - reach)
