@@ -11,8 +11,9 @@ component's range -> per obstacle:
   the blob's cost curve places them at);
 * ``width_m`` / ``height_m``: from the face's photometric silhouette (face vs background
   hypothesis per pixel, in both views because each view's occlusions spoil one side), which
-  undoes SGBM's foreground fattening; SGBM's mask, corrected for its measured fattening, when the
-  texture is too weak to tell;
+  undoes SGBM's foreground fattening; a flat face's from its silhouette edges
+  (``perception.silhouette_edges``), also where SGBM matched one of them only; SGBM's mask, corrected
+  for its measured fattening, when the texture is too weak to tell;
 * ``bearing_deg`` (of the face's middle) and the angular span, bbox, a confidence.
 """
 

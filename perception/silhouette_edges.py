@@ -12,6 +12,10 @@ The two edges are measured apart, their medians over the rows taken, and the fac
 mean of the two: a blur, gain or vignetting difference between the cameras widens or narrows the face in
 one view, shifting its two edges by opposite amounts, which the mean cancels.  The face's columns in the
 left view are the two edges' medians.
+
+Where SGBM matched one side of such a face only (``lone_edge_face``: the other side too faint in a noisy
+camera, or against a backdrop as dark), the strip along it is the start: across the flat side, the next
+vertical edge in the mean of the strip's rows that both views show where one face's other side would be.
 """
 
 from __future__ import annotations
@@ -89,37 +93,6 @@ def _one_face(dl: float, dr: float, disparity_px: float) -> bool:
             and abs(d - disparity_px) <= max(_AGREE_PX, _AGREE_SHARE * disparity_px))
 
 
-def _smoothed(view: np.ndarray, r0: int, r1: int, c0: int, c1: int) -> np.ndarray:
-    return cv2.GaussianBlur(view[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
-
-
-def _min_step(noise_sigma: float) -> float:
-    """The step an edge must make between two smoothed pixels: ``_MIN_STEP_SIGMAS`` of the smoothed
-    noise's sd, times sqrt(2) for a difference of two pixels (the smoothing's gain on white noise:
-    1 / (2 sqrt(pi) sigma) for a 2-D Gaussian)."""
-    return _MIN_STEP_SIGMAS * math.sqrt(2.0) * max(noise_sigma, 0.5) / (2.0 * math.sqrt(math.pi) * _SMOOTH_SIGMA_PX)
-
-
-def _edge_in_both(
-    gl: np.ndarray, gr: np.ndarray, lo: int, width: int, sign: float, disparity_px: float, step: float
-) -> tuple[float, float] | None:
-    """The median column (in ``gl``'s frame) and disparity of the step of ``sign`` among ``width``
-    columns from ``lo``, in the rows where it is clear in both views; None with too few such rows."""
-    n = gl.shape[0]
-    lo = max(0, lo)
-    width = min(gl.shape[1], lo + width) - lo
-    if width < 3:
-        return None
-    at_l, size_l = _peaks(gl, np.full(n, lo), width, sign)
-    # the same edge in the right view: within a few pixels of where the blob's disparity puts it
-    guess = np.rint(np.nan_to_num(at_l) - disparity_px).astype(np.intp)
-    at_r, size_r = _peaks(gr, guess - _SEARCH_DISPARITY_PX, 2 * _SEARCH_DISPARITY_PX + 1, sign)
-    good = (size_l >= step) & (size_r >= step) & np.isfinite(at_l) & np.isfinite(at_r)
-    if int(good.sum()) < _MIN_ROWS:
-        return None
-    return median(at_l[good]), median((at_l - at_r)[good])
-
-
 def flat_face_edges(
     left: np.ndarray, right: np.ndarray, box: tuple[int, int, int, int], disparity_px: float, noise_sigma: float
 ) -> EdgeFace | None:
@@ -131,9 +104,12 @@ def flat_face_edges(
         return None
     reach = int(math.ceil(disparity_px)) + _SEARCH_DISPARITY_PX + _SEARCH_MARGIN_PX + 2
     c0, c1 = max(0, x - reach), min(left.shape[1], x + w + _SEARCH_MARGIN_PX + 2)
-    lv, rv = _smoothed(left, r0, r1, c0, c1), _smoothed(right, r0, r1, c0, c1)
+    lv = cv2.GaussianBlur(left[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
+    rv = cv2.GaussianBlur(right[r0:r1, c0:c1].astype(np.float32), (0, 0), _SMOOTH_SIGMA_PX)
     gl, gr = np.diff(lv, axis=1), np.diff(rv, axis=1)
-    step = _min_step(noise_sigma)
+    # the smoothed noise's sd, times sqrt(2) for a difference of two pixels (the smoothing's gain
+    # on white noise: 1 / (2 sqrt(pi) sigma) for a 2-D Gaussian)
+    step = _MIN_STEP_SIGMAS * math.sqrt(2.0) * max(noise_sigma, 0.5) / (2.0 * math.sqrt(math.pi) * _SMOOTH_SIGMA_PX)
     inside = float(np.median(lv[:, x - c0 + w // 4 : x - c0 + max(w // 4 + 1, 3 * w // 4)]))
     mid = x - c0 + w // 2
     sides = []
@@ -146,11 +122,19 @@ def flat_face_edges(
             return None
         # the step's sign going left to right: into the face on its left edge, out of it on its right
         sign = into * math.copysign(1.0, inside - float(np.median(outside)))
-        lo = max(0, lo)
-        side = _edge_in_both(gl, gr, lo, min(gl.shape[1], hi) - lo, sign, disparity_px, step)
-        if side is None:
+        n, lo = r1 - r0, max(0, lo)
+        width = min(gl.shape[1], hi) - lo
+        if width < 3:
             return None
-        sides.append(side)
+        at_l, size_l = _peaks(gl, np.full(n, lo), width, sign)
+        # the same edge in the right view: within a few pixels of where the blob's disparity puts it
+        guess = np.rint(np.nan_to_num(at_l) - disparity_px).astype(np.intp)
+        at_r, size_r = _peaks(gr, guess - _SEARCH_DISPARITY_PX, 2 * _SEARCH_DISPARITY_PX + 1, sign)
+        good = (size_l >= step) & (size_r >= step) & np.isfinite(at_l) & np.isfinite(at_r)
+        cols, shifts = at_l[good], (at_l - at_r)[good]
+        if cols.size < _MIN_ROWS:
+            return None
+        sides.append((median(cols), median(shifts)))
     (xl, dl), (xr, dr) = sides
     if not (xr > xl and _one_face(dl, dr, disparity_px)):
         return None
@@ -163,7 +147,8 @@ _ROW_SIGN_SHARE = 0.7
 #: (a step filter: noise falls with the columns averaged, a face's edge blurred over 2-3 px keeps it)
 _STEP_COLUMNS = 3
 #: the same edge in the right view, within a few columns of where the left view's puts it, needs this
-#: many sigmas of its step (noise reaches it in one such look in about a thousand)
+#: many sigmas of its step (noise alone reaches it at one of those 5 columns in about one look in 150;
+#: the left view's search over a face's width, a hundred columns or more, is held to _MIN_STEP_SIGMAS)
 _CONFIRM_SIGMAS = 3.0
 
 
