@@ -201,7 +201,8 @@ def lone_edge_face(
     """A flat face of which SGBM matched one vertical side only (its blob, ``box``, a strip along it at
     ``disparity_px``): the face runs from that edge across a flat side (``flat_side(r0, r1, c0, c1)``:
     is that part of the left view as flat as the depth's texture veto calls flat) to the next vertical
-    edge, its other side, which both views show at the lone edge's disparity.  The edges are found in
+    edge, its other side, which both views show where one face's other side would be (``_one_face``, the
+    flat face's own test, on the two edges' disparities and SGBM's reading).  The edges are found in
     the mean of the strip's rows by a step filter (a vertical edge keeps its step there, the noise falls
     with the pixels averaged: ``_MIN_STEP_SIGMAS`` of what remains).  None unless exactly one side has
     such a partner within ``max_width_px``: a lone edge between two flat surfaces says nothing of which
