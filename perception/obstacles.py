@@ -1286,25 +1286,25 @@ class ObstacleExtractor:
                         columns_px=u if refined else None, disparity_px=d if refined else None,
                         sgbm_px=sgbm_own if refined else None)
 
-    def _lone_edge(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], pts: Measured,
-                   distance_m: float, dsub: np.ndarray) -> Measured:
+    def _lone_edge(self, views: FrameViews, box: tuple[int, int, int, int], pts: Measured, distance_m: float,
+                   contact: Contact | None) -> Measured:
         """``pts`` with the columns of the flat face a blob is the lone edge strip of, where it is one
         (``silhouette_edges.lone_edge_face``: SGBM matched one side of a face without texture, the
         interior vetoed and the other side too faint or against something as dark); the face's columns
-        give only its width, at the blob's reading.  A strip is no wider than SGBM smears one edge (the
-        mask's fattening and a window on each side) and taller than it is wide, a vertical side over at least
-        ``_LONE_EDGE_MIN_ROWS`` rows: a blob a few rows tall is a fragment, and over its few rows noise
-        alone passes the edges' test of most rows stepping together more often (measured over the rows
-        less 2 at each end: at 9 px 4 of 5 rows in 19 % of columns, at 15 px 8 of 11 in 11 %)."""
-        x, y, w, h = box
+        give only its width, at the blob's reading (its median SGBM disparity, ``contact``'s).  A strip
+        is no wider than SGBM smears one edge (the mask's fattening and a window on each side) and taller
+        than it is wide, a vertical side over at least ``_LONE_EDGE_MIN_ROWS`` rows: a blob a few rows
+        tall is a fragment, and over its few rows noise alone passes the edges' test of most rows
+        stepping together more often (measured over the rows less 2 at each end: at 9 px 4 of 5 rows in
+        19 % of columns, at 15 px 8 of 11 in 11 %)."""
+        _, _, w, h = box
         if views.left_gray is None or views.right_gray is None or w > 2 * (views.mask_fat_px + self.depth_config.block_size_px):
             return pts
         if h < _LONE_EDGE_MIN_ROWS or h < _LONE_EDGE_MIN_ASPECT * w:
             return pts
-        seen = dsub[sub & (dsub > 0)]
-        if seen.size == 0:
+        if contact is None:
             return pts
-        reading = median(seen.astype(np.float64))
+        reading = contact.disparity_px
         max_width_px = int(math.ceil(self.calib.fx * _LONE_EDGE_MAX_WIDTH_M / max(distance_m, 1e-3)))
         face = lone_edge_face(views.left_gray, views.right_gray, box, reading, views.depth.noise_sigma, max_width_px,
                               lambda r0, r1, c0, c1: self._flat_region(views, r0, r1, c0, c1))
@@ -1759,13 +1759,6 @@ class ObstacleExtractor:
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
         z_med = median(dist)
-        out_box = box
-        if pts.edges is None:
-            pts = self._lone_edge(views, sub, box, pts, z_med, dsub)
-            if pts.edges is not None:  # the face's image box spans its two sides
-                x0 = min(x, int(math.floor(pts.edges.left_px)))
-                x1 = max(x + w, int(math.ceil(pts.edges.right_px)) + 1)
-                out_box = (x0, y, x1 - x0, h)
         # the area threshold on the blob's convex hull, the paper's: the two edge strips of a flat face joined
         # as one are its outline, and their own pixels a fraction of its area (a low box 0.8 m ahead: 0.004
         # against 0.06 m^2)
@@ -1811,6 +1804,14 @@ class ObstacleExtractor:
         if hovers and self._ground_shows_through(views, box, contact):
             return None
         suspect = hovers and curves is not None and curves[1].farther_as_good()
+        # a lone edge strip's face (only its width and image box, so only for a blob that is kept)
+        out_box = box
+        if pts.edges is None:
+            pts = self._lone_edge(views, box, pts, z_med, contact)
+            if pts.edges is not None:  # the face's image box spans its two sides
+                x0 = min(x, int(math.floor(pts.edges.left_px)))
+                x1 = max(x + w, int(math.ceil(pts.edges.right_px)) + 1)
+                out_box = (x0, y, x1 - x0, h)
         p = c.extent_percentile
         if pts.edges is not None:
             # the edges' columns at the face's disparity, on the ground
