@@ -1790,8 +1790,16 @@ class ObstacleExtractor:
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
         # over the mower, and one that high above a lawn is most often a mismatch in the sky or a backdrop
         (bottom,) = percentiles(pts.height_m[face], [c.extent_percentile])
-        if bottom > views.plane.offset_m + c.overhead_margin_m:
-            log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, bottom)
+        # (within the range the frame resolves the height band to, by the lowest of the points that agree
+        # with the face's model, as the height's extent is taken: the refined face is the blob's eroded
+        # interior, on a thin post with hardly any texture a patch of its middle, 0.63 m up a post that
+        # stands on the lawn 2.5 m ahead of a level camera; beyond that range the heights of a backdrop
+        # matched too near reach as low by their error alone)
+        lowest = bottom
+        if distance <= views.range_m and pts.consistent.sum() >= c.min_pixels:
+            lowest = min(bottom, float(percentiles(pts.height_m[pts.consistent], [c.extent_percentile])[0]))
+        if lowest > views.plane.offset_m + c.overhead_margin_m:
+            log.debug("blob at %s is overhead: its bottom is %.2f m above the ground", box, lowest)
             return None
         # ground contact with the matching evidence: a blob that hovers above the ground where it should
         # stand is a mismatch when its texture repeats (another reading matches as well: a fence or a wall

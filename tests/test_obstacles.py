@@ -352,6 +352,16 @@ def test_a_dark_flat_box_close_ahead_of_a_pitched_camera_stands_on_its_foot(moun
     assert abs(found.width_m - 0.6) < 0.06
 
 
+def test_a_thin_flat_post_ahead_of_a_level_camera_is_not_taken_for_something_overhead() -> None:
+    # a plastic post (8 cm square, 1 m tall, hardly any texture) 2.5 m ahead of a level camera 0.35 m up: its
+    # refined face was a patch of its middle, 0.63-0.77 m up, and its lowest point, taken there, put it above
+    # the mower's top: dropped as overhead, nothing reported. The points that agree with its face's model
+    # reach 8 cm above the lawn
+    truth, found = _found_alone(Mount(0.35, 0.0, 0.0), Box.at_distance(2.5, 0.0, 0.08, 0.08, 1.0, texture="plastic"), seed=5)
+    assert abs(found.distance_m - truth.distance_m) / truth.distance_m < 0.02
+    assert abs(found.width_m - truth.width_m) < 0.06
+
+
 def test_an_upright_face_reads_less_at_its_foot_than_at_its_top_under_a_pitched_camera() -> None:
     # forward_per_depth: the face 0.9 m ahead of a camera 0.5 m up pitched 15 degrees, its foot on the ground
     # and its top 0.56 m up, read as the pinhole geometry says (z = forward cos p + drop sin p)
