@@ -362,6 +362,15 @@ def test_a_thin_flat_post_ahead_of_a_level_camera_is_not_taken_for_something_ove
     assert abs(found.width_m - truth.width_m) < 0.06
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_empty", 28, 0), ("field_terrain", 14, 3)])
+def test_a_backdrop_beyond_the_resolved_range_is_overhead_by_its_refined_face(family: str, seed: int, frame: int) -> None:
+    # field scenes of tuning seeds (bench/splits.py): a backdrop matched too near, 9.1 and 10.7 m away in
+    # frames that resolve the height band to 3 and 2.75 m, whose refined face is above the mower's top; the
+    # points that agree with its face's model reach 0.45 and 0.23 m by their height error alone, so the
+    # overhead test takes them only within the range the frame resolves (with them it was reported)
+    _only_the_truth_is_found(family, seed, frame)
+
+
 def test_an_upright_face_reads_less_at_its_foot_than_at_its_top_under_a_pitched_camera() -> None:
     # forward_per_depth: the face 0.9 m ahead of a camera 0.5 m up pitched 15 degrees, its foot on the ground
     # and its top 0.56 m up, read as the pinhole geometry says (z = forward cos p + drop sin p)
