@@ -1406,6 +1406,26 @@ class ObstacleExtractor:
         fitted = robust_lstsq(basis, d)
         return None if fitted is None else np.asarray(basis @ fitted[0])
 
+    def _angled_readings(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int],
+                         dsub: np.ndarray) -> np.ndarray | None:
+        """A blob's readings as the upright face its SGBM readings fit (``_fit_sgbm_face``), over its crop
+        (its own pixels only), where they span more than a cost curve's own reading reaches on either side
+        of their median (5 to 95 %, as ``slant_field``); else None."""
+        ok = sub & (dsub > 0)
+        vy, vx = nonzero_pixels(ok)
+        if vy.size < self.config.min_pixels:
+            return None
+        model = self._fit_sgbm_face(views.plane, (vx + box[0]).astype(np.float64), (vy + box[1]).astype(np.float64),
+                                    dsub[vy, vx].astype(np.float64))
+        if model is None:
+            return None
+        lo, hi = percentiles(model, (5.0, 95.0))
+        if hi - lo <= 2.0 * OWN_REACH_PX or not np.all(model > 0):
+            return None
+        field = np.zeros(dsub.shape, dtype=np.float32)
+        field[vy, vx] = model
+        return field
+
     def _fit_face(
         self, left_gray: np.ndarray, right_gray: np.ndarray, plane: GroundPlane,
         u: np.ndarray, v: np.ndarray, d_start: np.ndarray,
@@ -1739,6 +1759,13 @@ class ObstacleExtractor:
         slant = slant_field(dsub, sub & (dsub > 0))
         curves = self._cost_curves(views, sub, box, slant)
         distinct = 1.0 if curves is None else curves[0].distinctness()
+        if slant is None and curves is not None and (distinct < 0.0 or curves[0].support() > _EVIDENCE_RATIO):
+            # no one disparity holds it: a face seen at an angle, too narrow for ``slant_field`` (a box's
+            # side face close by), is held by the upright face its readings fit, if the images support that
+            angled = self._angled_readings(views, sub, box, dsub)
+            again = None if angled is None else self._cost_curves(views, sub, box, angled)
+            if again is not None and again[0].distinctness() >= 0.0 and again[0].support() <= _EVIDENCE_RATIO:
+                slant, curves, distinct = angled, again, again[0].distinctness()
         if distinct < 0.0 and not self._flat(views, box):
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
             return None

@@ -371,6 +371,17 @@ def test_a_backdrop_beyond_the_resolved_range_is_overhead_by_its_refined_face(fa
     _only_the_truth_is_found(family, seed, frame)
 
 
+def test_a_flat_box_seen_by_its_side_face_close_ahead_of_a_level_camera_is_reported() -> None:
+    # a plastic box (30 cm wide, 40 deep, 56 tall, hardly any texture) 1.2 m ahead and 0.4 m to the right of a
+    # level camera: SGBM matched its side face (20.5-27.6 px over 30 columns) and one 6 px strip of its front
+    # face's far side; at one disparity the images match the side face no better than anywhere else, so it was
+    # dropped, the strip too small for the area threshold: nothing reported 1.2 m ahead. The upright face its
+    # readings fit is supported (ObstacleExtractor._angled_readings): the box is reported 1.36 m away (its
+    # nearest corner 1.23 m; the side face's far end is 1.62 m)
+    truth, found = _found_alone(Mount(0.35, 0.0, 0.0), Box.at_distance(1.2, 0.4, 0.3, 0.4, 0.56, texture="plastic"), seed=3)
+    assert truth.distance_m <= found.distance_m < 1.15 * truth.distance_m
+
+
 def test_an_upright_face_reads_less_at_its_foot_than_at_its_top_under_a_pitched_camera() -> None:
     # forward_per_depth: the face 0.9 m ahead of a camera 0.5 m up pitched 15 degrees, its foot on the ground
     # and its top 0.56 m up, read as the pinhole geometry says (z = forward cos p + drop sin p)
