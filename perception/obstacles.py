@@ -353,10 +353,14 @@ def slant_field(dsub: np.ndarray, ok: np.ndarray) -> np.ndarray | None:
                           borderType=cv2.BORDER_CONSTANT)
     count = cv2.boxFilter(ok.astype(np.float32), -1, k, normalize=False, borderType=cv2.BORDER_CONSTANT)
     field = total / np.maximum(count, np.float32(1.0))
-    lo, hi = percentiles(field[ok].astype(np.float64), (5.0, 95.0))
-    if hi - lo <= 2.0 * OWN_REACH_PX:
-        return None
-    return field
+    return field if readings_span(field[ok]) else None
+
+
+def readings_span(readings: np.ndarray) -> bool:
+    """Do a blob's readings span more than a cost curve's own reading reaches on either side of their
+    median (``OWN_REACH_PX``, 5 to 95 % of them), so that no one disparity holds them?"""
+    lo, hi = percentiles(readings.astype(np.float64), (5.0, 95.0))
+    return bool(hi - lo > 2.0 * OWN_REACH_PX)
 
 
 def forward_per_depth(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Calibration) -> np.ndarray:
@@ -1409,8 +1413,8 @@ class ObstacleExtractor:
     def _angled_readings(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int],
                          dsub: np.ndarray) -> np.ndarray | None:
         """A blob's readings as the upright face its SGBM readings fit (``_fit_sgbm_face``), over its crop
-        (its own pixels only), where they span more than a cost curve's own reading reaches on either side
-        of their median (5 to 95 %, as ``slant_field``); else None."""
+        (its own pixels only), where they span more than one disparity holds (``readings_span``, as
+        ``slant_field``'s); else None."""
         ok = sub & (dsub > 0)
         vy, vx = nonzero_pixels(ok)
         if vy.size < self.config.min_pixels:
@@ -1419,8 +1423,7 @@ class ObstacleExtractor:
                                     dsub[vy, vx].astype(np.float64))
         if model is None:
             return None
-        lo, hi = percentiles(model, (5.0, 95.0))
-        if hi - lo <= 2.0 * OWN_REACH_PX or not np.all(model > 0):
+        if not readings_span(model) or not np.all(model > 0):
             return None
         field = np.zeros(dsub.shape, dtype=np.float32)
         field[vy, vx] = model
@@ -1764,8 +1767,9 @@ class ObstacleExtractor:
             # side face close by), is held by the upright face its readings fit, if the images support that
             angled = self._angled_readings(views, sub, box, dsub)
             again = None if angled is None else self._cost_curves(views, sub, box, angled)
-            if again is not None and again[0].distinctness() >= 0.0 and again[0].support() <= _EVIDENCE_RATIO:
-                slant, curves, distinct = angled, again, again[0].distinctness()
+            again_distinct = -np.inf if again is None else again[0].distinctness()
+            if again is not None and again_distinct >= 0.0 and again[0].support() <= _EVIDENCE_RATIO:
+                slant, curves, distinct = angled, again, again_distinct
         if distinct < 0.0 and not self._flat(views, box):
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
             return None

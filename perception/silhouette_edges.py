@@ -260,7 +260,6 @@ def lone_edge_face(
         found.append((p_col, p_d))
     if len(found) != 1:
         return None
-    (p_col, p_d), = found
-    if p_col < own_col:
-        return EdgeFace(0.5 * (p_d + own_d), p_col + c0, own_col + c0, (r0, r1), (p_d, own_d))
-    return EdgeFace(0.5 * (p_d + own_d), own_col + c0, p_col + c0, (r0, r1), (own_d, p_d))
+    # the lone edge and its partner, left to right (the partner lies past the strip on one side)
+    (xl, dl), (xr, dr) = sorted([own, found[0]])
+    return EdgeFace(0.5 * (dl + dr), xl + c0, xr + c0, (r0, r1), (dl, dr))
