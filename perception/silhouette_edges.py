@@ -27,7 +27,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from perception.order_stats import median
+from perception.order_stats import median, row_medians
 
 #: the views are smoothed by a Gaussian of this sigma (px) before the edges are located: the noise of
 #: single pixels moves a gradient's peak, a face's edge spans more than a pixel
@@ -42,6 +42,16 @@ _MIN_STEP_SIGMAS = 5.0
 #: each edge needs this many rows (at least; the rows at the box's top and bottom are left out)
 _MIN_ROWS = 5
 _END_ROWS = 2
+#: a face's vertical edge is a straight line down its rows, tilted where the camera is rolled, or pitched
+#: and the edge off the image's centre: the rows' sub-pixel columns lie within this much of the line
+#: through them (the median absolute residual about a Theil-Sen line) ...
+_MAX_EDGE_RESIDUAL_PX = 1.0
+#: ... whose slope (px of column per row) is at most this: a camera rolled 5 deg tilts an upright edge by
+#: 0.09, one pitched 12 deg by 0.1 at 230 px from the centre of a 440 px focal length (the ratio holds at
+#: any resolution); a rounded thing's outline (a rock, a bush) slants or curves across its rows
+_MAX_EDGE_SLOPE = 0.25
+#: the Theil-Sen line is taken over at most this many of the rows (evenly spaced)
+_LINE_MAX_ROWS = 48
 #: the two edges' disparities, and theirs and the blob's, agree within this many pixels or this share
 #: (a face yawed by 30 deg, 0.6 m wide, 10 m away: 0.1 px between its edges; SGBM's smear along an edge:
 #: under a pixel)
@@ -64,10 +74,11 @@ class EdgeFace:
     edge_disparity_px: tuple[float, float] = (0.0, 0.0)
 
 
-def _peaks(grad: np.ndarray, lo: np.ndarray, width: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
+def _peaks(grad: np.ndarray, lo: np.ndarray, width: int, sign: float | np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row of ``grad`` (``grad[r, i]`` lies between pixels i and i + 1), the sub-pixel column of the
-    strongest step of ``sign`` among the ``width`` columns from ``lo[r]`` (a parabola through the peak),
-    and its size; NaN and 0 where the window leaves the strip or the peak is at its ends."""
+    strongest step of ``sign`` (one for all rows, or a column of one per row) among the ``width`` columns
+    from ``lo[r]`` (a parabola through the peak), and its size; NaN and 0 where the window leaves the
+    strip or the peak is at its ends."""
     rows = np.arange(grad.shape[0])
     cols = lo[:, None] + np.arange(width)[None, :]
     inside = (cols >= 0) & (cols < grad.shape[1])
@@ -81,6 +92,18 @@ def _peaks(grad: np.ndarray, lo: np.ndarray, width: int, sign: float) -> tuple[n
         off = np.where(curve < 0, 0.5 * (a - c) / curve, 0.0)
     at = np.where(ok, lo + j + 0.5 + off, np.nan)
     return at, np.where(ok, b, 0.0)
+
+
+def _upright(rows: np.ndarray, cols: np.ndarray) -> bool:
+    """Do an edge's sub-pixel ``cols`` in its (distinct) ``rows`` lie on a line as an upright edge's do
+    (``_MAX_EDGE_RESIDUAL_PX``, ``_MAX_EDGE_SLOPE``)?  The line is Theil-Sen's (the median of the pairwise
+    slopes), which the rows where a stronger step inside the face was taken for the edge do not tilt."""
+    few = np.linspace(0, rows.size - 1, min(rows.size, _LINE_MAX_ROWS)).astype(np.intp)
+    r, c = rows[few], cols[few]
+    i, j = np.triu_indices(r.size, 1)
+    slope = median((c[j] - c[i]) / (r[j] - r[i]))
+    offset = median(cols - slope * rows)
+    return abs(slope) <= _MAX_EDGE_SLOPE and median(np.abs(cols - slope * rows - offset)) <= _MAX_EDGE_RESIDUAL_PX
 
 
 def _one_face(dl: float, dr: float, disparity_px: float) -> bool:
@@ -110,7 +133,10 @@ def flat_face_edges(
     # the smoothed noise's sd, times sqrt(2) for a difference of two pixels (the smoothing's gain
     # on white noise: 1 / (2 sqrt(pi) sigma) for a 2-D Gaussian)
     step = _MIN_STEP_SIGMAS * math.sqrt(2.0) * max(noise_sigma, 0.5) / (2.0 * math.sqrt(math.pi) * _SMOOTH_SIGMA_PX)
-    inside = float(np.median(lv[:, x - c0 + w // 4 : x - c0 + max(w // 4 + 1, 3 * w // 4)]))
+    # the face's grey level and the background's beside it, row by row: a face that stands across the
+    # horizon has the sky beside its top rows and the lawn beside its lower ones, one brighter than the
+    # face and the other darker, so its edge steps one way in some rows and the other way in the rest
+    inside = row_medians(lv[:, x - c0 + w // 4 : x - c0 + max(w // 4 + 1, 3 * w // 4)])
     mid = x - c0 + w // 2
     sides = []
     for lo, hi, outside_cols, into in (
@@ -120,8 +146,13 @@ def flat_face_edges(
         outside = lv[:, outside_cols]
         if outside.size == 0:
             return None
-        # the step's sign going left to right: into the face on its left edge, out of it on its right
-        sign = into * math.copysign(1.0, inside - float(np.median(outside)))
+        # the step's sign going left to right in each row: into the face on its left edge, out of it on
+        # its right; none in a row where the face and the background beside differ too little for even a
+        # sharp edge between them to make a step of ``step`` (smoothed, a step of contrast C rises by at
+        # most C / (sqrt(2 pi) sigma) from one pixel to the next): a step found there is the face's texture
+        contrast = inside - row_medians(outside)
+        visible = np.abs(contrast) >= step * math.sqrt(2.0 * math.pi) * _SMOOTH_SIGMA_PX
+        sign = into * np.where(visible, np.sign(contrast), 0.0)[:, None]
         n, lo = r1 - r0, max(0, lo)
         width = min(gl.shape[1], hi) - lo
         if width < 3:
@@ -134,6 +165,8 @@ def flat_face_edges(
         cols, shifts = at_l[good], (at_l - at_r)[good]
         if cols.size < _MIN_ROWS:
             return None
+        if not _upright(np.flatnonzero(good).astype(np.float64), cols):
+            return None  # no edge of a face: an outline that slants or curves across the rows
         sides.append((median(cols), median(shifts)))
     (xl, dl), (xr, dr) = sides
     if not (xr > xl and _one_face(dl, dr, disparity_px)):

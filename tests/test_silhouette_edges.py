@@ -55,6 +55,55 @@ def test_a_brighter_and_softer_right_camera_leaves_the_disparity() -> None:
     assert abs(face.disparity_px - disparity) < 0.15
 
 
+def _across_the_horizon(left_edge: float, right_edge: float, supersample: int = 16) -> np.ndarray:
+    """``_view``'s face in grey 120 with the horizon through it: the sky (200) beside its top 12 rows, a
+    lawn of about its own grey (116) beside the rest (the far box of a low camera)."""
+    xs = (np.arange(_W * supersample) + 0.5) / supersample
+    on_face = ((xs >= left_edge) & (xs < right_edge)).reshape(_W, supersample).mean(axis=1)
+    img = np.empty((_H, _W))
+    img[:52] = 200.0 + on_face * (120.0 - 200.0)
+    img[52:] = 116.0 + on_face * (120.0 - 116.0)
+    img[:_TOP] = 200.0
+    img[_BOTTOM:] = 116.0
+    return img
+
+
+def test_a_face_with_the_horizon_through_it_has_its_edges_where_the_sky_is_beside_it() -> None:
+    # beside its upper rows the background is brighter than the face, beside its lower rows a little darker:
+    # its edges show only above the horizon, where they step the other way than the lawn's median level
+    # says (one sign for the whole box, from the background's median, found no left edge on the independent
+    # renderer's 9.3 m box through a faulty rig, and the box was measured 0.76-0.99 m wide for 0.59)
+    rng = np.random.default_rng(4)
+    disparity = 3.55
+    left = _u8(_across_the_horizon(_LEFT, _RIGHT), rng, 2.0)
+    right = _u8(_across_the_horizon(_LEFT - disparity, _RIGHT - disparity), rng, 2.0)
+    box = (int(_LEFT) - 6, _TOP, int(_RIGHT - _LEFT) + 13, _BOTTOM - _TOP)
+    face = flat_face_edges(left, right, box, 3.4, 2.0)
+    assert face is not None
+    assert abs(face.disparity_px - disparity) < 0.1
+    assert abs(face.left_px - (_LEFT - 0.5)) < 0.2 and abs(face.right_px - (_RIGHT - 0.5)) < 0.2
+
+
+def test_a_rounded_outline_is_no_face_with_vertical_edges() -> None:
+    # a dome (a rock of grey 60) with the sky beside its upper half and a lawn of its own grey beside its
+    # lower half: its outline shows only where it curves in towards its top, and the median column of
+    # those rows is no side of it (a rock 0.38 m wide was measured 0.19 m)
+    rng = np.random.default_rng(5)
+    disparity, cx, half = 3.2, 93.5, 13.0
+
+    def dome(shift: float) -> np.ndarray:
+        img = np.full((_H, _W), 200.0)
+        img[60:] = 60.0
+        for r in range(_TOP, 60):
+            w = half * np.sqrt(max(0.0, 1.0 - ((_BOTTOM - r) / (_BOTTOM - _TOP)) ** 2))
+            img[r] = _view(cx - w - shift, cx + w - shift)[r]
+        return img
+
+    left, right = _u8(dome(0.0), rng, 2.0), _u8(dome(disparity), rng, 2.0)
+    box = (int(cx - half) - 6, _TOP, int(2 * half) + 13, _BOTTOM - _TOP)
+    assert flat_face_edges(left, right, box, 3.0, 2.0) is None
+
+
 def test_no_edge_no_face() -> None:
     # a blob on the flat sky alone: no step stands out of the noise
     rng = np.random.default_rng(2)
