@@ -719,6 +719,11 @@ def spans_one_face(
     edges are found at the pair's outer sides (``outer_edges_found``): a gain, blur or vignetting
     difference between the cameras moves a face's two edges by opposite amounts, so SGBM reads them at
     two disparities, and with a far face's interior unmatched they are two fragments.
+
+    Two that share only their foot (one edge's strip cut short above, where the face is as dark as the
+    backdrop beside it) are one face only where all three hold: the span flat, unlike the background
+    beside the pair, and the face's silhouette edges at the pair's outer sides in both views (a fragment
+    of lawn or shadow at a thing's foot also shares its row).
     """
     (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
     x0, x1 = ax + aw, bx  # the span's columns
@@ -727,7 +732,14 @@ def spans_one_face(
     # an edge strip cut short below (its lower part too faint against the lawn beside it) still shares
     # the face's top with the other edge: only the top edge may then join them
     same_top = abs(ay - by) <= _TOP_EDGE_SEARCH_PX and r1 - r0 >= 0.5 * min(ah, bh)
-    if x1 - x0 < 3 or not (shares_most or same_top):
+    # one cut short above (its upper part against a backdrop of the face's own grey) still meets the lawn
+    # in the other's row, but so does a fragment of lawn or shadow at a thing's foot: only a flat span
+    # unlike the background beside the pair, with both views' silhouette edges at the pair's outer
+    # sides, may then join them
+    foot_only = not (shares_most or same_top)
+    if foot_only and not (abs(ay + ah - by - bh) <= _TOP_EDGE_SEARCH_PX and r1 - r0 >= 0.5 * min(ah, bh)):
+        return False
+    if x1 - x0 < 3:
         return False
     if _contradicted(disparity[r0:r1, x0:x1], d_pair, tol_px):
         return False
@@ -741,9 +753,11 @@ def spans_one_face(
     sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
     band = _SPAN_MIN_CONTRAST_SIGMAS * spread
     # the background seen through a gap would show the span's level beside the pair too
-    surface = shares_most and bool(sides) and all(
+    surface = (shares_most or foot_only) and bool(sides) and all(
         float(np.mean(np.abs(sd.astype(np.float32) - level) <= band)) <= _SPAN_MAX_LOOKALIKE for sd in sides
     )
+    if foot_only:
+        return flat and surface and right is not None and outer_edges_found(gray, right, a, b, d_pair, noise_sigma)
     # where the background beside the pair looks like the span (a dark face before a shadowed lawn or a
     # dark wall), the face's own top edge still tells it: an occluding face ends in an edge at its top
     # that runs across the whole span and stops where the face stops

@@ -619,6 +619,49 @@ def test_a_face_like_the_background_beside_it_is_closed_by_its_top_edge() -> Non
     assert not spans_one_face(noisy(crest), disparity, a, b, 8.0, 0.5, 3.0)
 
 
+def test_a_face_whose_edge_strip_is_cut_short_above_is_one_where_both_views_show_its_outer_edges() -> None:
+    # a flat dark face (grey 60) with a dark hedge beside its upper left (as dark as the face), a bright
+    # wall beside its upper right, a lawn (150) below row 35, 8 px of disparity: SGBM matched the left
+    # edge only where the lawn is beside it (rows 35-50) and the right edge all the way up (held-out
+    # field_faults seed 107 frame 0: the box was reported as its 6 cm right strip, 59 cm wide)
+    rng = np.random.default_rng(3)
+
+    def view(shift: int) -> np.ndarray:
+        img = np.full((60, 120), 150.0)
+        img[:35, : 70 - shift] = 60.0  # the hedge, left of the face's right edge
+        img[:35, 70 - shift :] = 200.0  # the wall, right of it
+        img[10:50, 30 - shift : 70 - shift] = 60.0
+        return np.clip(img + rng.normal(0, 3.0, img.shape), 0, 255).astype(np.uint8)
+
+    left, right = view(0), view(8)
+    disparity = np.zeros((60, 120), np.float32)
+    a, b = (30, 35, 5, 15), (65, 10, 5, 40)
+    disparity[35:50, 30:35] = disparity[10:50, 65:70] = 8.0
+    # the two meet the lawn in one row, the span between them is flat and unlike the lawn beside the
+    # pair, and both views show the face's silhouette edges at the pair's outer sides: one face
+    assert spans_one_face(left, disparity, a, b, 8.0, 0.5, 3.0, right)
+    # ... not with the left view alone (a fragment at a thing's foot shares its row too)
+    assert not spans_one_face(left, disparity, a, b, 8.0, 0.5, 3.0)
+    # ... nor where the right view shows no such edges (a mismatch)
+    assert not spans_one_face(left, disparity, a, b, 8.0, 0.5, 3.0, np.full_like(right, 150))
+    # two posts with the lawn seen between them in the rows they share: the span looks like their outside
+    posts_l, posts_r = left.copy(), right.copy()
+    posts_l[35:50, 36:64] = posts_r[35:50, 28:56] = 150
+    assert not spans_one_face(posts_l, disparity, a, b, 8.0, 0.5, 3.0, posts_r)
+    # ... and two strips whose feet are rows apart (one hovering above the other's foot) share no foot
+    assert not spans_one_face(left, disparity, (30, 25, 5, 15), b, 8.0, 0.5, 3.0, right)
+
+
+def test_a_dark_box_whose_left_edge_shows_only_against_the_lawn_is_one_obstacle() -> None:
+    # a field scene of a tuning seed (bench/splits.py), a noisy camera (sigma 3.2) resolving 2 m: a dark box
+    # before a dark hedge, its left edge matched only where the lawn is beside it, its lit right edge all
+    # the way up; it was the 2 cm right strip (7.34 m) and a false 6 cm one at 7.02 m
+    truth, ob, found = _the_truth_as_found("field_faults", 29, 1)
+    assert len(found) == 1
+    assert abs(ob.width_m - truth.width_m) < 0.06
+    assert abs(ob.distance_m - truth.distance_m) / truth.distance_m < 0.05
+
+
 @pytest.mark.parametrize("family,seed,frame", [("field_faults", 26, 3), ("field_faults", 25, 0)])
 def test_a_dark_box_before_a_dark_background_is_one_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py), noisy faulty rigs (sigma 4): SGBM matched only the
