@@ -122,6 +122,7 @@ def flat_face_edges(
     """The face in ``box`` (its blob's box in the left view) measured from its vertical edges, starting
     from the blob's ``disparity_px``; None when either edge has too few rows with a clear step."""
     x, y, w, h = box
+    w, h = min(w, left.shape[1] - x), min(h, left.shape[0] - y)  # (of a box reaching past the image, its part in it)
     r0, r1 = y + _END_ROWS, y + h - _END_ROWS
     if r1 - r0 < _MIN_ROWS or w < 4:
         return None

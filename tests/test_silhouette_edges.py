@@ -104,6 +104,19 @@ def test_a_rounded_outline_is_no_face_with_vertical_edges() -> None:
     assert flat_face_edges(left, right, box, 3.0, 2.0) is None
 
 
+def test_a_box_reaching_past_the_image_is_measured_on_its_part_in_it() -> None:
+    # (a blob's box lies in its image; a caller's box that reaches past the bottom or the right edge is
+    # clipped to it, not an error)
+    rng = np.random.default_rng(6)
+    disparity = 3.2
+    left = _u8(_view(_LEFT, _RIGHT), rng, 2.0)[: _BOTTOM - 4]
+    right = _u8(_view(_LEFT - disparity, _RIGHT - disparity), rng, 2.0)[: _BOTTOM - 4]
+    box = (int(_LEFT) - 6, _TOP, int(_RIGHT - _LEFT) + 13, _BOTTOM - _TOP)
+    face = flat_face_edges(left, right, box, 3.0, 2.0)
+    assert face is not None and abs(face.disparity_px - disparity) < 0.1
+    assert flat_face_edges(left, right, (_W - 10, _TOP, 40, 20), 3.0, 2.0) is None
+
+
 def test_no_edge_no_face() -> None:
     # a blob on the flat sky alone: no step stands out of the noise
     rng = np.random.default_rng(2)
