@@ -729,15 +729,16 @@ def spans_one_face(
     x0, x1 = ax + aw, bx  # the span's columns
     r0, r1 = max(ay, by), min(ay + ah, by + bh)
     shares_most = r1 - r0 >= 0.5 * max(ah, bh)
+    shares_half = r1 - r0 >= 0.5 * min(ah, bh)
     # an edge strip cut short below (its lower part too faint against the lawn beside it) still shares
     # the face's top with the other edge: only the top edge may then join them
-    same_top = abs(ay - by) <= _TOP_EDGE_SEARCH_PX and r1 - r0 >= 0.5 * min(ah, bh)
+    same_top = shares_half and abs(ay - by) <= _TOP_EDGE_SEARCH_PX
     # one cut short above (its upper part against a backdrop of the face's own grey) still meets the lawn
     # in the other's row, but so does a fragment of lawn or shadow at a thing's foot: only a flat span
     # unlike the background beside the pair, with both views' silhouette edges at the pair's outer
     # sides, may then join them
     foot_only = not (shares_most or same_top)
-    if foot_only and not (abs(ay + ah - by - bh) <= _TOP_EDGE_SEARCH_PX and r1 - r0 >= 0.5 * min(ah, bh)):
+    if foot_only and not (shares_half and abs(ay + ah - by - bh) <= _TOP_EDGE_SEARCH_PX):
         return False
     if x1 - x0 < 3:
         return False
