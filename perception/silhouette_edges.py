@@ -102,8 +102,8 @@ def _upright(rows: np.ndarray, cols: np.ndarray) -> bool:
     r, c = rows[few], cols[few]
     i, j = np.triu_indices(r.size, 1)
     slope = median((c[j] - c[i]) / (r[j] - r[i]))
-    offset = median(cols - slope * rows)
-    return abs(slope) <= _MAX_EDGE_SLOPE and median(np.abs(cols - slope * rows - offset)) <= _MAX_EDGE_RESIDUAL_PX
+    level = cols - slope * rows  # each row's column moved along the line to row 0
+    return abs(slope) <= _MAX_EDGE_SLOPE and median(np.abs(level - median(level))) <= _MAX_EDGE_RESIDUAL_PX
 
 
 def _one_face(dl: float, dr: float, disparity_px: float) -> bool:
@@ -134,6 +134,9 @@ def flat_face_edges(
     # the smoothed noise's sd, times sqrt(2) for a difference of two pixels (the smoothing's gain
     # on white noise: 1 / (2 sqrt(pi) sigma) for a 2-D Gaussian)
     step = _MIN_STEP_SIGMAS * math.sqrt(2.0) * max(noise_sigma, 0.5) / (2.0 * math.sqrt(math.pi) * _SMOOTH_SIGMA_PX)
+    # smoothed, a step of contrast C rises by at most C / (sqrt(2 pi) sigma) from one pixel to the next: a row
+    # whose face and background differ by less cannot show its silhouette edge at ``step``
+    min_contrast = step * math.sqrt(2.0 * math.pi) * _SMOOTH_SIGMA_PX
     # the face's grey level and the background's beside it, row by row: a face that stands across the
     # horizon has the sky beside its top rows and the lawn beside its lower ones, one brighter than the
     # face and the other darker, so its edge steps one way in some rows and the other way in the rest
@@ -149,11 +152,10 @@ def flat_face_edges(
             return None
         # the step's sign going left to right in each row: into the face on its left edge, out of it on
         # its right; none in a row where the face and the background beside differ too little for even a
-        # sharp edge between them to make a step of ``step`` (smoothed, a step of contrast C rises by at
-        # most C / (sqrt(2 pi) sigma) from one pixel to the next): a step found there is the face's texture
+        # sharp edge between them to make a step of ``step`` (``min_contrast``): a step found there is the
+        # face's texture
         contrast = inside - row_medians(outside)
-        visible = np.abs(contrast) >= step * math.sqrt(2.0 * math.pi) * _SMOOTH_SIGMA_PX
-        sign = into * np.where(visible, np.sign(contrast), 0.0)[:, None]
+        sign = into * np.where(np.abs(contrast) >= min_contrast, np.sign(contrast), 0.0)[:, None]
         n, lo = r1 - r0, max(0, lo)
         width = min(gl.shape[1], hi) - lo
         if width < 3:
