@@ -20,6 +20,7 @@ the two cameras leaves it unchanged, and on 3x3 means, so the noise of single pi
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -27,6 +28,7 @@ import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from perception.order_stats import median
+from perception.row_bands import MIN_BANDS, batch_sd, row_bands
 
 #: the local mean removed from both views before matching (px): a camera's gain and offset vary slowly
 _MEAN_WINDOW_PX = 9
@@ -49,6 +51,9 @@ class CostCurve:
     cost: np.ndarray
     #: SGBM's median disparity of the blob's pixels (px)
     sgbm_px: float
+    #: the mean error over each band of the pixels' rows (``perception.row_bands``; bands x candidates), or
+    #: None where not taken
+    band_cost: np.ndarray | None = None
 
     def _own(self) -> int:
         near = np.abs(self.disparity_px - self.sgbm_px) <= OWN_REACH_PX
@@ -79,14 +84,17 @@ class CostCurve:
     def own_px(self) -> float:
         """The blob's own reading to a fraction of the candidates' step: the vertex of the parabola
         through the best candidate within ``OWN_REACH_PX`` of SGBM's and its two neighbours."""
-        i = self._own()
-        c, d = self.cost, self.disparity_px
-        if not 0 < i < c.size - 1:
-            return float(d[i])
-        den = float(c[i - 1] - 2.0 * c[i] + c[i + 1])
-        if den <= 0.0:
-            return float(d[i])
-        return float(d[i]) + 0.5 * float(d[i + 1] - d[i]) * float(c[i - 1] - c[i + 1]) / den
+        return _vertex(self.disparity_px, self.cost, self._own())
+
+    def own_sd_px(self) -> float:
+        """The standard error of ``own_px`` (px) from how the row bands read it (``perception.row_bands``):
+        each band's best candidate within ``OWN_REACH_PX`` of the blob's own, to a fraction of the step; inf
+        where the bands were not taken or are too few."""
+        if self.band_cost is None:
+            return math.inf
+        d = self.disparity_px
+        near = np.flatnonzero(np.abs(d - d[self._own()]) <= OWN_REACH_PX)
+        return batch_sd([_vertex(d, c, int(near[np.argmin(c[near])])) for c in self.band_cost])
 
     def lowest_px(self) -> float:
         """The candidate disparity that matches best."""
@@ -122,6 +130,17 @@ class CostCurve:
         return bool(farther.any()) and float(self.cost[farther].min()) <= float(self.cost[self._own()])
 
 
+def _vertex(d: np.ndarray, c: np.ndarray, i: int) -> float:
+    """The vertex of the parabola through candidate ``i`` of the curve ``c`` (at the disparities ``d``)
+    and its two neighbours; the candidate itself at the curve's ends or where the three do not open up."""
+    if not 0 < i < c.size - 1:
+        return float(d[i])
+    den = float(c[i - 1] - 2.0 * c[i] + c[i + 1])
+    if den <= 0.0:
+        return float(d[i])
+    return float(d[i]) + 0.5 * float(d[i + 1] - d[i]) * float(c[i - 1] - c[i + 1]) / den
+
+
 def _views(
     left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, reach: int, normalised: bool
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -150,13 +169,14 @@ def _views(
 
 def blob_cost_curve(
     left: np.ndarray, right: np.ndarray, ys: np.ndarray, xs: np.ndarray, sgbm_px: float, max_px: float,
-    normalised: bool = True,
+    normalised: bool = True, bands: bool = False,
 ) -> CostCurve:
     """The cost curve of the pixels (``ys``, ``xs``) of the rectified pair at the disparities 0 ..
     ``max_px`` (the right view is sampled that far left of the left view's pixel, linearly between
     whole pixels); ``sgbm_px`` is SGBM's reading of them.  ``normalised``: on the views with their
     local mean removed and the right one at the left's contrast (see the module); otherwise on the
-    grey levels themselves, 3x3 means."""
+    grey levels themselves, 3x3 means.  ``bands``: the curve of each band of the pixels' rows too
+    (``CostCurve.own_sd_px``)."""
     reach = int(np.ceil(max_px)) + 1
     ref, rb, py, px = _views(left, right, ys, xs, reach, normalised)
     # the right view at every whole shift 0 .. reach (its first column repeated beyond the left edge),
@@ -176,8 +196,11 @@ def blob_cost_curve(
         f = np.float32(phase / k)
         err[phase::k] = shifted[:n] if phase == 0 else shifted[:n] * (np.float32(1.0) - f) + shifted[1 : n + 1] * f
     np.subtract(ref[None, :], err, out=err)
-    cost = np.abs(err, out=err).mean(axis=1)
-    return CostCurve(ds, cost, sgbm_px)
+    np.abs(err, out=err)
+    cost = err.mean(axis=1)
+    parts = row_bands(ys) if bands else []
+    band_cost = np.stack([err[:, b].mean(axis=1) for b in parts]) if len(parts) >= MIN_BANDS else None
+    return CostCurve(ds, cost, sgbm_px, band_cost)
 
 
 def _sample(rb: np.ndarray, py: np.ndarray, at: np.ndarray) -> np.ndarray:

@@ -35,6 +35,7 @@ from mowerd.errors import ConfigError, DisparityRangeError
 from perception.geometry import depth_from_disparity, disparity_from_depth
 from perception.noise import noise_sigma, noise_texture_quantile, texture_strength
 from perception.order_stats import median
+from perception.row_bands import batch_sd, row_bands
 from perception.work_sharing import join_taking_back
 
 log = logging.getLogger(__name__)
@@ -523,6 +524,9 @@ class FaceFit:
     #: photometric RMS residual (grey levels) and the number of pixels that agreed
     rms: float
     inliers: int
+    #: the standard error of the centre's disparity (px) from how the face's row bands read it
+    #: (``perception.row_bands``: each band's own Gauss-Newton step from the fit); inf with too few rows
+    sd_px: float = math.inf
 
     def disparity(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
         return _matvec(self.model.basis(u, v), self.coef)
@@ -706,10 +710,27 @@ def refine_face_disparity(
         log.debug("face refinement moved %.2f px from SGBM's start: refused", float(centre @ (coef - start)))
         return None
     prior = config.refine_prior_sd_px
+    shrink = 1.0
     if prior > 0:
         inflation = _correlation_inflation(r, u, v, weights)
-        coef = start + _shrinkage(normal, centre, rms * math.sqrt(inflation), prior) * (coef - start)
-    return FaceFit(model, coef, u0, v0, rms, n_in)
+        shrink = _shrinkage(normal, centre, rms * math.sqrt(inflation), prior)
+        coef = start + shrink * (coef - start)
+    steps = _band_steps(r, sampler.sample(rgrad, mapx).astype(np.float64) * _matvec(basis, to_offset[:k]), v, weights)
+    return FaceFit(model, coef, u0, v0, rms, n_in, batch_sd(steps) * shrink)
+
+
+def _band_steps(r: np.ndarray, jd: np.ndarray, v: np.ndarray, weights: np.ndarray) -> list[float]:
+    """Each row band's own reading of the centre's disparity, as its move from the fit's: one weighted
+    Gauss-Newton step on the band's pixels alone, of the disparity (``jd``: the residuals' derivative by
+    it, per pixel) and a brightness offset of the band's own."""
+    steps = []
+    for band in row_bands(v, weights > 0):
+        w, j, res = weights[band], jd[band], r[band]
+        sw, sj = float(w.sum()), float(w @ j)
+        den = float(w @ (j * j)) - sj * sj / sw
+        if den > 0:
+            steps.append(-(float(w @ (j * res)) - sj * float(w @ res) / sw) / den)
+    return steps
 
 
 #: the largest variance inflation the residuals' correlation may claim (a 5 x 5 px correlation area)

@@ -51,6 +51,7 @@ from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, r
 from perception.noise import noise_texture_quantile, texture_strength
 from perception.order_stats import median, percentiles, row_medians
 from perception.result import Obstacle
+from perception.row_bands import inverse_variance_weight
 from perception.silhouette_edges import EdgeFace, flat_face_edges, lone_edge_face
 
 log = logging.getLogger(__name__)
@@ -1169,7 +1170,7 @@ class ObstacleExtractor:
 
     def _face_points(
         self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_shift_px: float = 0.0,
-        slant: np.ndarray | None = None,
+        slant: np.ndarray | None = None, reading: tuple[float, float] | None = None,
     ) -> Measured | None:
         """The blob's points: on its refined face where a face model fits, placed by its silhouette edges
         where none fits or the fit misses them; where no face model could be fitted at all and no edges
@@ -1177,7 +1178,14 @@ class ObstacleExtractor:
         best against SGBM's median reading); where a model fits but explains too little of the blob
         (incoherent: a smear, a mixture), SGBM's own as they are.  A slanted blob (``slant``, its
         ``slant_field``) that no face model explains (a wall along the path, a car seen at an angle) has
-        its points at those readings, moved by ``own_shift_px``."""
+        its points at those readings, moved by ``own_shift_px``.
+
+        ``reading``: the blob's cost curve's own reading and its standard error (px), a second
+        measurement of a face one disparity holds.  A face placed by its photometric fit is moved to the
+        two measurements' inverse-variance mean, each weighted by how its own row bands agree
+        (``perception.row_bands``): on texture that aliases, one of the two can be off by a fifth of a
+        pixel while its pixels' scatter says nothing (the independent renderer's box at 9.3 m: the fit
+        3.43 px with its bands 0.10 px apart, the curve 3.57 px within 0.05 px, for 3.57)."""
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]
@@ -1236,12 +1244,16 @@ class ObstacleExtractor:
             return Measured(*self._ground_points(plane, u, v, at), True, every, every, None, edges=edges)
 
         plane_d: np.ndarray | None = None
+        fit_sd_px: float | None = None
+        #: the move of a photometrically fitted face to its two measurements' mean (px)
+        shift = 0.0
         silhouette: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if left_gray is not None and right_gray is not None and self.depth_config.refine_faces and ix.size >= 30:
             fit = self._fit_face(left_gray, right_gray, plane, (ix + x).astype(np.float64),
                                  (iy + y).astype(np.float64), d_start.astype(np.float64))
             if fit is not None and _agrees(d, fit.disparity(u, v)):
                 plane_d = fit.disparity(u, v)
+                fit_sd_px = fit.sd_px
                 silhouette = self._silhouette(views, fit, hull > 0, box)
         if plane_d is None and ix.size >= 30:
             plane_d = self._fit_sgbm_face(plane, u, v, d)
@@ -1260,8 +1272,13 @@ class ObstacleExtractor:
                 return Measured(*self._ground_points(plane, u, v, d), False, everywhere, everywhere, None, coherent=False)
             on_face = inner[vy, vx] & consistent
             sgbm_own = d
-            d = np.where(consistent & (plane_d > 0), plane_d, d)
+            placed = consistent & (plane_d > 0)
+            d = np.where(placed, plane_d, d)
             refined = True
+            if reading is not None and fit_sd_px is not None and on_face.any():
+                w_curve = inverse_variance_weight(fit_sd_px, reading[1])
+                if w_curve:
+                    shift = w_curve * (reading[0] - median(plane_d[on_face]))
         if not refined:
             measured = along_slant() or from_edges()
             if measured is not None:
@@ -1288,8 +1305,8 @@ class ObstacleExtractor:
                     measured = from_edges()
                     if measured is not None:
                         return measured
-                # the edges' columns, at the fitted face's disparity
-                flat_edges = replace(flat_edges, disparity_px=fit_d)
+                # the edges' columns, at the fitted face's disparity (its two measurements' mean)
+                flat_edges = replace(flat_edges, disparity_px=fit_d + shift)
             elif left_gray is not None and right_gray is not None:  # (undecided)
                 # the photometric silhouette could not tell the face from what is behind it (a weak or
                 # blurred texture against lawn aliased to noise at the horizon): its width would be the
@@ -1298,7 +1315,10 @@ class ObstacleExtractor:
                 # columns (and are no evidence for its reading)
                 found = flat_face_edges(left_gray, right_gray, box, fit_d, depth.noise_sigma)
                 if found is not None:
-                    flat_edges, width_only = replace(found, disparity_px=fit_d), True
+                    flat_edges, width_only = replace(found, disparity_px=fit_d + shift), True
+        if shift:
+            # (after the edges' test above, which sets the edges against the fit itself)
+            d = np.where(placed, d + shift, d)
         return Measured(*self._ground_points(plane, u, v, d), refined, on_face, consistent, silhouette,
                         edges=flat_edges, edges_for_width_only=width_only,
                         on_face_inset_px=self._face_inset_px if plane_d is not None else 0,
@@ -1759,7 +1779,7 @@ class ObstacleExtractor:
         # nearer readings up to twice the disparity (half the distance), a few pixels at the least
         top = max(2.0 * d_o + 4.0, d_o + 8.0)
         if slant is None:
-            whole = blob_cost_curve(left, right, ys[few], xs[few], d_o, top)
+            whole = blob_cost_curve(left, right, ys[few], xs[few], d_o, top, bands=True)
             return whole, blob_cost_curve(left, right, ys, xs, d_o, d_o + 0.5, normalised=False)
         # a slanted blob (a wall along the path, a car seen at an angle): no one disparity holds all of
         # it, so the candidates are its readings (``slant_field``) moved by a common offset
@@ -1788,7 +1808,13 @@ class ObstacleExtractor:
         if distinct < 0.0 and not self._flat(views, box):
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
             return None
-        pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px, slant)
+        # the curve's own reading and its standard error: a second measurement of a face one disparity holds,
+        # where the curve is clear (one minimum, and the images prefer it)
+        reading = None
+        if curves is not None and slant is None and distinct >= _DISTINCT_MIN and curves[0].support() <= _EVIDENCE_RATIO:
+            reading = (curves[0].own_px(), curves[0].own_sd_px())
+        pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px, slant,
+                                reading)
         if pts is None:
             return None
         evidence_edges = None if pts.edges_for_width_only else pts.edges

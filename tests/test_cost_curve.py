@@ -123,3 +123,32 @@ def test_the_own_reading_is_found_to_a_fraction_of_the_candidates_step() -> None
         ys, xs = _blob()
         curve = blob_cost_curve(_u8(left, rng, 1.0), _u8(right, rng, 1.0), ys, xs, 12.0, 2 * _DISP + 4)
         assert abs(curve.own_px() - disparity) < 0.1
+
+
+def _rows_apart(rng: np.random.Generator, extra_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """A textured surface whose lower half the right view shows ``extra_px`` further left (a face the
+    two views do not see as one plane: texture that aliases, or two surfaces in one blob)."""
+    texture = _smooth_texture(rng)
+    left, right = _pair(texture, _DISP)
+    _, lower = _pair(texture, _DISP + extra_px)
+    right[_H // 2 :] = lower[_H // 2 :]
+    return _u8(left, rng, 2.0), _u8(right, rng, 2.0)
+
+
+def test_the_own_readings_standard_error_comes_from_how_its_row_bands_agree() -> None:
+    ys, xs = _blob()
+    errors = []
+    for extra in (0.0, 0.6):
+        left, right = _rows_apart(np.random.default_rng(7), extra)
+        curve = blob_cost_curve(left, right, ys, xs, _DISP, 2 * _DISP + 4, bands=True)
+        errors.append(curve.own_sd_px())
+    same, apart = errors
+    # one surface: the bands agree to a few hundredths of a pixel; half of them 0.6 px off: three bands
+    # read 12, three 12.6, and the mean of six is uncertain by about 0.3 / sqrt(6)
+    assert same < 0.04, errors
+    assert 0.08 < apart < 0.2, errors
+    # too few rows for three bands: no standard error (inf)
+    flat = blob_cost_curve(left, right, np.full(60, 30), np.arange(60, 120), _DISP, 2 * _DISP + 4, bands=True)
+    assert flat.own_sd_px() == float("inf")
+    # nor where the bands were not asked for
+    assert blob_cost_curve(left, right, ys, xs, _DISP, 2 * _DISP + 4).own_sd_px() == float("inf")

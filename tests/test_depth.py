@@ -15,6 +15,7 @@ from mowerd.errors import ConfigError, DisparityRangeError
 from perception.depth import (
     PointSampler,
     StereoDepth,
+    UprightModel,
     band_rows,
     disagrees_with_neighbours,
     enclosed_by_agreement,
@@ -22,6 +23,7 @@ from perception.depth import (
     out_of_order_in_right_view,
     refine_face_disparity,
 )
+from perception.geometry import GroundPlane
 from perception.noise import noise_texture_quantile
 
 H, W = 120, 260  # SGBM leaves the first num_disparities (80) columns unknown
@@ -357,3 +359,33 @@ def test_a_disparity_its_neighbours_do_not_share_is_dropped() -> None:
     # neighbours are the face's)
     assert set(map(tuple, np.argwhere(drop))) == {(20, 10), (12, 38)}
     assert not disagrees_with_neighbours(disp, 3.5).any()  # the mismatch is 3 px off
+
+
+def test_a_face_fits_standard_error_comes_from_how_its_row_bands_agree() -> None:
+    # a face whose lower half the left view shows 0.15 px further right (texture that aliases, or two
+    # surfaces fitted as one): its readings band by band disagree, and the fit's standard error says so
+    # (a larger offset makes the robust weights drop the half that fits worse, and the fit is then of
+    # the other half alone)
+    true_d = 5.4
+    left, right = _band_limited_pair(true_d, seed=4)
+    lower, _ = _band_limited_pair(true_d + 0.15, seed=4)  # (the pair's right view is its reference)
+    apart = left.copy()
+    apart[H // 2 :] = lower[H // 2 :]
+    vv, uu = np.mgrid[30:90, 110:240]
+    u, v = uu.ravel().astype(float), vv.ravel().astype(float)
+    start = np.full(u.size, true_d)
+    cfg = DepthConfig()
+    # the obstacles' model of a face that looks back at the camera: one disparity (a free plane would
+    # tilt to take the step in for a slope)
+    calib = _calib()
+    model = UprightModel(calib, *GroundPlane.from_mount(calib.mount).axes(), yaw=False)
+    one = refine_face_disparity(left, right, u, v, start, cfg, model)
+    two = refine_face_disparity(apart, right, u, v, start, cfg, model)
+    assert one is not None and two is not None
+    # three bands read 5.4 and three 5.55: their mean is uncertain by about 0.08 / sqrt(6)
+    assert one.sd_px < 0.01, one.sd_px
+    assert 0.02 < two.sd_px < 0.06, two.sd_px
+    # a face of too few rows for three bands has no standard error
+    few = refine_face_disparity(left, right, uu[0].astype(float), vv[0].astype(float), np.full(uu.shape[1], true_d), cfg,
+                                model)
+    assert few is None or few.sd_px == float("inf")
