@@ -39,6 +39,10 @@ STEP_PX = 0.25
 OTHER_MIN_PX = 2.0
 #: the blob's own reading is the best within this of SGBM's median disparity (px)
 OWN_REACH_PX = 0.5
+#: the error a reading between the candidates carries whatever its bands say: the vertex through three
+#: candidates on the step's grid is pulled towards the grid by the same amount in every band (the
+#: uniform quantization error of the step, its sd step / sqrt(12))
+_GRID_SD_PX = STEP_PX / math.sqrt(12.0)
 
 
 @dataclass(frozen=True)
@@ -94,7 +98,8 @@ class CostCurve:
             return math.inf
         d = self.disparity_px
         near = np.flatnonzero(np.abs(d - d[self._own()]) <= OWN_REACH_PX)
-        return batch_sd([_vertex(d, c, int(near[np.argmin(c[near])])) for c in self.band_cost])
+        sd = batch_sd([_vertex(d, c, int(near[np.argmin(c[near])])) for c in self.band_cost])
+        return math.hypot(sd, _GRID_SD_PX)
 
     def lowest_px(self) -> float:
         """The candidate disparity that matches best."""

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from perception.cost_curve import blob_cost_curve, offset_cost_curve, pixel_costs
+from perception.cost_curve import STEP_PX, blob_cost_curve, offset_cost_curve, pixel_costs
 
 _H, _W = 80, 160
 _DISP = 12.0
@@ -143,10 +143,12 @@ def test_the_own_readings_standard_error_comes_from_how_its_row_bands_agree() ->
         curve = blob_cost_curve(left, right, ys, xs, _DISP, 2 * _DISP + 4, bands=True)
         errors.append(curve.own_sd_px())
     same, apart = errors
-    # one surface: the bands agree to a few hundredths of a pixel; half of them 0.6 px off: three bands
-    # read 12, three 12.6, and the mean of six is uncertain by about 0.3 / sqrt(6)
-    assert same < 0.04, errors
-    assert 0.08 < apart < 0.2, errors
+    # one surface: the bands agree to a few hundredths of a pixel, and what is left is the candidates'
+    # grid (0.25 px: 0.072 px, the same in every band); half of them 0.6 px off: three bands read 12, three
+    # 12.6, and the mean of six is uncertain by about 0.3 / sqrt(6) besides
+    grid = STEP_PX / np.sqrt(12.0)
+    assert grid <= same < grid + 0.01, errors
+    assert 0.12 < np.sqrt(apart**2 - grid**2) < 0.2, errors
     # too few rows for three bands: no standard error (inf)
     flat = blob_cost_curve(left, right, np.full(60, 30), np.arange(60, 120), _DISP, 2 * _DISP + 4, bands=True)
     assert flat.own_sd_px() == float("inf")
