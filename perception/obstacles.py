@@ -1183,9 +1183,10 @@ class ObstacleExtractor:
         ``reading``: the blob's cost curve's own reading and its standard error (px), a second
         measurement of a face one disparity holds.  A face placed by its photometric fit is moved to the
         two measurements' inverse-variance mean, each weighted by how its own row bands agree
-        (``perception.row_bands``): on texture that aliases, one of the two can be off by a fifth of a
-        pixel while its pixels' scatter says nothing (the independent renderer's box at 9.3 m: the fit
-        3.43 px with its bands 0.10 px apart, the curve 3.57 px within 0.05 px, for 3.57)."""
+        (``perception.row_bands``; the curve's also by its candidates' grid): on texture that aliases,
+        one of the two can be off by a fifth of a pixel while its pixels' scatter says nothing (the
+        independent renderer's box at 9.3 m: the fit 3.43 px, standard error 0.10 px by its bands; the
+        curve 3.57 px, 0.05 by its bands and 0.07 by its grid; the truth 3.57)."""
         depth, plane, left_gray, right_gray = views.depth, views.plane, views.left_gray, views.right_gray
         x, y, w, h = box
         disp = depth.disparity_px[y : y + h, x : x + w]

@@ -70,7 +70,8 @@ def test_the_box_at_8_to_9_m_is_not_widened_by_the_lawn_beside_it(evaluations: d
 def test_the_box_at_9_m_is_within_the_papers_error(evaluations: dict[str, Evaluation]) -> None:
     # at 9.3 m the face fit read 3.43 px (4.1 % too far, 1.02 x the paper's error): on this renderer's
     # aliased texture its row bands disagree by a tenth of a pixel, while the blob's cost curve read 3.57
-    # within 0.05 (the truth 3.57); each is weighted by its bands' standard error (perception/row_bands.py)
+    # (the truth 3.57), its bands within 0.05; each is weighted by its standard error
+    # (perception/row_bands.py)
     far = [m for m in evaluations["ladder"].matches if 9.0 <= m.truth["distance_m"] <= 9.5]
     assert len(far) == 1 and far[0].found is not None
     assert far[0].x_paper <= 0.5, far[0].x_paper
