@@ -1812,10 +1812,13 @@ class ObstacleExtractor:
         # the curve's own reading and its standard error: a second measurement of a face one disparity holds,
         # where the curve is clear (one minimum, and the images prefer it)
         reading = None
-        if curves is not None and slant is None and distinct >= _DISTINCT_MIN and curves[0].support() <= _EVIDENCE_RATIO:
-            reading = (curves[0].own_px(), curves[0].own_sd_px())
-        pts = self._face_points(views, sub, box, 0.0 if curves is None else curves[0].own_px() - curves[0].sgbm_px, slant,
-                                reading)
+        own_shift = 0.0
+        if curves is not None:
+            own = curves[0].own_px()
+            own_shift = own - curves[0].sgbm_px
+            if slant is None and distinct >= _DISTINCT_MIN and curves[0].support() <= _EVIDENCE_RATIO:
+                reading = (own, curves[0].own_sd_px())
+        pts = self._face_points(views, sub, box, own_shift, slant, reading)
         if pts is None:
             return None
         evidence_edges = None if pts.edges_for_width_only else pts.edges
