@@ -64,8 +64,16 @@ _FACE_ERODE_EXTRA_PX = 2
 #: but the component's bbox may be cut by the height band or the morphology)
 _SILHOUETTE_MARGIN_PX = 4
 #: a pixel belongs to the face only if the face explains it better than the background by this many
-#: grey levels (3x3 mean absolute error; sensor noise alone gives 2.3 +- 0.35): ties go to the background
+#: grey levels (3x3 mean absolute error): ties go to the background ...
 _SILHOUETTE_MARGIN_GREY = 1.0
+#: ... and by this many standard deviations of what the frame's noise alone makes of the two errors'
+#: difference, where that is more (a camera noisier than 1 grey level; 3 sd: noise alone puts 0.3 %
+#: of a uniform background's pixels on the face) ...
+_SILHOUETTE_MARGIN_SDS = 3.0
+#: ... which is this many of the noise's sigma: each error is a 3x3 mean of absolute differences of two
+#: pixels, |N(0, 2 sigma^2)| each, and the two hypotheses share the left view's pixel (Monte Carlo over
+#: pure noise at the shifts of a face 3-10 m away: 0.28-0.35 sigma)
+_SILHOUETTE_NOISE_SD = 0.34
 #: the face fit uses at most this many pixels (evenly spread); its disparity error falls as 1/sqrt(n)
 #: and is ~0.01 px at 2000 on grass-like texture, below the renderer's and SGBM's systematic errors
 _FIT_MAX_PIXELS = 2000
@@ -455,13 +463,18 @@ def face_silhouette(
     calib: Calibration,
     region: tuple[int, int, int, int],
     floor_px: float,
+    noise_sigma: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Which pixels of ``region`` (x0, y0, x1, y1) show the face rather than the ground or sky behind.
 
     SGBM's window smears a face ~half a window into its background ("foreground fattening"), which
     inflates widths and heights by centimetres.  Here each pixel compares two hypotheses with a
     3x3 photometric error: the face's refined disparity plane, and the background (the ground
-    plane's disparity, or ``floor_px`` above the horizon).  Returns two masks in left-view pixels:
+    plane's disparity, or ``floor_px`` above the horizon).  A pixel is the face's where its error is
+    the smaller by a grey level, and by more than the frame's noise (``noise_sigma``, grey levels; 0:
+    unknown, as for the device's depth) could make it (``_SILHOUETTE_MARGIN_SDS``): on a uniform
+    background (sky, a shadowed lawn) both hypotheses match as well, and noise alone would otherwise put
+    a share of it on the face.  Returns two masks in left-view pixels:
     from the left-reference test (trusted for the right edge) and from the right-reference test
     (trusted for the left edge); occlusions spoil each test on the other side.  The third array is
     the face's disparity at the region's pixels.
@@ -477,6 +490,7 @@ def face_silhouette(
     uu = np.arange(rx0, x1, dtype=np.float64)[None, :]
     vv = np.arange(y0, y1, dtype=np.float64)[:, None]
     bg_all = ground_disparity(uu, vv, plane, calib, floor_px)
+    margin = max(_SILHOUETTE_MARGIN_GREY, _SILHOUETTE_MARGIN_SDS * _SILHOUETTE_NOISE_SD * noise_sigma)
     rows_all = np.broadcast_to((vv - y0).astype(np.float32), bg_all.shape)
 
     def verdict(ref: np.ndarray, other: np.ndarray, cx0: int, sign: float) -> tuple[np.ndarray, np.ndarray]:
@@ -494,7 +508,7 @@ def face_silhouette(
             warped = sampler.sample(other, (u + sign * disp).ravel(), cv2.INTER_LINEAR, cv2.BORDER_REPLICATE)
             return np.asarray(cv2.blur(cv2.absdiff(patch, warped.reshape(patch.shape)), (3, 3)))
 
-        return error(d_face) + _SILHOUETTE_MARGIN_GREY < error(bg_all[:, cols]), d_face
+        return error(d_face) + margin < error(bg_all[:, cols]), d_face
 
     # left reference: background just left of a face is occluded in the right view, so this test
     # is trusted for the face's right edge only ...
@@ -1504,7 +1518,8 @@ class ObstacleExtractor:
         hh_img, ww_img = left_gray.shape
         x0, y0, x1, y1 = max(0, x - m), max(0, y - m), min(ww_img, x + w + m), min(hh_img, y + h + m)
         # above the horizon the background is sky, infinitely far: disparity 0
-        sil_l, sil_r, model = face_silhouette(left_gray, right_gray, fit, views.plane, self.calib, (x0, y0, x1, y1), 0.0)
+        sil_l, sil_r, model = face_silhouette(left_gray, right_gray, fit, views.plane, self.calib, (x0, y0, x1, y1),
+                                              0.0, views.depth.noise_sigma)
         comp = np.zeros(sil_l.shape, dtype=np.uint8)
         comp[y - y0 : y - y0 + h, x - x0 : x - x0 + w] = sub
         grown = comp > 0  # SGBM fattens outwards: the true face lies within the component

@@ -222,6 +222,20 @@ def test_a_face_the_photometric_silhouette_cannot_separate_is_as_wide_as_its_edg
     assert abs(found.height_m - truth.height_m) <= 0.08, found.height_m
 
 
+@pytest.mark.parametrize("family,seed,frame", [("field_faults", 6, 3), ("field_faults", 4, 3)])
+def test_a_face_before_a_uniform_background_in_a_noisy_camera_is_as_wide_as_the_face(
+    family: str, seed: int, frame: int
+) -> None:
+    # field scenes of tuning seeds: the paper's box 5.3-5.5 m ahead of the faulty rig (noise 4, right gain
+    # +12 %, a soft lens), before the sky and a shadowed lawn.  There the face and the background match a
+    # pixel about as well, and a fixed margin of 1 grey level between the two errors left the pixels beside
+    # the face to the noise: 7-8 cm too wide.  The margin is now 3 sd of what the frame's own noise makes of
+    # the errors' difference (face_silhouette)
+    truth, found, _ = _the_truth_as_found(family, seed, frame)
+    assert abs(found.width_m - truth.width_m) < 0.045, found.width_m
+    assert abs(found.height_m - truth.height_m) < 0.04, found.height_m
+
+
 @pytest.mark.parametrize("family,seed,frame", [("field_faults", 17, 1), ("field_empty", 13, 1), ("field_empty", 25, 2)])
 def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: str, seed: int, frame: int) -> None:
     # field scenes of tuning seeds (bench/splits.py): a picket fence or a lattice panel 14-19 m behind the lawn
