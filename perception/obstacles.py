@@ -67,8 +67,9 @@ _SILHOUETTE_MARGIN_PX = 4
 #: grey levels (3x3 mean absolute error): ties go to the background ...
 _SILHOUETTE_MARGIN_GREY = 1.0
 #: ... and by this many standard deviations of what the frame's noise alone makes of the two errors'
-#: difference, where that is more (a camera noisier than 1 grey level; 3 sd: noise alone puts 0.3 %
-#: of a uniform background's pixels on the face) ...
+#: difference, where that is more (a camera noisier than 1 grey level; 3 sd: noise alone puts 1-2 % of
+#: a uniform background's pixels on the face, with the frame's estimate of its noise, which reads pure
+#: noise 16 % low; a margin of 1 grey level put 25-36 % there at sigma 4) ...
 _SILHOUETTE_MARGIN_SDS = 3.0
 #: ... which is this many of the noise's sigma: each error is a 3x3 mean of absolute differences of two
 #: pixels, |N(0, 2 sigma^2)| each, and the two hypotheses share the left view's pixel (Monte Carlo over

@@ -10,11 +10,13 @@ from bench.accuracy import match
 from camera.frames import Calibration, Mount, StereoFrame
 from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
-from perception.depth import DepthMap, StereoDepth
+from perception.depth import DepthMap, FaceFit, PlaneModel, StereoDepth
 from perception.geometry import GroundPlane, back_project
+from perception.noise import noise_sigma
 from perception.obstacles import (
     ObstacleExtractor,
     discontinuities,
+    face_silhouette,
     far_side_of_jumps,
     foot_disparity,
     forward_per_depth,
@@ -220,6 +222,24 @@ def test_a_face_the_photometric_silhouette_cannot_separate_is_as_wide_as_its_edg
     truth, found, _ = _the_truth_as_found(family, seed, frame)
     assert abs(found.width_m - truth.width_m) <= 0.06, found.width_m
     assert abs(found.height_m - truth.height_m) <= 0.08, found.height_m
+
+
+@pytest.mark.parametrize("sigma", [2.0, 4.0, 6.0])
+def test_noise_alone_puts_almost_none_of_a_uniform_background_on_a_face(sigma: float) -> None:
+    # a uniform sky seen by both views with the frame's noise, and a face's reading of 6.5 px (5 m) over it:
+    # the face and the sky match every pixel alike, so the pixels the silhouette gives the face are the
+    # noise's doing. With the margin at 3 sd of the difference noise makes of the two errors, 1.3-1.9 % of
+    # them (the frame's estimate reads this noise 16 % low); a fixed margin of 1 grey level gave the face
+    # 10-13 % at sigma 2, 25-36 % at 4 and 30-47 % at 6
+    calib = oakd_calibration(mount=MOUNT)
+    rng = np.random.default_rng(7)
+    left, right = (np.clip(np.rint(170.0 + rng.normal(0.0, sigma, (calib.height, calib.width))), 0, 255).astype(np.uint8)
+                   for _ in range(2))
+    fit = FaceFit(PlaneModel(320.0, 30.0), np.array([0.0, 0.0, 6.5]), 320.0, 30.0, rms=0.0, inliers=0)
+    region = (200, 5, 440, 60)  # above the horizon of the camera pitched 8 degrees: the background is the sky
+    sil_l, sil_r, _ = face_silhouette(left, right, fit, GroundPlane.from_mount(calib.mount), calib, region, 0.0,
+                                      noise_sigma(left))
+    assert sil_l.mean() < 0.025 and sil_r.mean() < 0.025, (sil_l.mean(), sil_r.mean())
 
 
 @pytest.mark.parametrize("family,seed,frame", [("field_faults", 6, 3), ("field_faults", 4, 3)])
