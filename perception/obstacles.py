@@ -1829,10 +1829,12 @@ class ObstacleExtractor:
         # where the curve is clear (one minimum, and the images prefer it)
         reading = None
         own_shift = 0.0
+        support: float | None = None  # the curve's support of its own reading (the images' preference)
         if curves is not None:
+            support = curves[0].support()
             own = curves[0].own_px()
             own_shift = own - curves[0].sgbm_px
-            if slant is None and distinct >= _DISTINCT_MIN and curves[0].support() <= _EVIDENCE_RATIO:
+            if slant is None and distinct >= _DISTINCT_MIN and support <= _EVIDENCE_RATIO:
                 reading = (own, curves[0].own_sd_px())
         pts = self._face_points(views, sub, box, own_shift, slant, reading)
         if pts is None:
@@ -1846,8 +1848,8 @@ class ObstacleExtractor:
                 log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
                 return None
             distinct = 1.0
-        if curves is not None and curves[0].support() > _EVIDENCE_RATIO and not self._edges_support(views, evidence_edges):
-            log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, curves[0].support())
+        if support is not None and support > _EVIDENCE_RATIO and not self._edges_support(views, evidence_edges):
+            log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, support)
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
         z_med = median(dist)
