@@ -99,6 +99,18 @@ _SLANT_WINDOW_PX = 31
 #: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4); the
 #: foot test's bound too (``_stands_farther``: how near a reading where the blob's foot stands may come)
 _DISTINCT_MIN = 0.4
+#: beyond the range a frame resolves, a blob whose foot lies more than this many depth jumps farther
+#: than its reading floats (``_floats_beyond_range``): three times what the foot test asks of a blob
+#: where the images also match the farther reading (``_stands_farther``), since there no image test
+#: backs it.  On a level lawn a jump's 0.5 px is 3 rows under a 0.46 m camera, 2.3 under a 0.35 m one;
+#: the device's depth (its median filter and left-right check) leaves a smooth face's lowest rows
+#: unmatched, 2.7 jumps of them on the demo's trash can at 7.3 m (``tests/test_production_defaults.py``)
+_FAR_FLOAT_JUMPS = 3.0
+#: ... unless the image below it continues it: the median grey levels of its pixels and of the gap below
+#: it differ by at most this many sd of the frame's noise (two medians of one uniform face differ by a
+#: fraction of one pixel's noise; on the field tuning seeds 0-29 and seeds 30-59, 9 of 11 real faces'
+#: floating parts were within 2 sd, and 7 of 69 backdrops matched too near)
+_SAME_SURFACE_SIGMAS = 2.0
 #: the matching evidence for one reading over another: its mean error is at most this share of the
 #: other's (a fifth better; an effect size, not a fit).  Used three ways:
 #: - a blob's own reading against a typical disparity (``CostCurve.support``): a blob the images do not
@@ -431,6 +443,15 @@ def foot_disparity(
 
 
 @dataclass(frozen=True)
+class Found:
+    """A blob's obstacle, and whether it floats beyond the range its frame resolves
+    (``ObstacleExtractor._floats_beyond_range``): kept only as a fragment of a standing one."""
+
+    obstacle: Obstacle
+    floats: bool
+
+
+@dataclass(frozen=True)
 class Contact:
     """A blob's median disparity, the forward distance of the upright face that reads it, and its
     ``contact_gap`` there (rows, columns, the ground's disparity, the face's)."""
@@ -667,6 +688,12 @@ def _union_hull(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None
     return cv2.convexHull(np.concatenate(parts).astype(np.int32)).reshape(-1, 2)
 
 
+def _fragments_of_one(a: Obstacle, b: Obstacle, gap_px: int, depth_ratio: float) -> bool:
+    """Are two obstacles fragments of one face (``merge_fragments``'s test)?"""
+    near, far = sorted((a.distance_m, b.distance_m))
+    return _boxes_touch(a.bbox, b.bbox, gap_px) and far <= (1.0 + depth_ratio) * near
+
+
 def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) -> list[Obstacle]:
     """Join the fragments of one face: obstacles whose image boxes overlap or lie within ``gap_px``
     (the mask's closing, which would have joined them) and whose distances differ by less than a depth
@@ -679,8 +706,7 @@ def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) 
         for i in range(len(out)):
             for j in range(i + 1, len(out)):
                 a, b = out[i], out[j]
-                near, far = sorted((a.distance_m, b.distance_m))
-                if _boxes_touch(a.bbox, b.bbox, gap_px) and far <= (1.0 + depth_ratio) * near:
+                if _fragments_of_one(a, b, gap_px, depth_ratio):
                     out[i] = _merged(a, b)
                     del out[j]
                     merged = True
@@ -688,6 +714,24 @@ def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) 
             if merged:
                 break
     return out
+
+
+def fragments_of_standing(
+    standing: list[Obstacle], floating: list[Obstacle], gap_px: int, depth_ratio: float
+) -> list[Obstacle]:
+    """The ``floating`` obstacles that are fragments of a standing one (``merge_fragments``'s test,
+    directly or through other such fragments): a face's upper part or one edge strip ends above its
+    foot where its lower part is as grey as the lawn, while another part of it reaches down."""
+    kept: list[Obstacle] = []
+    anchors = list(standing)
+    rest = list(floating)
+    while True:
+        joined = [f for f in rest if any(_fragments_of_one(f, a, gap_px, depth_ratio) for a in anchors)]
+        if not joined:
+            return kept
+        kept += joined
+        anchors += joined
+        rest = [f for f in rest if not any(f is j for j in joined)]
 
 
 #: a flat span joins two edges only where the disparities seen in it contradict the pair's in at most
@@ -1109,6 +1153,7 @@ class ObstacleExtractor:
         _, labels, stats = components(m)
         count, labels, stats = self._join(labels, stats, views)
         found: list[Obstacle] = []
+        floating: list[Obstacle] = []  # beyond the resolved range, far above their feet
         for label in range(1, count):
             x, y, w, h, area_px = (int(v) for v in stats[label])
             if area_px < self.config.min_pixels:
@@ -1118,10 +1163,12 @@ class ObstacleExtractor:
             parts = split_by_depth(sub, disp, self.config.min_pixels, 2.0 * self.config.split_disparity_ratio)
             for part in parts:
                 for psub, box in self._pieces(views, part, x, y, whole=part is sub):
-                    ob = self._measure(views, psub, box)
-                    if ob is not None:
-                        found.append(ob)
-        found = merge_fragments(found, self.config.close_px, self.config.split_disparity_ratio)
+                    measured = self._measure(views, psub, box)
+                    if measured is not None:
+                        (floating if measured.floats else found).append(measured.obstacle)
+        c = self.config
+        found += fragments_of_standing(found, floating, c.close_px, c.split_disparity_ratio)
+        found = merge_fragments(found, c.close_px, c.split_disparity_ratio)
         found.sort(key=lambda o: o.distance_m)
         for i, ob in enumerate(found, start=1):
             ob.id = i
@@ -1739,13 +1786,12 @@ class ObstacleExtractor:
         foot is set against what the blob's reading, as an upright face (its ``contact``'s forward
         distance moved to the reading), reads at the foot's pixel (``_face_at_foot``), and the farther
         reading looked for is the foot's moved back to the blob's own pixels."""
-        c, own = self.config, curve.own_px()
-        if contact is None or not own > 0:
+        own = curve.own_px()
+        feet = self._foot_readings(views, sub, box, own, contact, distance_m)
+        if feet is None:
             return False
-        blur = self.depth_config.block_size_px // 2 + 1
-        foot = foot_disparity(sub, box, views.plane, self.calib, blur, self._mask_floor_m(views, distance_m))
-        at_foot = self._face_at_foot(views, sub, box, contact.forward_m * contact.disparity_px / own)
-        if at_foot - foot <= jump_px(at_foot, c.split_disparity_ratio, c.split_min_jump_px):
+        foot, at_foot, jump = feet
+        if at_foot - foot <= jump:
             return False
         foot = foot * own / at_foot  # the foot's reading at the blob's own pixels
         closeness = curve.farther_match(foot)
@@ -1753,6 +1799,67 @@ class ObstacleExtractor:
             return False
         log.debug("blob at %s stands at %.2f px by its foot, %.2f by its match, and the images match there "
                   "as well (%.2f)", box, foot, own, closeness)
+        return True
+
+    def _foot_readings(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_px: float,
+        contact: Contact | None, distance_m: float,
+    ) -> tuple[float, float, float] | None:
+        """Where the blob's lowest columns meet the ground (``foot_disparity``, its lowest points as high
+        above the ground as the obstacle mask's floor at ``distance_m``), what its reading ``own_px`` as
+        an upright face (its ``contact``'s forward distance moved to the reading) reads at that pixel
+        (``_face_at_foot``), and a depth jump there (the cuts' ``jump_px``): (foot, face there, jump) in
+        px; None without a contact or a reading."""
+        if contact is None or not own_px > 0:
+            return None
+        c = self.config
+        blur = self.depth_config.block_size_px // 2 + 1
+        foot = foot_disparity(sub, box, views.plane, self.calib, blur, self._mask_floor_m(views, distance_m))
+        at_foot = self._face_at_foot(views, sub, box, contact.forward_m * contact.disparity_px / own_px)
+        return foot, at_foot, jump_px(at_foot, c.split_disparity_ratio, c.split_min_jump_px)
+
+    def _floats_beyond_range(
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_px: float,
+        contact: Contact | None, distance_m: float,
+    ) -> bool:
+        """Beyond the range the frame resolves the height band to (``FrameViews.range_m``), does the
+        blob's foot (``_foot_readings``) lie more than ``_FAR_FLOAT_JUMPS`` depth jumps farther than
+        its own reading?  There the hover test's height error lets any blob stand and SGBM seldom
+        matches the lawn below to show the ground behind (``_floats``), but where a blob meets the
+        ground in the image is measured as well as near by: on a level lawn the ground's disparity grows
+        by the baseline over the camera's height with each row down (a sixth of a pixel for a mower's
+        camera), whatever the range.  A blob that far above its foot, with no silhouette edges that make
+        it a face (a face's edge strip may end above its foot where its lower part is as grey as the
+        lawn, and its other side reaches down), is a backdrop matched too near: a hedge, a fence or a
+        wall at the horizon, or a tree's crown.  Unless its foot may be hidden behind something nearer:
+        between its lowest pixels and where it would meet the ground (its ``contact`` gap), in some strip
+        of its columns as wide as SGBM's window, more of the pixels read a depth jump nearer than it than
+        ``_floats``' ground-behind test leaves (``floating_behind_fraction``): a tree trunk behind a parked
+        car, or a thing wider above than at its foot whose foot is hidden so (``_stands_somewhere``'s
+        strips); the few nearer readings that noise leaves on a far lawn are not enough.  Nor where the
+        image below it continues its own face: the median grey level of that gap within
+        ``_SAME_SURFACE_SIGMAS`` of the frame's noise of the blob's (a uniform face's lower part, as grey
+        as the lawn, left unmatched; a backdrop's blob is the sky, a fence or a hedge over a lawn of
+        another grey)."""
+        feet = self._foot_readings(views, sub, box, own_px, contact, distance_m)
+        if feet is None or contact is None or distance_m <= views.range_m:
+            return False
+        foot, at_foot, jump = feet
+        if at_foot - foot <= _FAR_FLOAT_JUMPS * jump:
+            return False
+        nearer = views.depth.disparity_px[contact.rows, contact.cols] > contact.face_px + jump
+        strip = (contact.cols - box[0]) // max(1, self.depth_config.block_size_px)
+        hidden = np.bincount(strip, weights=nearer) > (1.0 - self.config.floating_behind_fraction) * np.bincount(strip)
+        if hidden.any():
+            return False
+        if views.left_gray is not None:
+            x, y, w, h = box
+            own = median(views.left_gray[y : y + h, x : x + w][sub].astype(np.float64))
+            below = median(views.left_gray[contact.rows, contact.cols].astype(np.float64))
+            if abs(below - own) <= _SAME_SURFACE_SIGMAS * max(views.depth.noise_sigma, 1.0):
+                return False
+        log.debug("blob at %s beyond the resolved range floats: its foot reads %.2f px, its face there %.2f",
+                  box, foot, at_foot)
         return True
 
     def _hovers(self, views: FrameViews, distance_m: float, bottom_m: float, inset_px: int = 0) -> bool:
@@ -1804,7 +1911,7 @@ class ObstacleExtractor:
         whole = offset_cost_curve(left, right, ys[few], xs[few], at[few], top - d_o).centred_at(d_o)
         return whole, offset_cost_curve(left, right, ys, xs, at, 0.5, normalised=False).centred_at(d_o)
 
-    def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Obstacle | None:
+    def _measure(self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int]) -> Found | None:
         c = self.config
         # matching evidence first (before the costlier face fit): the cost curve says whether the images
         # support SGBM's reading (perception/cost_curve.py); a blob whose reading nothing supports, or
@@ -1914,6 +2021,8 @@ class ObstacleExtractor:
                 x0 = min(x, int(math.floor(pts.edges.left_px)))
                 x1 = max(x + w, int(math.ceil(pts.edges.right_px)) + 1)
                 out_box = (x0, y, x1 - x0, h)
+        floats = (foot_in_view and pts.edges is None and curves is not None
+                  and self._floats_beyond_range(views, sub, box, curves[0].own_px(), contact, distance))
         p = c.extent_percentile
         if pts.edges is not None:
             # the edges' columns at the face's disparity, on the ground
@@ -1968,7 +2077,7 @@ class ObstacleExtractor:
             confidence *= 0.5
         if suspect:
             confidence *= 0.5
-        return Obstacle(
+        return Found(Obstacle(
             id=0,
             distance_m=distance,
             bearing_deg=centre,
@@ -1980,4 +2089,4 @@ class ObstacleExtractor:
             bearing_min_deg=b_lo,
             bearing_max_deg=b_hi,
             lateral_m=float(mid),
-        )
+        ), floats)

@@ -44,3 +44,20 @@ def test_merged_fragments_keep_the_hull_of_both():
     assert merged.hull_px is not None
     xs, ys = merged.hull_px[:, 0], merged.hull_px[:, 1]
     assert xs.min() == 300 and xs.max() == 332 + 29 and ys.min() == 100 and ys.max() == 139
+
+
+def test_floating_obstacles_are_kept_only_as_fragments_of_standing_ones():
+    """A floating obstacle (``ObstacleExtractor._floats_beyond_range``) is kept where it touches a standing
+    one at its range, directly or through another kept fragment; one alone, or a depth jump behind, is not."""
+    from perception.obstacles import fragments_of_standing
+    from perception.result import Obstacle
+
+    def box(x: int, distance_m: float = 6.0) -> Obstacle:
+        return Obstacle(id=0, distance_m=distance_m, bearing_deg=0.0, width_m=0.2, height_m=0.5,
+                        bbox=(x, 100, 20, 30), confidence=0.9)
+
+    standing = [box(300)]
+    beside, beside_that, alone, behind = box(322), box(344), box(500), box(280, distance_m=7.0)
+    kept = fragments_of_standing(standing, [beside_that, alone, behind, beside], gap_px=5, depth_ratio=0.08)
+    assert {id(o) for o in kept} == {id(beside), id(beside_that)}
+    assert fragments_of_standing([], [beside, alone], gap_px=5, depth_ratio=0.08) == []

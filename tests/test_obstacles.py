@@ -263,12 +263,51 @@ def test_a_repetitive_backdrop_matched_a_period_too_near_is_no_obstacle(family: 
     # 0.9-1.0, in every frame of the recording); its cost curve has another minimum as deep as SGBM's
     # (perception/cost_curve.py distinctness 0.0-0.25), so nothing in the images places it there, and its
     # geometry says it cannot stand there.  (Farther readings of the same backdrop, 5.6-9.8 m away, whose
-    # minimum is more distinct, are still reported: the false obstacles bench/field.py counts)
+    # minimum is more distinct, are judged by where they meet the ground: the test below)
     calib, f = _rendered(family, seed, frame)
     assert f.truth is not None
     found = Perception(Config(), calib).process(f).obstacles
     false = [o for o in found if all(match([o], t) is None for t in f.truth.obstacles)]
     assert [o for o in false if o.distance_m < 5.0] == []
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_faults", 17, 2), ("field_empty", 13, 2), ("field_terrain", 14, 0)])
+def test_a_backdrop_matched_too_near_beyond_the_resolved_range_floats_and_is_no_obstacle(
+    family: str, seed: int, frame: int
+) -> None:
+    # field scenes of tuning seeds (bench/splits.py): a fence, a hedge or a wall 14-19 m behind the lawn,
+    # matched too near, was reported 5.6-10.6 m away, beyond the range the frame resolves the height band to
+    # (2-5.2 m), where the hover test's height error lets any blob stand and SGBM left the lawn below it
+    # unmatched.  Its lowest rows meet the ground 4.8-11 depth jumps farther than its reading
+    # (ObstacleExtractor._floats_beyond_range); the faulty rig's box in the same frame is still found
+    _only_the_truth_is_found(family, seed, frame)
+
+
+def test_a_box_seen_only_by_its_top_beyond_the_resolved_range_is_still_found() -> None:
+    # a field scene of seed 42 (in neither split; looked at when the rule was made): a box 7.4 m ahead in a
+    # garden, beyond the range the frame resolves (4.5 m).  SGBM matched only its top 13 rows; its lower part
+    # is as grey as its top (56 and 55 grey levels, noise 2.2), so the image below the blob continues its
+    # face, and the blob that floats 8 jumps above its foot is kept (ObstacleExtractor._floats_beyond_range).
+    # The recording's frames in turn, as bench field runs them: the frame's ground fit and range follow the
+    # frames before it
+    perception = None
+    for i in range(6):
+        calib, f = _rendered("field_garden", 42, i)
+        perception = perception or Perception(Config(), calib)
+        found = perception.process(f).obstacles
+    assert f.truth is not None
+    (truth,) = f.truth.obstacles
+    assert match(found, truth) is not None
+
+
+def test_a_floating_edge_strip_of_a_standing_box_stays_part_of_it() -> None:
+    # a field scene of a tuning seed: the paper's box 4.25 m ahead, 1.3 m to the left, beyond the range the
+    # frame resolves (2 m).  Its lower part is as grey as the lawn, so its right edge strip ends above the
+    # horizon and floats (ObstacleExtractor._floats_beyond_range), while the rest of the box reaches lower:
+    # the strip is a fragment of a standing obstacle (fragments_of_standing), and the box keeps its width
+    # (without the strip 0.52 m of 0.589)
+    truth, found, _ = _the_truth_as_found("field_ladder", 28, 2)
+    assert abs(found.width_m - truth.width_m) < 0.04, found.width_m
 
 
 def test_the_foot_disparity_is_where_a_blob_would_stand_with_its_lowest_points_in_the_height_band() -> None:
