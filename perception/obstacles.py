@@ -442,6 +442,11 @@ def foot_disparity(
     return float(g) / max(1.0 - band_m / plane.offset_m, 1e-3)
 
 
+#: where a blob meets the ground: (its foot's disparity, its face's there, a depth jump there) in px
+#: (``ObstacleExtractor._foot_readings``)
+Feet = tuple[float, float, float]
+
+
 @dataclass(frozen=True)
 class Found:
     """A blob's obstacle, and whether it floats beyond the range its frame resolves
@@ -1769,13 +1774,10 @@ class ObstacleExtractor:
                   box, float(e_ground.mean()), float(e_own.mean()))
         return True
 
-    def _stands_farther(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], curve: CostCurve,
-        contact: Contact | None, distance_m: float,
-    ) -> bool:
+    def _stands_farther(self, box: tuple[int, int, int, int], curve: CostCurve, feet: Feet | None) -> bool:
         """Does the blob's foot stand on the ground at a farther reading than its own, one the images match
         about as well?  Where its lowest columns meet the ground (``foot_disparity``, its lowest points as
-        high above the ground as the obstacle mask's floor at ``distance_m``: the band, or
+        high above the ground as the obstacle mask's floor at its range: the band, or
         ``mask_floor_sigmas`` of the frame's height error where that is higher) lies more than a depth
         jump (the cuts' ``jump_px``) farther than its own reading, and a reading at most that far and
         ``OTHER_MIN_PX`` farther than its own is within ``_DISTINCT_MIN`` of its match
@@ -1785,11 +1787,11 @@ class ObstacleExtractor:
         hover test's height error at a range beyond the one the frame resolves lets any blob stand.  The
         foot is set against what the blob's reading, as an upright face (its ``contact``'s forward
         distance moved to the reading), reads at the foot's pixel (``_face_at_foot``), and the farther
-        reading looked for is the foot's moved back to the blob's own pixels."""
-        own = curve.own_px()
-        feet = self._foot_readings(views, sub, box, own, contact, distance_m)
+        reading looked for is the foot's moved back to the blob's own pixels.  ``feet``: the blob's
+        ``_foot_readings`` at the curve's own reading."""
         if feet is None:
             return False
+        own = curve.own_px()
         foot, at_foot, jump = feet
         if at_foot - foot <= jump:
             return False
@@ -1804,7 +1806,7 @@ class ObstacleExtractor:
     def _foot_readings(
         self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_px: float,
         contact: Contact | None, distance_m: float,
-    ) -> tuple[float, float, float] | None:
+    ) -> Feet | None:
         """Where the blob's lowest columns meet the ground (``foot_disparity``, its lowest points as high
         above the ground as the obstacle mask's floor at ``distance_m``), what its reading ``own_px`` as
         an upright face (its ``contact``'s forward distance moved to the reading) reads at that pixel
@@ -1819,7 +1821,7 @@ class ObstacleExtractor:
         return foot, at_foot, jump_px(at_foot, c.split_disparity_ratio, c.split_min_jump_px)
 
     def _floats_beyond_range(
-        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], own_px: float,
+        self, views: FrameViews, sub: np.ndarray, box: tuple[int, int, int, int], feet: Feet | None,
         contact: Contact | None, distance_m: float,
     ) -> bool:
         """Beyond the range the frame resolves the height band to (``FrameViews.range_m``), does the
@@ -1840,8 +1842,7 @@ class ObstacleExtractor:
         image below it continues its own face: the median grey level of that gap within
         ``_SAME_SURFACE_SIGMAS`` of the frame's noise of the blob's (a uniform face's lower part, as grey
         as the lawn, left unmatched; a backdrop's blob is the sky, a fence or a hedge over a lawn of
-        another grey)."""
-        feet = self._foot_readings(views, sub, box, own_px, contact, distance_m)
+        another grey).  ``feet``: the blob's ``_foot_readings`` at its own reading."""
         if feet is None or contact is None or distance_m <= views.range_m:
             return False
         foot, at_foot, jump = feet
@@ -1985,7 +1986,11 @@ class ObstacleExtractor:
         contact = self._contact(views, sub, box)
         if foot_in_view and self._floats(views, sub, box, contact, distance):
             return None
-        if foot_in_view and curves is not None and self._stands_farther(views, sub, box, curves[0], contact, distance):
+        # where the blob meets the ground, at the curve's own reading (the foot tests here and after the lone edge)
+        feet = None
+        if foot_in_view and curves is not None:
+            feet = self._foot_readings(views, sub, box, curves[0].own_px(), contact, distance)
+        if curves is not None and self._stands_farther(box, curves[0], feet):
             return None
 
         # overhead: a blob whose lowest points are above the camera (the mower's top) by a margin passes
@@ -2021,8 +2026,7 @@ class ObstacleExtractor:
                 x0 = min(x, int(math.floor(pts.edges.left_px)))
                 x1 = max(x + w, int(math.ceil(pts.edges.right_px)) + 1)
                 out_box = (x0, y, x1 - x0, h)
-        floats = (foot_in_view and pts.edges is None and curves is not None
-                  and self._floats_beyond_range(views, sub, box, curves[0].own_px(), contact, distance))
+        floats = pts.edges is None and self._floats_beyond_range(views, sub, box, feet, contact, distance)
         p = c.extent_percentile
         if pts.edges is not None:
             # the edges' columns at the face's disparity, on the ground
