@@ -1,7 +1,8 @@
 """Stage 3: obstacles from the points that stand above the ground.
 
-Height band -> morphology -> cuts at depth discontinuities -> connected components (split again
-where their disparities are clearly bimodal) -> area threshold in square metres at the
+Height band -> morphology -> cuts at depth discontinuities (``perception.depth_jumps``) -> connected
+components (split again where their disparities are clearly bimodal; the components of one face joined
+across the span between them, ``perception.face_spans``) -> area threshold in square metres at the
 component's range -> per obstacle:
 
 * the face's sub-pixel disparity (``perception.depth.refine_face_disparity`` over the eroded
@@ -14,7 +15,9 @@ component's range -> per obstacle:
   undoes SGBM's foreground fattening; a flat face's from its silhouette edges
   (``perception.silhouette_edges``), also where SGBM matched one of them only; SGBM's mask, corrected
   for its measured fattening, when the texture is too weak to tell;
-* ``bearing_deg`` (of the face's middle) and the angular span, bbox, a confidence.
+* ``bearing_deg`` (of the face's middle) and the angular span, bbox, a confidence;
+
+and the obstacles that are fragments of one face merged (``perception.fragments``).
 """
 
 from __future__ import annotations
@@ -47,6 +50,16 @@ from perception.depth import (
     robust_lstsq,
     rows_with_depth,
 )
+from perception.depth_jumps import far_side_of_jumps, jump_px
+from perception.evidence import CURVE_MAX_PIXELS, DISTINCT_MIN, EVIDENCE_RATIO, FACE_TOL_FRACTION, FACE_TOL_PX
+from perception.face_spans import (
+    BESIDE_MIN_PX,
+    SPAN_MAX_SPREAD_SIGMAS,
+    beside,
+    join_fragments,
+    span_matches_pair,
+)
+from perception.fragments import fragments_of_standing, merge_fragments
 from perception.geometry import GroundPlane, back_project_pixels, bearing_deg, ray_dot, ray_dot_pixels
 from perception.noise import noise_texture_quantile, texture_strength
 from perception.order_stats import median, percentiles, row_medians
@@ -78,27 +91,14 @@ _SILHOUETTE_NOISE_SD = 0.34
 #: the face fit uses at most this many pixels (evenly spread); its disparity error falls as 1/sqrt(n)
 #: and is ~0.01 px at 2000 on grass-like texture, below the renderer's and SGBM's systematic errors
 _FIT_MAX_PIXELS = 2000
-#: an SGBM disparity agrees with a face model when within this many pixels plus this fraction of it
-#: (SGBM's own noise and locking: ~0.3 px, more on a slanted face)
-_FACE_TOL_PX = 0.5
-_FACE_TOL_FRACTION = 0.05
 #: a depth split keeps both parts only if each holds this share of the component's pixels
 _SPLIT_MIN_SHARE = 0.1
 #: the yawed face model must lower the photometric RMS by this fraction to be preferred
 _YAW_GAIN = 0.03
 #: a silhouette edge's disparity is known to this (px: the median over its rows of sub-pixel steps)
 _EDGE_TOL_PX = 0.25
-#: the whole cost curve is taken over at most this many of a blob's pixels (evenly spread): the mean
-#: error of a few hundred 3x3 windows is steady to a few hundredths of a grey level
-_CURVE_MAX_PIXELS = 600
 #: a slanted blob's readings are its SGBM readings' means over this window (px; about 1000 readings)
 _SLANT_WINDOW_PX = 31
-#: a hovering blob whose best other reading is nearer its own than this share of its own reading's
-#: margin over a typical disparity repeats its texture (``CostCurve.distinctness``; a ratio of the
-#: blob's own costs: on the field tuning seeds 10-29 no box fell below 0.55, 2 % of them below 0.61,
-#: while half of the false obstacles, on fences, lattices and walls at the horizon, were under 0.4); the
-#: foot test's bound too (``_stands_farther``: how near a reading where the blob's foot stands may come)
-_DISTINCT_MIN = 0.4
 #: beyond the range a frame resolves, a blob whose foot lies more than this many depth jumps farther
 #: than its reading floats (``_floats_beyond_range``): three times what the foot test asks of a blob
 #: where the images also match the farther reading (``_stands_farther``), since there no image test
@@ -111,22 +111,6 @@ _FAR_FLOAT_JUMPS = 3.0
 #: fraction of one pixel's noise; on the field tuning seeds 0-29 and seeds 30-59, 9 of 11 real faces'
 #: floating parts were within 2 sd, and 7 of 69 backdrops matched too near)
 _SAME_SURFACE_SIGMAS = 2.0
-#: the matching evidence for one reading over another: its mean error is at most this share of the
-#: other's (a fifth better; an effect size, not a fit).  Used three ways:
-#: - a blob's own reading against a typical disparity (``CostCurve.support``): a blob the images do not
-#:   support so (noise or compression blocks matched in a flat sky, grass texture matched at random) is
-#:   a mismatch, unless its silhouette edges placed it (a flat face's evidence is at its edges only).  On
-#:   the field tuning seeds 0-29 no box standing on the lawn was above 0.65, a third of the false
-#:   obstacles were; the one box above 0.8 (a flat face) has its edges;
-#: - a hovering blob's contact gap (``contact_gap``) that the ground's disparity, row by row, matches so
-#:   much better than the blob's shows the ground through where its foot would be
-#:   (``_ground_shows_through``): a mismatch.  A face's own foot, or something nearer in front, matches
-#:   the blob's reading at least as well (ratio 1 or above); a gap too flat to tell stays near 1.  On the
-#:   tuning seeds the hovering boxes' ratios were 0.84 and up, a sixth of the hovering false obstacles'
-#:   under 0.8;
-#: - the span between two fragments against a typical offset and the ground behind it
-#:   (``span_matches_pair``)
-_EVIDENCE_RATIO = 0.8
 #: the widest flat face a lone edge strip is searched across for its other side (m, at the strip's distance)
 _LONE_EDGE_MAX_WIDTH_M = 1.5
 #: a lone edge strip's least height (px) and height over width
@@ -137,8 +121,6 @@ _LONE_EDGE_MIN_ASPECT = 1.5
 _GAP_STRIP_MIN_PIXELS = 5
 #: at most this many of a contact gap's pixels are matched (evenly spaced)
 _GAP_MAX_PIXELS = 10000
-#: the background beside a blob is looked at in strips at least this wide (px) on each side
-_BESIDE_MIN_PX = 16
 #: the silhouette is used only if each test gives the face this share of the component's pixels
 _SILHOUETTE_MIN_SHARE = 0.5
 #: SGBM's mask extends this many pixels beyond half its window on every side of a face (measured
@@ -155,7 +137,7 @@ _MIN_AGREEING_SHARE = 0.5
 
 def _consistent(d: np.ndarray, model_d: np.ndarray) -> np.ndarray:
     """Which SGBM disparities ``d`` agree with a face model's ``model_d``."""
-    return np.asarray(np.abs(d - model_d) < _FACE_TOL_PX + _FACE_TOL_FRACTION * model_d)
+    return np.asarray(np.abs(d - model_d) < FACE_TOL_PX + FACE_TOL_FRACTION * model_d)
 
 
 def _agrees(d: np.ndarray, model_d: np.ndarray) -> bool:
@@ -281,53 +263,6 @@ def obstacle_mask(
         far |= above < np.interp(np.hypot(fwd, right), reach, floor)
     m[ys[far], xs[far]] = False
     return m.view(np.uint8)
-
-
-def jump_px(near_px: float, ratio: float, min_jump_px: float) -> float:
-    """How much smaller a disparity than ``near_px`` is a depth jump (the cuts' definition, for one
-    pair of values): ``ratio`` of the nearer's, at least ``min_jump_px``."""
-    return max(ratio * near_px, min_jump_px)
-
-
-def _far_side(p: np.ndarray, q: np.ndarray, ratio: np.float32, min_jump_px: np.float32) -> np.ndarray:
-    """True where disparity ``p`` is the far side of a depth jump to its neighbour's ``q``.
-
-    Neighbours jump when ``|p - q| > max(ratio * max(p, q), min_jump_px)``; the far side is the
-    smaller disparity, so ``p`` is cut when ``q - p > max(ratio * q, min_jump_px)`` and ``p > 0``
-    (then ``q > 0`` too: an unknown neighbour never cuts).
-    """
-    return np.asarray((p > 0) & (q - p > np.maximum(ratio * q, min_jump_px)))
-
-
-#: the 4-neighbours (row, column offsets) a depth jump is looked for between
-_NEIGHBOURS = ((0, -1), (0, 1), (-1, 0), (1, 0))
-
-
-def discontinuities(disparity: np.ndarray, ratio: float, min_jump_px: float) -> np.ndarray:
-    """True on the far side of a depth jump between 4-neighbours (both valid)."""
-    d = np.asarray(disparity, dtype=np.float32)
-    ys, xs = np.indices(d.shape).reshape(2, -1)
-    return far_side_of_jumps(d, ys, xs, ratio, min_jump_px).reshape(d.shape)
-
-
-def far_side_of_jumps(disparity: np.ndarray, ys: np.ndarray, xs: np.ndarray, ratio: float, min_jump_px: float) -> np.ndarray:
-    """``discontinuities`` at the pixels ``(ys, xs)`` only: (N,) bool.
-
-    The obstacle mask holds a few percent of the image; testing its pixels alone costs that share
-    of the full-image test.
-    """
-    d = np.asarray(disparity, dtype=np.float32)
-    height, width = d.shape
-    p = d[ys, xs]
-    r, mj = np.float32(ratio), np.float32(min_jump_px)
-    cut = np.zeros(p.shape, dtype=bool)
-    for dy, dx in _NEIGHBOURS:
-        ny, nx = ys + dy, xs + dx
-        inside = (ny >= 0) & (ny < height) & (nx >= 0) & (nx < width)
-        # 0 beyond the border: never a cut
-        q = np.where(inside, d[np.clip(ny, 0, height - 1), np.clip(nx, 0, width - 1)], np.float32(0.0))
-        cut |= _far_side(p, q, r, mj)
-    return cut
 
 
 def ground_disparity(u: np.ndarray, v: np.ndarray, plane: GroundPlane, calib: Calibration, floor_px: float) -> np.ndarray:
@@ -550,18 +485,6 @@ def face_silhouette(
     return np.asarray(left_ref), shifted, d_l
 
 
-def beside(
-    image: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int, side_px: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """The strips of ``image`` left and right of a box (x, y, w, h) in ``rows`` (y0, y1): ``side_px`` wide,
-    ``gap_px`` clear of the box, clipped to the image (a strip may be narrower, or empty)."""
-    x, _, w, _ = box
-    y0, y1 = rows
-    width = image.shape[1]
-    return (image[y0:y1, max(0, x - gap_px - side_px) : max(0, x - gap_px)],
-            image[y0:y1, min(width, x + w + gap_px) : min(width, x + w + gap_px + side_px)])
-
-
 def decisive_rows(
     gray: np.ndarray, disparity: np.ndarray, box: tuple[int, int, int, int], rows: tuple[int, int], gap_px: int,
     noise_sigma: float, beyond_range: np.ndarray,
@@ -569,14 +492,14 @@ def decisive_rows(
     """The rows of ``rows`` in which the photometric silhouette can tell a face from its background.
 
     A row is indecisive where the lawn beside the blob (``beside``: strips as wide as the blob, at least
-    ``_BESIDE_MIN_PX``) lies beyond the depth's range (``beyond_range``,
+    ``BESIDE_MIN_PX``) lies beyond the depth's range (``beyond_range``,
     one per row: the ground plane's disparity there is under ``depth.max_range_m``'s), the stereo did
     not match it (under a quarter of the strips' pixels have a disparity) and it is not flat (its grey
-    levels spread over ``_SPAN_MAX_SPREAD_SIGMAS`` times the frame's noise).  There, near the horizon,
+    levels spread over ``SPAN_MAX_SPREAD_SIGMAS`` times the frame's noise).  There, near the horizon,
     the lawn's texture is finer than the pixels (aliased to noise): any shift explains it as badly as
     the true one, and about half of its pixels beside a far face pass as face, widening it by tens of
     cm.  A flat background (the sky, a wall) loses every tie, and a matched or nearer one is resolved."""
-    side = max(box[2], _BESIDE_MIN_PX)
+    side = max(box[2], BESIDE_MIN_PX)
     d = np.hstack(beside(disparity, box, rows, gap_px, side))
     g = np.hstack(beside(gray, box, rows, gap_px, side)).astype(np.float32)
     if d.shape[1] == 0:
@@ -584,7 +507,7 @@ def decisive_rows(
     matched = (d > 0).mean(axis=1) >= 0.25
     level = row_medians(g)[:, None]
     spread = 1.4826 * row_medians(np.abs(g - level))
-    flat = spread <= _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
+    flat = spread <= SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
     ok = matched | flat | ~beyond_range
     # the test's 3x3 error window reaches one row up and down: a row next to an indecisive one is spoiled
     eroded = ok.copy()
@@ -652,458 +575,6 @@ def split_by_depth(sub: np.ndarray, disp: np.ndarray, min_pixels: int, min_ratio
     if median(disp[near]) < (1.0 + min_ratio) * median(disp[far]):
         return [sub]
     return [near, far]
-
-
-def _boxes_touch(a: tuple[int, int, int, int], b: tuple[int, int, int, int], gap_px: int) -> bool:
-    ax, ay, aw, ah = a
-    bx, by, bw, bh = b
-    return ax <= bx + bw + gap_px and bx <= ax + aw + gap_px and ay <= by + bh + gap_px and by <= ay + ah + gap_px
-
-
-def _merged(a: Obstacle, b: Obstacle) -> Obstacle:
-    """One obstacle from two fragments of it: the nearer distance, the union of the lateral extents,
-    bearings and boxes, the higher top."""
-    lo = min(a.lateral_m - 0.5 * a.width_m, b.lateral_m - 0.5 * b.width_m)
-    hi = max(a.lateral_m + 0.5 * a.width_m, b.lateral_m + 0.5 * b.width_m)
-    x0, y0 = min(a.bbox[0], b.bbox[0]), min(a.bbox[1], b.bbox[1])
-    x1 = max(a.bbox[0] + a.bbox[2], b.bbox[0] + b.bbox[2])
-    y1 = max(a.bbox[1] + a.bbox[3], b.bbox[1] + b.bbox[3])
-    b_lo, b_hi = min(a.bearing_min_deg, b.bearing_min_deg), max(a.bearing_max_deg, b.bearing_max_deg)
-    return Obstacle(
-        id=0,
-        distance_m=min(a.distance_m, b.distance_m),
-        bearing_deg=0.5 * (b_lo + b_hi),
-        width_m=hi - lo,
-        height_m=max(a.height_m, b.height_m),
-        bbox=(x0, y0, x1 - x0, y1 - y0),
-        confidence=max(a.confidence, b.confidence),
-        pedestrian=a.pedestrian or b.pedestrian,
-        bearing_min_deg=b_lo,
-        bearing_max_deg=b_hi,
-        lateral_m=0.5 * (lo + hi),
-        hull_px=_union_hull(a.hull_px, b.hull_px),
-    )
-
-
-def _union_hull(a: np.ndarray | None, b: np.ndarray | None) -> np.ndarray | None:
-    """The convex hull (K, 2) of two hulls' vertices (either may be missing)."""
-    parts = [h for h in (a, b) if h is not None and len(h)]
-    if not parts:
-        return None
-    return cv2.convexHull(np.concatenate(parts).astype(np.int32)).reshape(-1, 2)
-
-
-def _fragments_of_one(a: Obstacle, b: Obstacle, gap_px: int, depth_ratio: float) -> bool:
-    """Are two obstacles fragments of one face (``merge_fragments``'s test)?"""
-    near, far = sorted((a.distance_m, b.distance_m))
-    return _boxes_touch(a.bbox, b.bbox, gap_px) and far <= (1.0 + depth_ratio) * near
-
-
-def merge_fragments(obstacles: list[Obstacle], gap_px: int, depth_ratio: float) -> list[Obstacle]:
-    """Join the fragments of one face: obstacles whose image boxes overlap or lie within ``gap_px``
-    (the mask's closing, which would have joined them) and whose distances differ by less than a depth
-    jump (``depth_ratio``, as the cuts define it).  Weak texture leaves holes that split a face's mask;
-    the pieces stand at one range, while two objects behind each other are a jump apart."""
-    out = list(obstacles)
-    merged = True
-    while merged:
-        merged = False
-        for i in range(len(out)):
-            for j in range(i + 1, len(out)):
-                a, b = out[i], out[j]
-                if _fragments_of_one(a, b, gap_px, depth_ratio):
-                    out[i] = _merged(a, b)
-                    del out[j]
-                    merged = True
-                    break
-            if merged:
-                break
-    return out
-
-
-def fragments_of_standing(
-    standing: list[Obstacle], floating: list[Obstacle], gap_px: int, depth_ratio: float
-) -> list[Obstacle]:
-    """The ``floating`` obstacles that are fragments of a standing one (``merge_fragments``'s test,
-    directly or through other such fragments): a face's upper part or one edge strip ends above its
-    foot where its lower part is as grey as the lawn, while another part of it reaches down."""
-    kept: list[Obstacle] = []
-    anchors = list(standing)
-    rest = list(floating)
-    while True:
-        joined = [f for f in rest if any(_fragments_of_one(f, a, gap_px, depth_ratio) for a in anchors)]
-        if not joined:
-            return kept
-        kept += joined
-        anchors += joined
-        rest = [f for f in rest if not any(f is j for j in joined)]
-
-
-#: a flat span joins two edges only where the disparities seen in it contradict the pair's in at most
-#: this share of its pixels (a face's own faint texture may match; something else seen between may not)
-_SPAN_MAX_CONTRARY = 0.1
-#: ... where its grey levels spread no more than this many times the frame's noise (a flat surface's
-#: spread is the noise's; at least one grey level, the 8-bit quantum) ...
-_SPAN_MAX_SPREAD_SIGMAS = 2.0
-#: ... and where at most this share of the background beside the pair (on each side, the same rows) lies
-#: within this many of those spreads of the span's level
-_SPAN_MAX_LOOKALIKE = 0.5
-_SPAN_MIN_CONTRAST_SIGMAS = 3.0
-
-
-def _contradicted(seen: np.ndarray, expected: float | np.ndarray, tol_px: float | np.ndarray) -> bool:
-    """Do more than ``_SPAN_MAX_CONTRARY`` of the disparities SGBM saw in a span (0 = none) stand
-    farther than ``tol_px`` from the ``expected`` one?"""
-    return bool(np.mean((seen > 0) & (np.abs(seen - expected) > tol_px)) > _SPAN_MAX_CONTRARY)
-
-
-def spans_one_face(
-    gray: np.ndarray,
-    disparity: np.ndarray,
-    a: tuple[int, int, int, int],
-    b: tuple[int, int, int, int],
-    d_pair: float,
-    tol_px: float,
-    noise_sigma: float,
-    right: np.ndarray | None = None,
-) -> bool:
-    """Are two fragments at one disparity the two vertical edges of one weakly textured face?
-
-    On a flat face (a painted box, a board) SGBM matches only the silhouette's vertical edges: the
-    interior is vetoed as flat, so the mask holds two strips a face's width apart and the face would
-    be measured as two thin obstacles.  They are one face when they share most of their rows, nothing
-    seen between them stands at another depth, and the span between them is a surface of its own: flat
-    (its grey levels spread like the frame's noise, ``DepthMap.noise_sigma``) and unlike the background
-    beside the pair: on each side in view, at most half of the background's pixels in those rows lie
-    within ``_SPAN_MIN_CONTRAST_SIGMAS`` of that spread of the span's level.  Two posts with the sky or
-    a flat wall between them fail the last test (the span looks like their outside), a hedge or a trunk
-    seen between two blobs the flatness test (and the outer edges' test below), a lawn the depth test.
-
-    A span that is not flat (a face's faint texture under the sensor's noise, mortar or plank lines, the
-    lawn beside its lower rows) is still one face's when, with the ``right`` view, the face's silhouette
-    edges are found at the pair's outer sides (``outer_edges_found``): a gain, blur or vignetting
-    difference between the cameras moves a face's two edges by opposite amounts, so SGBM reads them at
-    two disparities, and with a far face's interior unmatched they are two fragments.
-
-    Two that share only their foot (one edge's strip cut short above, where the face is as dark as the
-    backdrop beside it) are one face only where all three hold: the span flat, unlike the background
-    beside the pair, and the face's silhouette edges at the pair's outer sides in both views (a fragment
-    of lawn or shadow at a thing's foot also shares its row).
-    """
-    (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
-    x0, x1 = ax + aw, bx  # the span's columns
-    r0, r1 = max(ay, by), min(ay + ah, by + bh)
-    shares_most = r1 - r0 >= 0.5 * max(ah, bh)
-    shares_half = r1 - r0 >= 0.5 * min(ah, bh)
-    # an edge strip cut short below (its lower part too faint against the lawn beside it) still shares
-    # the face's top with the other edge: only the top edge may then join them
-    same_top = shares_half and abs(ay - by) <= _TOP_EDGE_SEARCH_PX
-    # one cut short above (its upper part against a backdrop of the face's own grey) still meets the lawn
-    # in the other's row, but so does a fragment of lawn or shadow at a thing's foot: only a flat span
-    # unlike the background beside the pair, with both views' silhouette edges at the pair's outer
-    # sides, may then join them
-    foot_only = not (shares_most or same_top)
-    if foot_only and not (shares_half and abs(ay + ah - by - bh) <= _TOP_EDGE_SEARCH_PX):
-        return False
-    if x1 - x0 < 3:
-        return False
-    if _contradicted(disparity[r0:r1, x0:x1], d_pair, tol_px):
-        return False
-    inside = gray[r0:r1, x0:x1].astype(np.float32)
-    level = median(inside.ravel())
-    spread = max(1.4826 * median(np.abs(inside.ravel() - level)), noise_sigma)
-    flat = spread <= _SPAN_MAX_SPREAD_SIGMAS * max(noise_sigma, 1.0)
-    if not flat and right is None:
-        return False
-    pair = (ax, r0, bx + bw - ax, r1 - r0)
-    sides = [sd for sd in beside(gray, pair, (r0, r1), 0, x1 - x0) if sd.shape[1] >= 3]
-    band = _SPAN_MIN_CONTRAST_SIGMAS * spread
-    # the background seen through a gap would show the span's level beside the pair too
-    surface = (shares_most or foot_only) and bool(sides) and all(
-        float(np.mean(np.abs(sd.astype(np.float32) - level) <= band)) <= _SPAN_MAX_LOOKALIKE for sd in sides
-    )
-    if foot_only:
-        return flat and surface and right is not None and outer_edges_found(gray, right, a, b, d_pair, noise_sigma)
-    # where the background beside the pair looks like the span (a dark face before a shadowed lawn or a
-    # dark wall), the face's own top edge still tells it: an occluding face ends in an edge at its top
-    # that runs across the whole span and stops where the face stops
-    if not (surface or top_edge_closes(gray, (ax, min(ay, by), bx + bw - ax, r1 - min(ay, by)), (x0, x1),
-                                       (min(ay, by), max(ay, by)), noise_sigma)):
-        return False
-    # a span that is not flat is one face's where both views show its outer silhouette edges (the costlier
-    # test, last)
-    return flat or (right is not None and outer_edges_found(gray, right, a, b, d_pair, noise_sigma))
-
-
-#: a face's silhouette edge found for a pair of fragments may lie this many pixels outside the pair's
-#: boxes (the edge's sub-pixel column against the mask's, which SGBM's window fattens: inside them)
-_OUTER_EDGE_SLACK_PX = 2
-
-
-def outer_edges_found(
-    left: np.ndarray, right: np.ndarray, a: tuple[int, int, int, int], b: tuple[int, int, int, int],
-    d_pair: float, noise_sigma: float,
-) -> bool:
-    """Are the silhouette edges of one face, measured over the box of two fragments side by side
-    (``flat_face_edges`` about their disparity ``d_pair``: a clear step in both views, in enough rows,
-    the two edges' disparities agreeing), the pair's outer sides, each edge within its own fragment?"""
-    (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
-    y0, y1 = min(ay, by), max(ay + ah, by + bh)
-    edges = flat_face_edges(left, right, (ax, y0, bx + bw - ax, y1 - y0), d_pair, noise_sigma)
-    if edges is None:
-        return False
-    m = _OUTER_EDGE_SLACK_PX
-    return ax - m <= edges.left_px <= ax + aw and bx <= edges.right_px <= bx + bw + m
-
-
-#: the top edge of a face between two fragments: the grey-level step between the rows above and below it,
-#: each averaged over this many rows ...
-_TOP_EDGE_ROWS = 3
-#: ... must exceed this many of the step's noise sd (the frame's noise, ``sqrt(2 / rows)`` of it averaged)
-_TOP_EDGE_SIGMAS = 4.0
-#: ... in at least this share of the span's columns, one sign, and in at most _SPAN_MAX_LOOKALIKE of the
-#: columns on either side of the pair (the edge stops with the face)
-_TOP_EDGE_MIN_SHARE = 0.8
-#: the row of the edge is searched this far about the fragments' top rows (their masks are fattened by
-#: SGBM's window and the mask's morphology)
-_TOP_EDGE_SEARCH_PX = 6
-#: beside the pair the same edge is looked for this many rows above and below the span's
-_TOP_EDGE_SLANT_PX = 3
-
-
-def top_edge_closes(
-    gray: np.ndarray, pair: tuple[int, int, int, int], span_cols: tuple[int, int], tops: tuple[int, int],
-    noise_sigma: float,
-) -> bool:
-    """Does a horizontal edge at the top of two fragments close the span between them?
-
-    A face's top occludes what lies behind it: in every column of the span its grey level steps at
-    one row, the fragments' top (within ``_TOP_EDGE_SEARCH_PX`` of their mask's tops), by more than
-    ``_TOP_EDGE_SIGMAS`` of the step's noise (the frame's own, ``noise_sigma``), and the step ends where the
-    pair ends: beside the pair, in those rows, it shows in at most ``_SPAN_MAX_LOOKALIKE`` of the columns.
-    Two posts with the sky or a wall seen between them have no such edge between them (the background
-    runs on above and below their tops), and a horizon or a wall's top behind them runs on beside them."""
-    x, _, w, _ = pair
-    x0, x1 = span_cols
-    k = _TOP_EDGE_ROWS
-    lo, hi = max(k, tops[0] - _TOP_EDGE_SEARCH_PX), min(gray.shape[0] - k, tops[1] + _TOP_EDGE_SEARCH_PX)
-    if x1 - x0 < 3 or hi <= lo:
-        return False
-    side = max(_BESIDE_MIN_PX, x1 - x0)
-    c0, c1 = max(0, x - side), min(gray.shape[1], x + w + side)  # the pair and what lies beside it
-    # the mean of the k rows from each row down (k-row sums over the rows the search needs): the step at a
-    # row is the mean below it minus the mean above it
-    rows = gray[lo - k : hi + k, c0:c1].astype(np.float32)
-    means = cv2.boxFilter(rows, -1, (1, k), anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)
-    step = means[k : k + hi - lo] - means[: hi - lo]  # (rows lo..hi, columns c0..c1)
-    x, x0, x1 = x - c0, x0 - c0, x1 - c0
-    limit = _TOP_EDGE_SIGMAS * max(noise_sigma, 1.0) * float(np.sqrt(2.0 / k))
-    span = step[:, x0:x1]
-    shares = np.maximum(np.mean(span > limit, axis=1), np.mean(span < -limit, axis=1))
-    row = int(np.argmax(shares))
-    if shares[row] < _TOP_EDGE_MIN_SHARE:
-        return False
-    sign = 1.0 if np.mean(span[row] > limit) >= np.mean(span[row] < -limit) else -1.0
-    # the same edge beside the pair: a step of the same sign, at least half the span's, a few rows up or
-    # down (a slanted crest or wall top runs on at a neighbouring row)
-    same = max(limit, 0.5 * median(np.abs(span[row])))
-    near_rows = (sign * step[max(0, row - _TOP_EDGE_SLANT_PX) : row + _TOP_EDGE_SLANT_PX + 1]).max(axis=0, keepdims=True)
-    for sd in beside(near_rows, (x, 0, w, 1), (0, 1), 0, side):
-        if sd.shape[1] >= 3 and float(np.mean(sd > same)) > _SPAN_MAX_LOOKALIKE:
-            return False
-    return True
-
-
-#: two fragments farther apart in disparity than a depth jump may still be one slanted face when their
-#: disparities differ by at most this ratio (a face turned up to ~60 degrees across a box's width at 3-10 m)
-_SLANT_MAX_RATIO = 1.25
-
-
-#: the span between two fragments is matched this far (px) clear of them: the 9x9 mean removal and the
-#: 3x3 error of ``perception.cost_curve`` reach 5 px, and the fragments' own edges must not decide it
-_SPAN_CLEAR_PX = 6
-#: ... and in this many parts across the gap, each of which must match as the surface joining them
-_SPAN_PARTS = 3
-
-
-def _between(
-    a: tuple[int, int, int, int], b: tuple[int, int, int, int], reach_px: int
-) -> tuple[int, int, int, int] | None:
-    """The part of the image between two boxes that share rows (the columns between them, the shared
-    rows) or columns (the rows between them, the shared columns), at least half the smaller box's, as
-    a box (x, y, w, h) ``_SPAN_CLEAR_PX`` clear of both; side by side, also ``reach_px`` clear of the
-    right-hand box, so that no disparity up to it samples that box in the right view; None when they
-    share too little or nothing is left between them."""
-    (ax, ay, aw, ah), (bx, by, bw, bh) = sorted((a, b))
-    r0, r1 = max(ay, by), min(ay + ah, by + bh)
-    c0, c1 = max(ax, bx), min(ax + aw, bx + bw)
-    m = _SPAN_CLEAR_PX
-    if r1 - r0 < 0.5 * min(ah, bh) and c1 - c0 < 0.5 * min(aw, bw):
-        return None  # a face's two edges share most of their rows (its top and its foot), or columns
-    if r1 > r0 and c1 <= c0:  # side by side
-        x0, x1 = ax + aw + m, bx - reach_px - m
-        return (x0, r0, x1 - x0, r1 - r0) if x1 > x0 else None
-    if c1 > c0 and r1 <= r0:  # one above the other
-        (_, y0a, _, h0a), (_, y0b, _, h0b) = sorted((a, b), key=lambda box: box[1])
-        y0, y1 = y0a + h0a + m, y0b - m
-        return (c0, y0, c1 - c0, y1 - y0) if y1 > y0 else None
-    return None
-
-
-def _nothing_between(
-    labels: np.ndarray, box_a: tuple[int, int, int, int], box_b: tuple[int, int, int, int], a: int, b: int
-) -> bool:
-    """Is the image between two components' boxes (``_between``) free of every other component?"""
-    span = _between(box_a, box_b, 0)
-    if span is None:
-        return False
-    x, y, w, h = span
-    seen = labels[y : y + h, x : x + w]
-    return bool(((seen == 0) | (seen == a) | (seen == b)).all())
-
-
-def span_matches_pair(
-    left: np.ndarray,
-    right: np.ndarray,
-    disparity: np.ndarray,
-    a: tuple[int, int, int, int],
-    b: tuple[int, int, int, int],
-    d_a: float,
-    d_b: float,
-    min_pixels: int,
-    ground_px: Callable[[np.ndarray, np.ndarray], np.ndarray],
-) -> bool:
-    """Do the images say that what lies between two fragments is the surface joining them?
-
-    The matching-cost side of ``spans_one_face``, for a face with a texture too faint for SGBM's
-    windows (vetoed as flat, or left unmatched) and for a slanted face, whose two edges stand at two
-    depths: the pixels between the fragments (``_between``) are matched at the disparity of the
-    surface joining them (linear in the column, from one fragment's median disparity to the other's)
-    shifted by a common offset (``offset_cost_curve``).  They are that surface when the hypothesis
-    or a nearer offset up to 2 px (the fragments' medians lean farther than their face) is the
-    curve's lowest point and a distinct one (``CostCurve.distinctness`` at least ``_DISTINCT_MIN``, as
-    a blob's own reading must be) with at most ``_EVIDENCE_RATIO`` of a typical offset's error
-    (``CostCurve.support``), and at most that share of the error at the ground's disparity there, row
-    by row (``ground_px(rows, columns)``), in each of ``_SPAN_PARTS`` parts across the gap: a hedge or a wall
-    seen through a gap between two things matches better at its own, farther disparity, a flat sky or
-    wall matches every offset alike, and the lawn behind matches its own disparity, which changes from
-    row to row as no one offset does.  Nothing SGBM saw between them may stand at another depth
-    (``_SPAN_MAX_CONTRARY``)."""
-    reach = int(np.ceil(max(d_a, d_b)))
-    span = _between(a, b, reach)
-    if span is None:
-        return False
-    x, y, w, h = span
-    if x - reach - 3 < 0 or w * h < min_pixels:
-        return False
-    ca, cb = a[0] + 0.5 * a[2], b[0] + 0.5 * b[2]
-    ys, xs = np.mgrid[y : y + h, x : x + w]
-    ys, xs = ys.ravel(), xs.ravel()
-    t = np.clip((xs - ca) / (cb - ca), 0.0, 1.0) if abs(cb - ca) >= 1.0 else np.full(xs.size, 0.5)
-    hyp = d_a + t * (d_b - d_a)
-    if _contradicted(disparity[ys, xs], hyp, np.maximum(_FACE_TOL_PX, _FACE_TOL_FRACTION * hyp)):
-        return False
-    few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
-    ys, xs, hyp = ys[few], xs[few], hyp[few]
-    # the surface must show all along the span, not only where one fragment's other edge or a tuft
-    # lies in it: each third of it (across the gap between the two) must match as the surface
-    across = xs if a[1] < b[1] + b[3] and b[1] < a[1] + a[3] else ys
-    lo, hi = float(across.min()), float(across.max()) + 1.0
-    for k in range(_SPAN_PARTS):
-        part = (across >= lo + k * (hi - lo) / _SPAN_PARTS) & (across < lo + (k + 1) * (hi - lo) / _SPAN_PARTS)
-        if part.sum() < min_pixels:
-            return False
-        py, px, ph = ys[part], xs[part], hyp[part]
-        curve = offset_cost_curve(left, right, py, px, ph, 2.0)
-        best = curve.lowest_px()
-        if best < -OWN_REACH_PX:
-            return False  # it matches farther than the pair: what is seen between them lies behind them
-        # the fragments' medians lean farther than their face (SGBM fattens an edge into what lies behind
-        # it): a face matching up to 2 px nearer than the line through them is that face
-        curve = replace(curve, sgbm_px=best)
-        if curve.distinctness() < _DISTINCT_MIN or curve.support() > _EVIDENCE_RATIO:
-            return False
-        at_pair = float(pixel_costs(left, right, py, px, ph + best).mean())
-        if at_pair > _EVIDENCE_RATIO * float(pixel_costs(left, right, py, px, ground_px(py, px)).mean()):
-            return False
-    return True
-
-
-def join_fragments(
-    labels: np.ndarray,
-    stats: np.ndarray,
-    disparity: np.ndarray,
-    gap_px: int,
-    depth_ratio: float,
-    min_jump_px: float,
-    gray: np.ndarray | None = None,
-    noise_sigma: float = 0.0,
-    surface_between: Callable[[tuple[int, int, int, int], tuple[int, int, int, int], float, float], bool] | None = None,
-    min_pixels: int = 1,
-    right_gray: np.ndarray | None = None,
-) -> tuple[int, np.ndarray, np.ndarray]:
-    """Relabel the components of one face as one: components whose boxes overlap or lie within
-    ``gap_px`` of each other and whose median disparities differ by less than a depth jump (as the
-    cuts define it: ``depth_ratio`` of the larger, at least ``min_jump_px``).  A weakly or periodically
-    textured face (planks, bricks) leaves holes in SGBM's depth that split its mask; measured as one,
-    the face refinement sees all of it.  With the left image (``gray``), components further apart are
-    joined too where they are the two edges of one flat face (``spans_one_face``; with ``right_gray``
-    also of a textured one whose outer silhouette edges both views show), and where
-    ``surface_between(box_a, box_b, d_a, d_b)`` says the images show the surface joining them between
-    them (``span_matches_pair``: a faint or slanted face, its two edges up to ``_SLANT_MAX_RATIO`` apart
-    in disparity), if both have ``min_pixels`` and no other component lies between them (the nearer
-    one is the neighbour to join).  Returns (count, labels, stats) as connectedComponentsWithStats."""
-    count = len(stats)
-    if count <= 2:
-        return count, labels, stats
-    med = np.zeros(count)
-    for lab in range(1, count):
-        x, y, w, h = (int(v) for v in stats[lab, :4])
-        d = disparity[y : y + h, x : x + w][labels[y : y + h, x : x + w] == lab]
-        d = d[d > 0]
-        med[lab] = median(d) if d.size else 0.0
-    parent = list(range(count))
-
-    def root(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for a in range(1, count):
-        for b in range(a + 1, count):
-            box_a, box_b = tuple(int(v) for v in stats[a, :4]), tuple(int(v) for v in stats[b, :4])
-            near, far = max(med[a], med[b]), min(med[a], med[b])
-            if far <= 0 or root(a) == root(b):
-                continue
-            tol = jump_px(near, depth_ratio, min_jump_px)
-            within = near - far <= tol
-            joined = within and _boxes_touch(box_a, box_b, gap_px)  # type: ignore[arg-type]
-            if not joined and gray is not None and (within or near <= _SLANT_MAX_RATIO * far):
-                # the two edges of one flat face; SGBM may read them apart (a slanted face, or one edge
-                # misread in a noisy camera): what is seen between them may stand anywhere between the two
-                joined = spans_one_face(gray, disparity, box_a, box_b, 0.5 * (near + far),  # type: ignore[arg-type]
-                                        0.5 * (near - far) + tol, noise_sigma, right_gray)
-            if not joined and surface_between is not None and near <= _SLANT_MAX_RATIO * far:
-                joined = (
-                    min(stats[a, 4], stats[b, 4]) >= min_pixels
-                    and _nothing_between(labels, box_a, box_b, a, b)  # type: ignore[arg-type]
-                    and surface_between(box_a, box_b, med[a], med[b])  # type: ignore[arg-type]
-                )
-            if joined:
-                parent[root(b)] = root(a)
-    roots = np.array([root(i) for i in range(count)])
-    if (roots == np.arange(count)).all():
-        return count, labels, stats
-    uniq, group = np.unique(roots, return_inverse=True)  # root 0 (the background) stays label 0
-    new_labels = group[labels].astype(np.int32)
-    out_stats = np.zeros((len(uniq), 5), dtype=np.int32)
-    for g in range(1, len(uniq)):
-        members = stats[group == g]
-        x0, y0 = members[:, 0].min(), members[:, 1].min()
-        x1, y1 = (members[:, 0] + members[:, 2]).max(), (members[:, 1] + members[:, 3]).max()
-        out_stats[g] = (x0, y0, x1 - x0, y1 - y0, members[:, 4].sum())
-    return len(uniq), new_labels, out_stats
 
 
 class ObstacleExtractor:
@@ -1587,7 +1058,7 @@ class ObstacleExtractor:
         sgbm = sgbm_px[y0 : y0 + hh, x0 : x0 + ww]
         # a side face seen at an angle passes the photometric test near its corner but SGBM puts it
         # clearly behind the front face: it is not part of the width across the heading
-        other_face = (sgbm > 0) & (np.abs(sgbm - model) > _FACE_TOL_PX + _FACE_TOL_FRACTION * model)
+        other_face = (sgbm > 0) & (np.abs(sgbm - model) > FACE_TOL_PX + FACE_TOL_FRACTION * model)
         assert views.left_gray is not None
         # the lawn beside the blob, row by row: beyond the depth's range where the plane's disparity is
         # under its least (above the horizon the plane's 0: the sky, which the flatness test judges)
@@ -1708,7 +1179,7 @@ class ObstacleExtractor:
 
     def _edges_support(self, views: FrameViews, edges: EdgeFace | None) -> bool:
         """Do the images prefer a flat face's reading at its silhouette edges (``CostCurve.support`` of
-        the columns around its two edges, at most ``_EVIDENCE_RATIO``)?  A flat face's evidence is at its
+        the columns around its two edges, at most ``EVIDENCE_RATIO``)?  A flat face's evidence is at its
         edges only, so its blob's whole curve is no test of it; noise steps taken for edges in a flat sky
         match no better at the face's reading than anywhere."""
         left, right = views.left_gray, views.right_gray
@@ -1722,10 +1193,10 @@ class ObstacleExtractor:
         ys, xs = ys.ravel(), cols[xs.ravel()]
         if ys.size < self.config.min_pixels:
             return False
-        few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
+        few = np.linspace(0, ys.size - 1, min(ys.size, CURVE_MAX_PIXELS)).astype(np.intp)
         d = edges.disparity_px
         curve = blob_cost_curve(left, right, ys[few], xs[few], d, max(2.0 * d + 4.0, d + 8.0))
-        return curve.support() <= _EVIDENCE_RATIO
+        return curve.support() <= EVIDENCE_RATIO
 
     def _ground_shows_through(self, views: FrameViews, box: tuple[int, int, int, int], contact: Contact | None) -> bool:
         """Do the images show the ground behind the blob where its foot would be?  The photometric side
@@ -1758,7 +1229,7 @@ class ObstacleExtractor:
         gy, gx, gd, gf = gy[few], gx[few], gd[few], gf[few]
         e_own = pixel_costs(left, right, gy, gx, gf)
         e_ground = pixel_costs(left, right, gy, gx, gd)
-        if float(e_ground.mean()) > _EVIDENCE_RATIO * float(e_own.mean()):
+        if float(e_ground.mean()) > EVIDENCE_RATIO * float(e_own.mean()):
             return False
         # column by column (strips as wide as SGBM's window): a thing wider above than at its foot (a
         # person's legs, a table's, a trunk under a canopy) shows the lawn below its wider part, but in
@@ -1766,7 +1237,7 @@ class ObstacleExtractor:
         strip = (gx - x) // max(1, self.depth_config.block_size_px)
         for s in np.unique(strip):
             part = strip == s
-            if part.sum() >= _GAP_STRIP_MIN_PIXELS and float(e_own[part].mean()) <= _EVIDENCE_RATIO * float(
+            if part.sum() >= _GAP_STRIP_MIN_PIXELS and float(e_own[part].mean()) <= EVIDENCE_RATIO * float(
                 e_ground[part].mean()
             ):
                 return False
@@ -1780,7 +1251,7 @@ class ObstacleExtractor:
         high above the ground as the obstacle mask's floor at its range: the band, or
         ``mask_floor_sigmas`` of the frame's height error where that is higher) lies more than a depth
         jump (the cuts' ``jump_px``) farther than its own reading, and a reading at most that far and
-        ``OTHER_MIN_PX`` farther than its own is within ``_DISTINCT_MIN`` of its match
+        ``OTHER_MIN_PX`` farther than its own is within ``DISTINCT_MIN`` of its match
         (``CostCurve.farther_match``), the blob is a farther thing matched a texture period too near (a
         picket fence or a hedge at the horizon): its own reading puts it in the air, the farther one on
         its foot.  At any range: the test is on the images and the blob's place in them, where the
@@ -1797,7 +1268,7 @@ class ObstacleExtractor:
             return False
         foot = foot * own / at_foot  # the foot's reading at the blob's own pixels
         closeness = curve.farther_match(foot)
-        if closeness >= _DISTINCT_MIN:
+        if closeness >= DISTINCT_MIN:
             return False
         log.debug("blob at %s stands at %.2f px by its foot, %.2f by its match, and the images match there "
                   "as well (%.2f)", box, foot, own, closeness)
@@ -1900,7 +1371,7 @@ class ObstacleExtractor:
             pick = np.linspace(0, vy.size - 1, _FIT_MAX_PIXELS).astype(np.intp)
             vy, vx = vy[pick], vx[pick]
         ys, xs = vy + y, vx + x
-        few = np.linspace(0, ys.size - 1, min(ys.size, _CURVE_MAX_PIXELS)).astype(np.intp)
+        few = np.linspace(0, ys.size - 1, min(ys.size, CURVE_MAX_PIXELS)).astype(np.intp)
         # nearer readings up to twice the disparity (half the distance), a few pixels at the least
         top = max(2.0 * d_o + 4.0, d_o + 8.0)
         if slant is None:
@@ -1922,13 +1393,13 @@ class ObstacleExtractor:
         slant = slant_field(dsub, sub & (dsub > 0))
         curves = self._cost_curves(views, sub, box, slant)
         distinct = 1.0 if curves is None else curves[0].distinctness()
-        if slant is None and curves is not None and (distinct < 0.0 or curves[0].support() > _EVIDENCE_RATIO):
+        if slant is None and curves is not None and (distinct < 0.0 or curves[0].support() > EVIDENCE_RATIO):
             # no one disparity holds it: a face seen at an angle, too narrow for ``slant_field`` (a box's
             # side face close by), is held by the upright face its readings fit, if the images support that
             angled = self._angled_readings(views, sub, box, dsub)
             again = None if angled is None else self._cost_curves(views, sub, box, angled)
             again_distinct = -np.inf if again is None else again[0].distinctness()
-            if again is not None and again_distinct >= 0.0 and again[0].support() <= _EVIDENCE_RATIO:
+            if again is not None and again_distinct >= 0.0 and again[0].support() <= EVIDENCE_RATIO:
                 slant, curves, distinct = angled, again, again_distinct
         if distinct < 0.0 and not self._flat(views, box):
             log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
@@ -1942,7 +1413,7 @@ class ObstacleExtractor:
             support = curves[0].support()
             own = curves[0].own_px()
             own_shift = own - curves[0].sgbm_px
-            if slant is None and distinct >= _DISTINCT_MIN and support <= _EVIDENCE_RATIO:
+            if slant is None and distinct >= DISTINCT_MIN and support <= EVIDENCE_RATIO:
                 reading = (own, curves[0].own_sd_px())
         pts = self._face_points(views, sub, box, own_shift, slant, reading)
         if pts is None:
@@ -1956,7 +1427,7 @@ class ObstacleExtractor:
                 log.debug("blob at %s: no support for SGBM's disparity, or another matches it better", box)
                 return None
             distinct = 1.0
-        if support is not None and support > _EVIDENCE_RATIO and not self._edges_support(views, evidence_edges):
+        if support is not None and support > EVIDENCE_RATIO and not self._edges_support(views, evidence_edges):
             log.debug("blob at %s: the images barely prefer its reading (support %.2f)", box, support)
             return None
         dist = np.hypot(pts.forward_m, pts.right_m)
@@ -2012,7 +1483,7 @@ class ObstacleExtractor:
         # at the horizon matched a period too near), and suspect, needing a second sighting, when a
         # farther reading fits its grey levels as well as its own
         hovers = foot_in_view and self._hovers(views, distance, float(bottom), pts.on_face_inset_px if on_face else 0)
-        if hovers and distinct < _DISTINCT_MIN:
+        if hovers and distinct < DISTINCT_MIN:
             log.debug("blob at %s hovers and its texture repeats (distinctness %.2f)", box, distinct)
             return None
         if hovers and self._ground_shows_through(views, box, contact):

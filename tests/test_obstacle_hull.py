@@ -31,7 +31,8 @@ def test_filled_hull_of_an_empty_mask_is_empty() -> None:
 def test_merged_fragments_keep_the_hull_of_both():
     """Two fragments of one face (side by side, one range) become one obstacle whose image hull, drawn by
     ``--annotate``, covers both fragments' hulls."""
-    from perception.obstacles import hull_polygon, merge_fragments
+    from perception.fragments import merge_fragments
+    from perception.obstacles import hull_polygon
     from perception.result import Obstacle
 
     def fragment(x: int) -> Obstacle:
@@ -49,7 +50,7 @@ def test_merged_fragments_keep_the_hull_of_both():
 def test_floating_obstacles_are_kept_only_as_fragments_of_standing_ones():
     """A floating obstacle (``ObstacleExtractor._floats_beyond_range``) is kept where it touches a standing
     one at its range, directly or through another kept fragment; one alone, or a depth jump behind, is not."""
-    from perception.obstacles import fragments_of_standing
+    from perception.fragments import fragments_of_standing
     from perception.result import Obstacle
 
     def box(x: int, distance_m: float = 6.0) -> Obstacle:

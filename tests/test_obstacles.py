@@ -11,21 +11,19 @@ from camera.frames import Calibration, Mount, StereoFrame
 from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
 from perception.depth import DepthMap, FaceFit, PlaneModel, StereoDepth
+from perception.depth_jumps import discontinuities, far_side_of_jumps
+from perception.face_spans import span_matches_pair, spans_one_face
 from perception.geometry import GroundPlane, back_project
 from perception.noise import noise_sigma
 from perception.obstacles import (
     ObstacleExtractor,
-    discontinuities,
     face_silhouette,
-    far_side_of_jumps,
     foot_disparity,
     forward_per_depth,
     ground_disparity,
     inner_edge_at_own_depth,
     obstacle_mask,
     slant_field,
-    span_matches_pair,
-    spans_one_face,
 )
 from perception.pipeline import Perception
 from perception.result import FrameResult
