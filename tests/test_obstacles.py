@@ -14,13 +14,11 @@ from perception.depth import DepthMap, FaceFit, PlaneModel, StereoDepth
 from perception.depth_jumps import discontinuities, far_side_of_jumps
 from perception.face_spans import span_matches_pair, spans_one_face
 from perception.geometry import GroundPlane, back_project
+from perception.ground_contact import foot_disparity, forward_per_depth, ground_disparity
 from perception.noise import noise_sigma
 from perception.obstacles import (
     ObstacleExtractor,
     face_silhouette,
-    foot_disparity,
-    forward_per_depth,
-    ground_disparity,
     inner_edge_at_own_depth,
     obstacle_mask,
     slant_field,
