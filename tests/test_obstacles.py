@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from bench.accuracy import match
+from bench.foreign import paper_error
 from camera.frames import Calibration, Mount, StereoFrame
 from camera.synthetic import Box, Scene, SceneObject, Stone, get_scenario, oakd_calibration, render
 from mowerd.config import Config
@@ -304,6 +305,21 @@ def test_a_floating_edge_strip_of_a_standing_box_stays_part_of_it() -> None:
     # (without the strip 0.52 m of 0.589)
     truth, found, _ = _the_truth_as_found("field_ladder", 28, 2)
     assert abs(found.width_m - truth.width_m) < 0.04, found.width_m
+
+
+@pytest.mark.parametrize("family,seed,frame", [("field_ladder", 1, 3), ("field_ladder", 11, 3), ("field_faults", 9, 3),
+                                               ("field_ladder", 13, 4)])
+def test_a_flat_face_whose_fit_misses_its_silhouette_edges_stands_at_the_nearer_edge(
+    family: str, seed: int, frame: int
+) -> None:
+    # field scenes of tuning seeds: the paper's box 9.4-10.8 m ahead, its face too flat for SGBM's windows, so
+    # its silhouette edges were located (perception.silhouette_edges).  The face's fit read it 5.7-10.9 % off,
+    # outside the edges' two readings, and the edges' middle did not place it either (SGBM's own reading did
+    # not side with them).  A face's disparity lies between its edges': the nearer edge's reading places it
+    # within the paper's error at its distance, and its width within 6 cm
+    truth, found, _ = _the_truth_as_found(family, seed, frame)
+    assert abs(found.distance_m - truth.distance_m) <= paper_error(truth.distance_m) * truth.distance_m, found.distance_m
+    assert abs(found.width_m - truth.width_m) <= 0.06, found.width_m
 
 
 def test_the_foot_disparity_is_where_a_blob_would_stand_with_its_lowest_points_in_the_height_band() -> None:
