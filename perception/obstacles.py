@@ -747,10 +747,9 @@ class ObstacleExtractor:
                 if not lo <= fit_d <= hi:
                     fit_d, shift = min(max(fit_d, lo), hi), 0.0
                     d = np.where(placed, fit_d, d)
-                # the edges' columns, at the fitted face's disparity (its two measurements' mean, kept
-                # within the edges' readings)
-                placed_px = fit_d + shift
-                shift += min(max(placed_px, lo), hi) - placed_px
+                else:  # its two measurements' mean, kept within the edges' readings
+                    shift = min(max(fit_d + shift, lo), hi) - fit_d
+                # the edges' columns, at the face's disparity
                 flat_edges = replace(flat_edges, disparity_px=fit_d + shift)
             elif left_gray is not None and right_gray is not None:  # (undecided)
                 # the photometric silhouette could not tell the face from what is behind it (a weak or
