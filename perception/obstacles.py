@@ -501,6 +501,9 @@ class ObstacleExtractor:
         self._erode = cv2.getStructuringElement(cv2.MORPH_RECT, (2 * k + 1, 2 * k + 1))
         #: the refined face's inset from the blob's outline (the erosion's reach)
         self._face_inset_px = k
+        #: how far below a blob's lowest rows its foot is taken (rows): SGBM's window blurs a foot up by half
+        #: its width
+        self._foot_blur_rows = depth.block_size_px // 2 + 1
 
     def mask(self, depth: DepthMap, plane: GroundPlane, height_error_m: Callable[[float], float] | None = None) -> np.ndarray:
         m = obstacle_mask(depth, plane, self.calib, self.ground_config, self.config, height_error_m)
@@ -1048,7 +1051,6 @@ class ObstacleExtractor:
         a traffic light, a trunk under a canopy) shows the ground behind below its wider part only; a
         mismatch floats over all of its columns."""
         k = max(1, self.depth_config.block_size_px)
-        blur = self.depth_config.block_size_px // 2 + 1
         floor = self._mask_floor_m(views, distance_m)
         x, y, w, h = box
         for c0 in range(0, w, k):
@@ -1056,7 +1058,7 @@ class ObstacleExtractor:
             if not part.any():
                 continue
             part_box = (x + c0, y, part.shape[1], h)
-            foot = foot_disparity(part, part_box, views.plane, self.calib, blur, floor)
+            foot = foot_disparity(part, part_box, views.plane, self.calib, self._foot_blur_rows, floor)
             if foot >= self._face_at_foot(views, part, part_box, forward_m) - tol_px:
                 return True
         return False
@@ -1070,8 +1072,7 @@ class ObstacleExtractor:
         if cols.size == 0 or not forward_m > 0:
             return 0.0
         (row,) = percentiles(bottom.astype(np.float64), [90.0])
-        blur = self.depth_config.block_size_px // 2 + 1
-        at = forward_per_depth(np.array([box[0] + 0.5 * box[2]]), np.array([row + 0.5 + blur]), views.plane, self.calib)
+        at = forward_per_depth(np.array([box[0] + 0.5 * box[2]]), np.array([row + 0.5 + self._foot_blur_rows]), views.plane, self.calib)
         return float(self.calib.fx * self.calib.baseline_m / forward_m * at[0])
 
     def _mask_floor_m(self, views: FrameViews, distance_m: float) -> float:
@@ -1191,8 +1192,7 @@ class ObstacleExtractor:
         if contact is None or not own_px > 0:
             return None
         c = self.config
-        blur = self.depth_config.block_size_px // 2 + 1
-        foot = foot_disparity(sub, box, views.plane, self.calib, blur, self._mask_floor_m(views, distance_m))
+        foot = foot_disparity(sub, box, views.plane, self.calib, self._foot_blur_rows, self._mask_floor_m(views, distance_m))
         at_foot = self._face_at_foot(views, sub, box, contact.forward_m * contact.disparity_px / own_px)
         return foot, at_foot, jump_px(at_foot, c.split_disparity_ratio, c.split_min_jump_px)
 
